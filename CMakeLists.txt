@@ -1,0 +1,48 @@
+cmake_minimum_required(VERSION 3.25)
+project(SurLens VERSION 0.1.0 LANGUAGES C CXX)
+
+# SurLens: GPU volume rendering service. The CUDA backend is optional; everything else builds
+# with the host compiler alone.
+
+option(SURLENS_BUILD_TESTS "Build the unit and integration tests" ON)
+option(SURLENS_BUILD_FUZZERS "Build libFuzzer targets (needs clang)" OFF)
+option(SURLENS_ENABLE_CUDA "Build the CUDA backend when nvcc is found" ON)
+
+set(CMAKE_CXX_STANDARD 20)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
+endif()
+
+list(APPEND CMAKE_MODULE_PATH ${PROJECT_SOURCE_DIR}/cmake)
+include(SurLensWarnings)
+
+find_package(Threads REQUIRED)
+find_package(ZLIB REQUIRED)
+find_package(PkgConfig REQUIRED)
+pkg_check_modules(SPNG REQUIRED IMPORTED_TARGET spng)
+pkg_check_modules(TURBOJPEG REQUIRED IMPORTED_TARGET libturbojpeg)
+find_package(TIFF REQUIRED)
+find_package(DCMTK REQUIRED CONFIG)
+
+set(SURLENS_HAVE_CUDA OFF)
+if(SURLENS_ENABLE_CUDA)
+  include(CheckLanguage)
+  check_language(CUDA)
+  if(CMAKE_CUDA_COMPILER)
+    set(SURLENS_HAVE_CUDA ON)
+  endif()
+endif()
+
+add_subdirectory(renderer)
+if(SURLENS_HAVE_CUDA AND EXISTS ${PROJECT_SOURCE_DIR}/cuda/CMakeLists.txt)
+  add_subdirectory(cuda)
+endif()
+add_subdirectory(renderer/cli)
+
+if(SURLENS_BUILD_TESTS)
+  enable_testing()
+  add_subdirectory(tests)
+endif()

@@ -1,0 +1,53 @@
+// Volume readers. Every reader validates its header before allocating, bounds every size by
+// ReadOptions::limits and throws surlens::Error with one sentence naming the file and the problem.
+#pragma once
+
+#include <filesystem>
+#include <optional>
+#include <string>
+
+#include "renderer/volume.h"
+
+namespace surlens::io {
+
+// Header for headerless raw files, given on the command line.
+struct RawHeader {
+    Dims3 dims{0, 0, 0};
+    ScalarType type = ScalarType::kU8;
+    Vec3d spacing{1, 1, 1};
+    Vec3d origin{0, 0, 0};
+    bool big_endian = false;
+    std::uint64_t offset = 0;  // bytes to skip before the voxels
+};
+
+// A folder of 2-D slices (PNG/JPEG/TIFF) stacked in natural sort order.
+struct StackOptions {
+    Vec3d spacing{1, 1, 1};
+};
+
+struct ReadOptions {
+    ReadLimits limits;
+    std::int64_t frame = 0;             // 4-D data: which frame to load
+    std::string series_uid;             // DICOM: the series to load (empty: the largest)
+    std::optional<RawHeader> raw;       // set: read the file as raw with this header
+    std::optional<StackOptions> stack;  // set: read a folder as an image stack
+};
+
+// Picks the reader by what `path` is: a folder (DICOM series, or an image stack when
+// options.stack is set, or when it holds only 2-D images), or a file by its extension
+// (.nii, .nii.gz, .hdr/.img, .mha, .mhd, .vti, .dcm, anything with options.raw).
+Volume ReadVolume(const std::filesystem::path& path, const ReadOptions& options = {});
+
+Volume ReadNifti(const std::filesystem::path& path, const ReadOptions& options);
+Volume ReadDicomSeries(const std::filesystem::path& path, const ReadOptions& options);
+Volume ReadMetaImage(const std::filesystem::path& path, const ReadOptions& options);
+Volume ReadVti(const std::filesystem::path& path, const ReadOptions& options);
+Volume ReadRaw(const std::filesystem::path& path, const RawHeader& header,
+               const ReadOptions& options);
+Volume ReadImageStack(const std::filesystem::path& folder, const StackOptions& stack,
+                      const ReadOptions& options);
+
+// True if `folder` holds 2-D images (png, jpg, jpeg, tif, tiff) and no DICOM files.
+bool LooksLikeImageStack(const std::filesystem::path& folder);
+
+}  // namespace surlens::io

@@ -1,0 +1,215 @@
+#include "renderer/volume.h"
+
+#include <cmath>
+#include <limits>
+
+#include "renderer/error.h"
+
+namespace surlens {
+
+std::size_t ScalarSize(ScalarType type) {
+    switch (type) {
+        case ScalarType::kU8:
+        case ScalarType::kI8:
+            return 1;
+        case ScalarType::kU16:
+        case ScalarType::kI16:
+            return 2;
+        case ScalarType::kU32:
+        case ScalarType::kI32:
+        case ScalarType::kF32:
+            return 4;
+        case ScalarType::kF64:
+            return 8;
+    }
+    return 1;
+}
+
+namespace {
+constexpr const char* kTypeNames[] = {"u8", "i8", "u16", "i16", "u32", "i32", "f32", "f64"};
+}
+
+const char* ScalarTypeName(ScalarType type) { return kTypeNames[static_cast<int>(type)]; }
+
+bool ParseScalarType(const std::string& name, ScalarType* type) {
+    for (int n = 0; n < 8; ++n) {
+        if (name == kTypeNames[n]) {
+            *type = static_cast<ScalarType>(n);
+            return true;
+        }
+    }
+    return false;
+}
+
+bool IsFloatType(ScalarType type) { return type == ScalarType::kF32 || type == ScalarType::kF64; }
+
+namespace {
+template <typename T>
+double Load(const std::uint8_t* p, std::uint64_t index) {
+    T v;
+    std::memcpy(&v, p + index * sizeof(T), sizeof(T));
+    return static_cast<double>(v);
+}
+}  // namespace
+
+double Volume::StoredAt(std::uint64_t index) const {
+    const std::uint8_t* p = data.data();
+    switch (type) {
+        case ScalarType::kU8:
+            return Load<std::uint8_t>(p, index);
+        case ScalarType::kI8:
+            return Load<std::int8_t>(p, index);
+        case ScalarType::kU16:
+            return Load<std::uint16_t>(p, index);
+        case ScalarType::kI16:
+            return Load<std::int16_t>(p, index);
+        case ScalarType::kU32:
+            return Load<std::uint32_t>(p, index);
+        case ScalarType::kI32:
+            return Load<std::int32_t>(p, index);
+        case ScalarType::kF32:
+            return Load<float>(p, index);
+        case ScalarType::kF64:
+            return Load<double>(p, index);
+    }
+    return 0.0;
+}
+
+Vec3d Volume::IndexToLps(double i, double j, double k) const {
+    const double ijk[3] = {i * spacing[0], j * spacing[1], k * spacing[2]};
+    Vec3d p = origin;
+    for (int a = 0; a < 3; ++a) {
+        for (int c = 0; c < 3; ++c) p[c] += axes[a][c] * ijk[a];
+    }
+    return p;
+}
+
+namespace {
+template <typename T>
+void MinMax(const Volume& v, double* lo, double* hi) {
+    const T* p = v.As<T>();
+    const std::uint64_t n = v.VoxelCount();
+    T mn = std::numeric_limits<T>::max();
+    T mx = std::numeric_limits<T>::lowest();
+    bool any = false;
+    for (std::uint64_t i = 0; i < n; ++i) {
+        const T x = p[i];
+        if constexpr (std::is_floating_point_v<T>) {
+            if (!std::isfinite(x)) continue;
+        }
+        any = true;
+        mn = x < mn ? x : mn;
+        mx = x > mx ? x : mx;
+    }
+    if (!any) {
+        *lo = *hi = 0.0;
+        return;
+    }
+    *lo = static_cast<double>(mn);
+    *hi = static_cast<double>(mx);
+}
+}  // namespace
+
+std::array<double, 2> Volume::ValueRange() const {
+    double lo = 0, hi = 0;
+    if (VoxelCount() == 0 || data.size() < ByteCount()) return {0.0, 0.0};
+    switch (type) {
+        case ScalarType::kU8:
+            MinMax<std::uint8_t>(*this, &lo, &hi);
+            break;
+        case ScalarType::kI8:
+            MinMax<std::int8_t>(*this, &lo, &hi);
+            break;
+        case ScalarType::kU16:
+            MinMax<std::uint16_t>(*this, &lo, &hi);
+            break;
+        case ScalarType::kI16:
+            MinMax<std::int16_t>(*this, &lo, &hi);
+            break;
+        case ScalarType::kU32:
+            MinMax<std::uint32_t>(*this, &lo, &hi);
+            break;
+        case ScalarType::kI32:
+            MinMax<std::int32_t>(*this, &lo, &hi);
+            break;
+        case ScalarType::kF32:
+            MinMax<float>(*this, &lo, &hi);
+            break;
+        case ScalarType::kF64:
+            MinMax<double>(*this, &lo, &hi);
+            break;
+    }
+    double a = lo * slope + intercept, b = hi * slope + intercept;
+    if (a > b) std::swap(a, b);
+    return {a, b};
+}
+
+std::uint64_t CheckedVoxelBytes(const Dims3& dims, ScalarType type, const ReadLimits& limits,
+                                const std::string& what) {
+    for (int a = 0; a < 3; ++a) {
+        if (dims[a] < 1) {
+            Fail(ErrorCode::kInvalidArgument,
+                 what + ": dimension " + std::to_string(a) + " is " + std::to_string(dims[a]) +
+                     "; every dimension must be at least 1.");
+        }
+        if (dims[a] > limits.max_dim) {
+            Fail(ErrorCode::kInvalidArgument,
+                 what + ": dimension " + std::to_string(a) + " is " + std::to_string(dims[a]) +
+                     ", over the limit of " + std::to_string(limits.max_dim) + " voxels per axis.");
+        }
+    }
+    // Each factor is <= 65536 by default, but limits may be raised: guard the products.
+    const auto d0 = static_cast<unsigned __int128>(dims[0]);
+    const unsigned __int128 voxels = d0 * static_cast<std::uint64_t>(dims[1]) *
+                                     static_cast<std::uint64_t>(dims[2]);
+    if (voxels > limits.max_voxels) {
+        Fail(ErrorCode::kResourceExhausted,
+             what + ": the header claims " + std::to_string(static_cast<double>(voxels)) +
+                 " voxels, over the limit of " + std::to_string(limits.max_voxels) + ".");
+    }
+    const unsigned __int128 bytes = voxels * ScalarSize(type);
+    if (bytes > limits.max_bytes) {
+        Fail(ErrorCode::kResourceExhausted,
+             what + ": the volume would take " + std::to_string(static_cast<double>(bytes)) +
+                 " bytes, over the limit of " + std::to_string(limits.max_bytes) + " bytes.");
+    }
+    return static_cast<std::uint64_t>(bytes);
+}
+
+void Volume::Validate(const std::string& what) const {
+    for (int a = 0; a < 3; ++a) {
+        if (dims[a] < 1) Fail(ErrorCode::kInvalidArgument, what + ": a dimension is below 1.");
+        if (!(std::isfinite(spacing[a]) && spacing[a] > 0)) {
+            Fail(ErrorCode::kInvalidArgument,
+                 what + ": voxel spacing must be positive and finite (axis " + std::to_string(a) +
+                     " is " + std::to_string(spacing[a]) + ").");
+        }
+        double n2 = 0;
+        for (int c = 0; c < 3; ++c) {
+            if (!std::isfinite(axes[a][c]) || !std::isfinite(origin[c])) {
+                Fail(ErrorCode::kInvalidArgument, what + ": the orientation is not finite.");
+            }
+            n2 += axes[a][c] * axes[a][c];
+        }
+        if (std::abs(n2 - 1.0) > 1e-3) {
+            Fail(ErrorCode::kInvalidArgument, what + ": an index axis is not a unit vector.");
+        }
+    }
+    // Axes must span 3-D space.
+    const Vec3d& u = axes[0];
+    const Vec3d& v = axes[1];
+    const Vec3d& w = axes[2];
+    const double det = u[0] * (v[1] * w[2] - v[2] * w[1]) - u[1] * (v[0] * w[2] - v[2] * w[0]) +
+                       u[2] * (v[0] * w[1] - v[1] * w[0]);
+    if (std::abs(det) < 1e-3) {
+        Fail(ErrorCode::kInvalidArgument, what + ": the index axes are degenerate (collinear).");
+    }
+    if (!std::isfinite(slope) || !std::isfinite(intercept) || slope == 0.0) {
+        Fail(ErrorCode::kInvalidArgument, what + ": the rescale slope/intercept is invalid.");
+    }
+    if (data.size() != ByteCount()) {
+        Fail(ErrorCode::kInternal, what + ": voxel buffer size does not match the dimensions.");
+    }
+}
+
+}  // namespace surlens

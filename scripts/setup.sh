@@ -1,0 +1,48 @@
+#!/usr/bin/env bash
+# Installs every Debian package SurLens needs and fetches the demo data into ./data (ignored by git).
+# Idempotent and non-interactive; run as root (or with sudo available).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+SUDO=""
+if [ "$(id -u)" != 0 ]; then SUDO="sudo"; fi
+
+PACKAGES=(
+  build-essential cmake pkg-config ninja-build git ca-certificates
+  zlib1g-dev libspng-dev libturbojpeg0-dev libtiff-dev
+  libdcmtk-dev dcmtk
+  libgrpc++-dev libprotobuf-dev protobuf-compiler protobuf-compiler-grpc
+  libboost1.81-dev
+  libgtest-dev libgmock-dev libbenchmark-dev
+  clang libclang-rt-14-dev
+  python3 python3-pydicom python3-numpy
+  admesh
+)
+if [ "${SURLENS_SETUP_BROWSER:-1}" = 1 ]; then PACKAGES+=(chromium nodejs npm); fi
+
+missing=()
+for p in "${PACKAGES[@]}"; do
+  dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
+done
+if [ ${#missing[@]} -gt 0 ]; then
+  echo "setup: installing ${missing[*]}"
+  $SUDO apt-get update -qq
+  DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq --no-install-recommends "${missing[@]}"
+fi
+
+# Demo and test data: Colin27 and the atlases from Debian's mricron-data.
+if [ ! -f data/mricron/ch2better.nii.gz ]; then
+  echo "setup: fetching mricron-data"
+  tmp=$(mktemp -d)
+  (cd "$tmp" && apt-get download mricron-data >/dev/null && dpkg -x mricron-data_*.deb x)
+  mkdir -p data/mricron
+  cp "$tmp"/x/usr/share/mricron/templates/* data/mricron/
+  rm -rf "$tmp"
+fi
+
+# pydicom's real DICOM test files.
+if [ ! -e data/pydicom ]; then
+  src=$(python3 -c 'import pydicom, os; print(os.path.join(os.path.dirname(pydicom.__file__), "data", "test_files"))')
+  ln -s "$src" data/pydicom
+fi
+echo "setup: done (data in $(pwd)/data)"

@@ -1,0 +1,25 @@
+# Unit tests: every tests/unit/NAME_test.cpp is one GoogleTest binary; its cases become CTest tests.
+# Tests read real data from ${SURLENS_DATA_DIR} (scripts/setup.sh fetches it): missing data fails.
+find_package(GTest REQUIRED)
+include(GoogleTest)
+set(SURLENS_DATA_DIR ${PROJECT_SOURCE_DIR}/data CACHE PATH "Folder with the demo and test data")
+
+function(surlens_add_test name)
+  add_executable(${name} ${ARGN})
+  target_link_libraries(${name} PRIVATE SurLens::renderer SurLens::warnings GTest::gtest_main)
+  target_compile_definitions(${name} PRIVATE
+    SURLENS_DATA_DIR="${SURLENS_DATA_DIR}"
+    SURLENS_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
+    SURLENS_BINARY_DIR="${PROJECT_BINARY_DIR}")
+  gtest_discover_tests(${name} DISCOVERY_MODE PRE_TEST PROPERTIES LABELS unit TIMEOUT 600)
+endfunction()
+
+file(GLOB SURLENS_UNIT_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/unit/*_test.cpp)
+foreach(src ${SURLENS_UNIT_TESTS})
+  get_filename_component(name ${src} NAME_WE)
+  surlens_add_test(${name} ${src})
+endforeach()
+
+if(SURLENS_BUILD_FUZZERS)
+  add_subdirectory(fuzz)
+endif()
