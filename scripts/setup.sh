@@ -18,7 +18,10 @@ PACKAGES=(
   python3 python3-pydicom python3-numpy
   admesh
 )
-if [ "${SURLENS_SETUP_BROWSER:-1}" = 1 ]; then PACKAGES+=(chromium nodejs npm); fi
+if [ "${SURLENS_SETUP_BROWSER:-1}" = 1 ]; then
+  PACKAGES+=(chromium)
+  command -v npm >/dev/null || PACKAGES+=(nodejs npm)
+fi
 
 missing=()
 for p in "${PACKAGES[@]}"; do
@@ -42,7 +45,7 @@ fi
 
 # pydicom's real DICOM test files.
 if [ ! -e data/pydicom ]; then
-  src=$(python3 -c 'import pydicom, os; print(os.path.join(os.path.dirname(pydicom.__file__), "data", "test_files"))')
+  src=$(/usr/bin/python3 -c 'import pydicom, os; print(os.path.join(os.path.dirname(pydicom.__file__), "data", "test_files"))')
   ln -s "$src" data/pydicom
 fi
 echo "setup: done (data in $(pwd)/data)"
