@@ -40,6 +40,15 @@ add_subdirectory(renderer)
 if(SURLENS_HAVE_CUDA AND EXISTS ${PROJECT_SOURCE_DIR}/cuda/CMakeLists.txt)
   add_subdirectory(cuda)
 endif()
+# Run-time backend selection: CPU always, CUDA when built.
+add_library(surlens_backends STATIC renderer/backend/select.cpp)
+add_library(SurLens::backends ALIAS surlens_backends)
+target_link_libraries(surlens_backends PUBLIC SurLens::renderer PRIVATE SurLens::warnings)
+if(TARGET surlens_cuda)
+  target_link_libraries(surlens_backends PUBLIC surlens_cuda)
+  target_compile_definitions(surlens_backends PRIVATE SURLENS_WITH_CUDA=1)
+endif()
+
 add_subdirectory(renderer/cli)
 
 if(SURLENS_BUILD_TESTS)

@@ -148,9 +148,9 @@ std::uint64_t CheckedVoxelBytes(const Dims3& dims, ScalarType type, const ReadLi
                                 const std::string& what) {
     for (int a = 0; a < 3; ++a) {
         if (dims[a] < 1) {
-            Fail(ErrorCode::kInvalidArgument,
-                 what + ": dimension " + std::to_string(a) + " is " + std::to_string(dims[a]) +
-                     "; every dimension must be at least 1.");
+            Fail(ErrorCode::kInvalidArgument, what + ": dimension " + std::to_string(a) + " is " +
+                                                  std::to_string(dims[a]) +
+                                                  "; every dimension must be at least 1.");
         }
         if (dims[a] > limits.max_dim) {
             Fail(ErrorCode::kInvalidArgument,
@@ -158,22 +158,25 @@ std::uint64_t CheckedVoxelBytes(const Dims3& dims, ScalarType type, const ReadLi
                      ", over the limit of " + std::to_string(limits.max_dim) + " voxels per axis.");
         }
     }
-    // Each factor is <= 65536 by default, but limits may be raised: guard the products.
-    const auto d0 = static_cast<unsigned __int128>(dims[0]);
-    const unsigned __int128 voxels = d0 * static_cast<std::uint64_t>(dims[1]) *
-                                     static_cast<std::uint64_t>(dims[2]);
-    if (voxels > limits.max_voxels) {
+    // Each factor is bounded by max_dim, which callers may raise: guard the products.
+    std::uint64_t voxels = 0, bytes = 0;
+    const bool overflow =
+        __builtin_mul_overflow(static_cast<std::uint64_t>(dims[0]),
+                               static_cast<std::uint64_t>(dims[1]), &voxels) ||
+        __builtin_mul_overflow(voxels, static_cast<std::uint64_t>(dims[2]), &voxels);
+    if (overflow || voxels > limits.max_voxels) {
         Fail(ErrorCode::kResourceExhausted,
-             what + ": the header claims " + std::to_string(static_cast<double>(voxels)) +
+             what + ": the header claims " + std::to_string(dims[0]) + "x" +
+                 std::to_string(dims[1]) + "x" + std::to_string(dims[2]) +
                  " voxels, over the limit of " + std::to_string(limits.max_voxels) + ".");
     }
-    const unsigned __int128 bytes = voxels * ScalarSize(type);
-    if (bytes > limits.max_bytes) {
+    if (__builtin_mul_overflow(voxels, static_cast<std::uint64_t>(ScalarSize(type)), &bytes) ||
+        bytes > limits.max_bytes) {
         Fail(ErrorCode::kResourceExhausted,
-             what + ": the volume would take " + std::to_string(static_cast<double>(bytes)) +
+             what + ": the volume would take " + std::to_string(bytes) +
                  " bytes, over the limit of " + std::to_string(limits.max_bytes) + " bytes.");
     }
-    return static_cast<std::uint64_t>(bytes);
+    return bytes;
 }
 
 void Volume::Validate(const std::string& what) const {

@@ -29,13 +29,13 @@ using Dims3 = std::array<std::int64_t, 3>;
 
 // Bounds applied by every reader before it allocates anything.
 struct ReadLimits {
-    std::int64_t max_dim = 65536;                       // per axis
-    std::uint64_t max_voxels = 1ull << 34;              // 16 Gi voxels
-    std::uint64_t max_bytes = 24ull << 30;              // 24 GiB of voxel data
+    std::int64_t max_dim = 65536;           // per axis
+    std::uint64_t max_voxels = 1ull << 34;  // 16 Gi voxels
+    std::uint64_t max_bytes = 24ull << 30;  // 24 GiB of voxel data
 };
 
 class Volume {
-public:
+  public:
     Dims3 dims{0, 0, 0};
     Vec3d spacing{1, 1, 1};
     Vec3d origin{0, 0, 0};

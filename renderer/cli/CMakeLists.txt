@@ -1,5 +1,5 @@
 file(GLOB SURLENS_CLI_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.cpp)
 if(SURLENS_CLI_SOURCES)
   add_executable(surlens-render ${SURLENS_CLI_SOURCES})
-  target_link_libraries(surlens-render PRIVATE SurLens::renderer SurLens::warnings)
+  target_link_libraries(surlens-render PRIVATE SurLens::backends SurLens::warnings)
 endif()

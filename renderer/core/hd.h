@@ -1,0 +1,15 @@
+// One header decides the qualifiers of code shared by the CPU and CUDA backends.
+#pragma once
+
+#if defined(__CUDACC__)
+#define SURLENS_HD __host__ __device__
+#define SURLENS_INLINE __forceinline__
+#else
+#define SURLENS_HD
+#define SURLENS_INLINE inline
+#endif
+
+#include <math.h>
+#if !defined(__CUDA_ARCH__)
+#include <cmath>
+#endif

@@ -1,0 +1,106 @@
+// Everything one frame's ray march reads, as plain structs of values and raw pointers, valid on
+// the host and (with device pointers) on the GPU. The domain layer builds them once per frame
+// (renderer/frame_plan.h); backends only supply a sampler and a loop over pixels.
+//
+// Buffer formats shared with the GPU:
+//   TfView.rgba       float4[size]       colour (linear, not premultiplied) and opacity per unit
+//                                        distance; entry e covers stored value (e - offset) / scale
+//   GradOpacityView.a float[size]        opacity factor; entry e covers |grad| = e / scale
+//   LabelView.rgba    float4[count]      colour and opacity per label value (0 .. count-1)
+//   SkipGridView      uint8 visible[bx*by*bz]      1: the block may contribute under this TF
+//                     float2 minmax[bx*by*bz]      stored-value range of the block (incl. its
+//                                                  +1 border voxels, the trilinear support)
+//   block b covers index coordinates [b*block, (b+1)*block] on each axis; x fastest.
+#pragma once
+
+#include <cstdint>
+
+#include "renderer/core/vec.h"
+
+namespace surlens::core {
+
+enum Blend : int {
+    kBlendComposite = 0,
+    kBlendMip = 1,
+    kBlendMinip = 2,
+    kBlendAverage = 3,
+    kBlendIso = 4
+};
+
+enum LabelMode : int { kLabelsNone = 0, kLabelsOverlay = 1 };
+
+template <typename T>
+struct RayCamera {
+    V3<T> eye;    // perspective: centre of projection; orthographic: centre of the view plane
+    V3<T> right;  // unit vectors, world (LPS mm)
+    V3<T> up;
+    V3<T> forward;
+    T half_w;  // perspective: tan(half horizontal angle); orthographic: half width in mm
+    T half_h;
+    T near_mm;  // ray distance limits from the eye (orthographic: from the view plane)
+    T far_mm;
+    int ortho;
+};
+
+template <typename T>
+struct VolumeGeom {
+    M3<T> world_to_index;  // inverse of (axes * diag(spacing))
+    V3<T> origin;          // world position of voxel (0,0,0)
+    int nx, ny, nz;
+};
+
+struct TfView {
+    const V4<float>* rgba;
+    int size;
+    float scale;
+    float offset;
+};
+
+struct GradOpacityView {
+    const float* a;  // nullptr: gradient opacity off
+    int size;
+    float scale;
+};
+
+struct LabelView {
+    const V4<float>* rgba;
+    int count;
+};
+
+struct SkipGridView {
+    const std::uint8_t* visible;  // nullptr: no empty-space skipping
+    const float* minmax;          // 2 floats per block
+    int bx, by, bz;
+    int block;
+};
+
+template <typename T>
+struct Material {
+    T ambient, diffuse, specular, power;
+};
+
+template <typename T>
+struct FrameParams {
+    RayCamera<T> camera;
+    VolumeGeom<T> geom;
+    V3<T> crop_lo, crop_hi;  // index space, inside [0, n-1]
+    V4<T> planes[6];         // index space: keep where dot(n, p) + w >= 0
+    int plane_count;
+    TfView tf;
+    GradOpacityView grad_opacity;
+    LabelView labels;
+    int label_mode;
+    SkipGridView skip;
+    Material<T> material;
+    int shade;
+    int blend;
+    T step_mm;
+    T step_ratio;         // step_mm / opacity unit distance
+    T early_termination;  // stop compositing when accumulated opacity reaches this
+    T iso_value;          // stored units
+    T slope;              // stored -> real units (for gradient magnitudes)
+    int jitter;
+    int width, height;  // pixels of the rendered image
+};
+
+}  // namespace surlens::core

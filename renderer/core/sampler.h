@@ -1,0 +1,66 @@
+// Voxel samplers over a plain array (host memory, or device memory for the CUDA backend's
+// software-trilinear path). Coordinates are index space: voxel centres at integers; positions are
+// clamped to [0, n-1] so the border voxels extend to the box faces.
+#pragma once
+
+#include <cstdint>
+
+#include "renderer/core/vec.h"
+
+namespace surlens::core {
+
+template <typename S, typename T>
+struct GridSampler {
+    const S* data;
+    int nx, ny, nz;
+
+    SURLENS_HD SURLENS_INLINE T Voxel(int i, int j, int k) const {
+        i = Clamp(i, 0, nx - 1);
+        j = Clamp(j, 0, ny - 1);
+        k = Clamp(k, 0, nz - 1);
+        return static_cast<T>(
+            data[i + static_cast<std::int64_t>(nx) * (j + static_cast<std::int64_t>(ny) * k)]);
+    }
+
+    // Trilinear interpolation.
+    SURLENS_HD SURLENS_INLINE T Sample(V3<T> p) const {
+        const T x = Clamp(p.x, T(0), static_cast<T>(nx - 1));
+        const T y = Clamp(p.y, T(0), static_cast<T>(ny - 1));
+        const T z = Clamp(p.z, T(0), static_cast<T>(nz - 1));
+        const int i = Min(static_cast<int>(x), Max(nx - 2, 0));
+        const int j = Min(static_cast<int>(y), Max(ny - 2, 0));
+        const int k = Min(static_cast<int>(z), Max(nz - 2, 0));
+        const T fx = x - static_cast<T>(i), fy = y - static_cast<T>(j), fz = z - static_cast<T>(k);
+        const std::int64_t sx = nx > 1 ? 1 : 0;
+        const std::int64_t sy = ny > 1 ? nx : 0;
+        const std::int64_t sz = nz > 1 ? static_cast<std::int64_t>(nx) * ny : 0;
+        const S* b =
+            data + i + static_cast<std::int64_t>(nx) * (j + static_cast<std::int64_t>(ny) * k);
+        const T c000 = static_cast<T>(b[0]), c100 = static_cast<T>(b[sx]);
+        const T c010 = static_cast<T>(b[sy]), c110 = static_cast<T>(b[sx + sy]);
+        const T c001 = static_cast<T>(b[sz]), c101 = static_cast<T>(b[sx + sz]);
+        const T c011 = static_cast<T>(b[sy + sz]), c111 = static_cast<T>(b[sx + sy + sz]);
+        const T c00 = c000 + (c100 - c000) * fx, c10 = c010 + (c110 - c010) * fx;
+        const T c01 = c001 + (c101 - c001) * fx, c11 = c011 + (c111 - c011) * fx;
+        const T c0 = c00 + (c10 - c00) * fy, c1 = c01 + (c11 - c01) * fy;
+        return c0 + (c1 - c0) * fz;
+    }
+
+    // Nearest voxel (label maps).
+    SURLENS_HD SURLENS_INLINE T Nearest(V3<T> p) const {
+        return Voxel(static_cast<int>(Floor(p.x + T(0.5))), static_cast<int>(Floor(p.y + T(0.5))),
+                     static_cast<int>(Floor(p.z + T(0.5))));
+    }
+};
+
+// Adapts a sampler so that Sample() is nearest-neighbour (label volumes rendered alone).
+template <typename Base>
+struct NearestSampler {
+    Base base;
+    template <typename V>
+    SURLENS_HD SURLENS_INLINE auto Sample(V p) const {
+        return base.Nearest(p);
+    }
+};
+
+}  // namespace surlens::core

@@ -1,0 +1,350 @@
+#include "renderer/frame_plan.h"
+
+#include <algorithm>
+#include <cmath>
+
+#include "renderer/error.h"
+
+namespace surlens {
+
+namespace {
+
+template <typename S>
+void BlockMinMax(const Volume& v, BlockGrid* g) {
+    const S* p = v.As<S>();
+    const std::int64_t nx = v.dims[0], ny = v.dims[1], nz = v.dims[2];
+    const int B = g->block;
+    for (int bz = 0; bz < g->bz; ++bz) {
+        for (int by = 0; by < g->by; ++by) {
+            for (int bx = 0; bx < g->bx; ++bx) {
+                float lo = std::numeric_limits<float>::infinity();
+                float hi = -std::numeric_limits<float>::infinity();
+                const std::int64_t k1 =
+                    std::min<std::int64_t>(static_cast<std::int64_t>(bz + 1) * B, nz - 1);
+                const std::int64_t j1 =
+                    std::min<std::int64_t>(static_cast<std::int64_t>(by + 1) * B, ny - 1);
+                const std::int64_t i1 =
+                    std::min<std::int64_t>(static_cast<std::int64_t>(bx + 1) * B, nx - 1);
+                for (std::int64_t k = static_cast<std::int64_t>(bz) * B; k <= k1; ++k) {
+                    for (std::int64_t j = static_cast<std::int64_t>(by) * B; j <= j1; ++j) {
+                        const S* row = p + nx * (j + ny * k);
+                        for (std::int64_t i = static_cast<std::int64_t>(bx) * B; i <= i1; ++i) {
+                            const float x = static_cast<float>(row[i]);
+                            if (x < lo) lo = x;
+                            if (x > hi) hi = x;
+                        }
+                    }
+                }
+                if (lo > hi) lo = hi = 0;  // all NaN: transparent anyway
+                const std::size_t b = static_cast<std::size_t>(bx + g->bx * (by + g->by * bz));
+                g->minmax[2 * b] = lo;
+                g->minmax[2 * b + 1] = hi;
+            }
+        }
+    }
+}
+
+// Inverse of a 3x3 matrix (row-major); the volume's axes are validated non-degenerate.
+std::array<double, 9> Inverse(const std::array<double, 9>& m) {
+    const double a = m[0], b = m[1], c = m[2], d = m[3], e = m[4], f = m[5], g = m[6], h = m[7],
+                 i = m[8];
+    const double A = e * i - f * h, B = -(d * i - f * g), C = d * h - e * g;
+    const double det = a * A + b * B + c * C;
+    const double s = 1.0 / det;
+    return {A * s, -(b * i - c * h) * s, (b * f - c * e) * s,
+            B * s, (a * i - c * g) * s,  -(a * f - c * d) * s,
+            C * s, -(a * h - b * g) * s, (a * e - b * d) * s};
+}
+
+}  // namespace
+
+BlockGrid BlockGrid::Build(const Volume& v, int block) {
+    BlockGrid g;
+    g.block = block;
+    auto blocks = [block](std::int64_t n) {
+        return static_cast<int>(std::max<std::int64_t>(1, (n - 1 + block - 1) / block));
+    };
+    g.bx = blocks(v.dims[0]);
+    g.by = blocks(v.dims[1]);
+    g.bz = blocks(v.dims[2]);
+    g.minmax.assign(static_cast<std::size_t>(g.bx) * g.by * g.bz * 2, 0.f);
+    switch (v.type) {
+        case ScalarType::kU8:
+            BlockMinMax<std::uint8_t>(v, &g);
+            break;
+        case ScalarType::kI8:
+            BlockMinMax<std::int8_t>(v, &g);
+            break;
+        case ScalarType::kU16:
+            BlockMinMax<std::uint16_t>(v, &g);
+            break;
+        case ScalarType::kI16:
+            BlockMinMax<std::int16_t>(v, &g);
+            break;
+        case ScalarType::kU32:
+            BlockMinMax<std::uint32_t>(v, &g);
+            break;
+        case ScalarType::kI32:
+            BlockMinMax<std::int32_t>(v, &g);
+            break;
+        case ScalarType::kF32:
+            BlockMinMax<float>(v, &g);
+            break;
+        case ScalarType::kF64:
+            BlockMinMax<double>(v, &g);
+            break;
+    }
+    return g;
+}
+
+QualityParams ResolveQuality(const Scene& scene) {
+    const Volume& v = *scene.volume;
+    const double min_spacing = std::min({v.spacing[0], v.spacing[1], v.spacing[2]});
+    QualityParams q{};
+    switch (scene.settings.quality) {
+        case Quality::kInteractive:
+            q = {min_spacing * 1.0, 0.5, 0.95, false, 4096};
+            break;
+        case Quality::kStill:
+            q = {min_spacing * 0.5, 1.0, 0.99, false, 4096};
+            break;
+        case Quality::kReference:
+            q = {min_spacing * 0.05, 1.0, 0.9999, true, 65536};
+            break;
+    }
+    if (scene.settings.step_mm > 0) q.step_mm = scene.settings.step_mm;
+    if (scene.settings.resolution_scale > 0) q.resolution_scale = scene.settings.resolution_scale;
+    if (scene.settings.early_termination > 0)
+        q.early_termination = scene.settings.early_termination;
+    return q;
+}
+
+double ResolveIsoValue(const Scene& scene) {
+    if (std::isfinite(scene.settings.iso_value)) return scene.settings.iso_value;
+    const auto vis = scene.tf.VisibleRange();
+    const auto range = scene.volume->ValueRange();
+    const double lo = std::max(vis[0], range[0]);
+    const double hi = std::min(vis[1], range[1]);
+    return lo <= hi ? lo + 0.25 * (hi - lo) : 0.5 * (range[0] + range[1]);
+}
+
+template <typename T>
+void BuildFramePlan(const Scene& scene, const Camera& camera, const BlockGrid* grid,
+                    FramePlan<T>* plan) {
+    const Volume& v = *scene.volume;
+    const RenderSettings& st = scene.settings;
+    core::FrameParams<T>& P = plan->params;
+    P = {};
+    plan->quality = ResolveQuality(scene);
+    const QualityParams& q = plan->quality;
+    plan->render_width =
+        std::max(1, static_cast<int>(std::lround(scene.width * q.resolution_scale)));
+    plan->render_height =
+        std::max(1, static_cast<int>(std::lround(scene.height * q.resolution_scale)));
+    P.width = plan->render_width;
+    P.height = plan->render_height;
+
+    // Camera.
+    Vec3d f, r, u;
+    ViewBasis(camera, &f, &r, &u);
+    auto v3 = [](const Vec3d& a) {
+        return core::V3<T>{static_cast<T>(a[0]), static_cast<T>(a[1]), static_cast<T>(a[2])};
+    };
+    P.camera.eye = v3(camera.position);
+    P.camera.forward = v3(f);
+    P.camera.right = v3(r);
+    P.camera.up = v3(u);
+    const double aspect = static_cast<double>(scene.width) / static_cast<double>(scene.height);
+    if (camera.orthographic) {
+        P.camera.ortho = 1;
+        P.camera.half_h = static_cast<T>(camera.parallel_scale);
+        P.camera.half_w = static_cast<T>(camera.parallel_scale * aspect);
+    } else {
+        const double th = std::tan(camera.view_angle_deg * 3.14159265358979323846 / 360.0);
+        P.camera.half_h = static_cast<T>(th);
+        P.camera.half_w = static_cast<T>(th * aspect);
+    }
+    P.camera.near_mm = static_cast<T>(camera.near_mm);
+    P.camera.far_mm = static_cast<T>(std::min(camera.far_mm, 1e30));
+
+    // Geometry: world = origin + M * ijk with M = axes * diag(spacing).
+    std::array<double, 9> M{};
+    for (int row = 0; row < 3; ++row) {
+        for (int col = 0; col < 3; ++col) M[row * 3 + col] = v.axes[col][row] * v.spacing[col];
+    }
+    const auto Minv = Inverse(M);
+    for (int n = 0; n < 9; ++n) P.geom.world_to_index.m[n] = static_cast<T>(Minv[n]);
+    P.geom.origin = v3(v.origin);
+    P.geom.nx = static_cast<int>(v.dims[0]);
+    P.geom.ny = static_cast<int>(v.dims[1]);
+    P.geom.nz = static_cast<int>(v.dims[2]);
+
+    // Crop box (fractions -> index space) and clip planes (world -> index space).
+    const double n1[3] = {static_cast<double>(v.dims[0] - 1), static_cast<double>(v.dims[1] - 1),
+                          static_cast<double>(v.dims[2] - 1)};
+    P.crop_lo = {static_cast<T>(st.crop[0] * n1[0]), static_cast<T>(st.crop[1] * n1[1]),
+                 static_cast<T>(st.crop[2] * n1[2])};
+    P.crop_hi = {static_cast<T>(st.crop[3] * n1[0]), static_cast<T>(st.crop[4] * n1[1]),
+                 static_cast<T>(st.crop[5] * n1[2])};
+    // A one-voxel axis has zero extent: give it a sliver so rays through it are not empty.
+    if (v.dims[0] == 1) {
+        P.crop_lo.x = T(-0.5);
+        P.crop_hi.x = T(0.5);
+    }
+    if (v.dims[1] == 1) {
+        P.crop_lo.y = T(-0.5);
+        P.crop_hi.y = T(0.5);
+    }
+    if (v.dims[2] == 1) {
+        P.crop_lo.z = T(-0.5);
+        P.crop_hi.z = T(0.5);
+    }
+    P.plane_count = static_cast<int>(std::min<std::size_t>(st.clip_planes.size(), 6));
+    for (int n = 0; n < P.plane_count; ++n) {
+        const ClipPlane& cp = st.clip_planes[static_cast<std::size_t>(n)];
+        // Plane n.(x - p) >= 0 with x = origin + M ijk  ->  (M^T n).ijk + n.(origin - p) >= 0.
+        double ni[3] = {0, 0, 0};
+        for (int col = 0; col < 3; ++col) {
+            for (int row = 0; row < 3; ++row) ni[col] += M[row * 3 + col] * cp.normal[row];
+        }
+        double w = 0;
+        for (int c = 0; c < 3; ++c) w += cp.normal[c] * (v.origin[c] - cp.point[c]);
+        P.planes[n] = {static_cast<T>(ni[0]), static_cast<T>(ni[1]), static_cast<T>(ni[2]),
+                       static_cast<T>(w)};
+    }
+
+    // Transfer function table over the volume's value range (real units).
+    const auto range = v.ValueRange();
+    double lo = range[0], hi = range[1];
+    if (!(hi > lo)) hi = lo + 1.0;
+    const int N = scene.labels_only ? 0 : q.tf_table_size;
+    if (scene.labels_only) {
+        // Label map alone: entry = label value, nearest sampling.
+        const auto& lc = scene.label_colours.rgba;
+        const int count = static_cast<int>(std::max<std::size_t>(lc.size(), 2));
+        plan->tf_table.assign(static_cast<std::size_t>(count), core::V4<float>{0, 0, 0, 0});
+        for (std::size_t n = 1; n < lc.size(); ++n) {
+            plan->tf_table[n] = {lc[n][0], lc[n][1], lc[n][2], lc[n][3]};
+        }
+        P.tf = {plan->tf_table.data(), count, static_cast<float>(v.slope),
+                static_cast<float>(v.intercept)};
+    } else {
+        plan->tf_table.resize(static_cast<std::size_t>(N));
+        const Highlight* hl = st.highlight ? &*st.highlight : nullptr;
+        for (int e = 0; e < N; ++e) {
+            const double x = lo + (hi - lo) * e / (N - 1);
+            const auto c = scene.tf.Colour(x);
+            double a = scene.tf.Opacity(x);
+            double cr = c[0], cg = c[1], cb = c[2];
+            if (hl && x >= hl->lo && x <= hl->hi) {
+                cr = hl->r;
+                cg = hl->g;
+                cb = hl->b;
+                a = hl->opacity;
+            }
+            plan->tf_table[static_cast<std::size_t>(e)] = {
+                static_cast<float>(cr), static_cast<float>(cg), static_cast<float>(cb),
+                static_cast<float>(a)};
+        }
+        const double scale = (N - 1) / (hi - lo);
+        P.tf = {plan->tf_table.data(), N, static_cast<float>(v.slope * scale),
+                static_cast<float>((v.intercept - lo) * scale)};
+    }
+
+    // Gradient opacity table over magnitudes in real units per mm.
+    const bool labels_only = scene.labels_only;
+    if (st.gradient_opacity && !labels_only && st.mode == BlendMode::kComposite) {
+        const auto& g = scene.tf.gradient_opacity;
+        const double gmax = g.empty() ? 1.0 : std::max(g.back().x * 1.25, 1e-9);
+        const int G = 1024;
+        plan->grad_table.resize(G);
+        for (int e = 0; e < G; ++e)
+            plan->grad_table[static_cast<std::size_t>(e)] =
+                static_cast<float>(scene.tf.GradientOpacity(gmax * e / (G - 1)));
+        P.grad_opacity = {plan->grad_table.data(), G, static_cast<float>((G - 1) / gmax)};
+    }
+
+    // Label overlay.
+    if (scene.labels && !labels_only) {
+        const auto& lc = scene.label_colours.rgba;
+        plan->label_table.assign(std::max<std::size_t>(lc.size(), 1), core::V4<float>{0, 0, 0, 0});
+        for (std::size_t n = 1; n < lc.size(); ++n)
+            plan->label_table[n] = {lc[n][0], lc[n][1], lc[n][2], lc[n][3]};
+        P.labels = {plan->label_table.data(), static_cast<int>(plan->label_table.size())};
+        P.label_mode = core::kLabelsOverlay;
+    }
+
+    // Shading and compositing.
+    P.shade = (st.shade ? *st.shade : scene.tf.shade) && !labels_only ? 1 : 0;
+    P.material = {static_cast<T>(scene.tf.ambient), static_cast<T>(scene.tf.diffuse),
+                  static_cast<T>(scene.tf.specular), static_cast<T>(scene.tf.specular_power)};
+    switch (st.mode) {
+        case BlendMode::kComposite:
+            P.blend = core::kBlendComposite;
+            break;
+        case BlendMode::kMip:
+            P.blend = core::kBlendMip;
+            break;
+        case BlendMode::kMinip:
+            P.blend = core::kBlendMinip;
+            break;
+        case BlendMode::kAverage:
+            P.blend = core::kBlendAverage;
+            break;
+        case BlendMode::kIsosurface:
+            P.blend = core::kBlendIso;
+            break;
+    }
+    P.step_mm = static_cast<T>(q.step_mm);
+    P.step_ratio = static_cast<T>(q.step_mm / scene.tf.unit_distance_mm);
+    P.early_termination = static_cast<T>(q.early_termination);
+    const double iso_real = ResolveIsoValue(scene);
+    P.iso_value = static_cast<T>((iso_real - v.intercept) / v.slope);
+    P.slope = static_cast<T>(v.slope);
+    P.jitter = st.jitter && scene.settings.quality != Quality::kReference ? 1 : 0;
+
+    // Empty-space skipping: a block is visible when the TF is non-zero anywhere in its range.
+    plan->visible.clear();
+    if (grid && st.empty_space_skipping) {
+        const std::size_t nb = static_cast<std::size_t>(grid->bx) * grid->by * grid->bz;
+        P.skip = {nullptr, grid->minmax.data(), grid->bx, grid->by, grid->bz, grid->block};
+        if (st.mode == BlendMode::kComposite || st.mode == BlendMode::kIsosurface) {
+            plan->visible.resize(nb);
+            // Prefix maximum of table opacity: visibility of [a, b] in O(1) via a sparse check.
+            const int n = P.tf.size;
+            std::vector<int> next_visible(static_cast<std::size_t>(n) + 1, n);
+            for (int e = n - 1; e >= 0; --e) {
+                next_visible[static_cast<std::size_t>(e)] =
+                    plan->tf_table[static_cast<std::size_t>(e)].w > 0
+                        ? e
+                        : next_visible[static_cast<std::size_t>(e) + 1];
+            }
+            for (std::size_t b = 0; b < nb; ++b) {
+                const double bmin = grid->minmax[2 * b], bmax = grid->minmax[2 * b + 1];
+                bool vis;
+                if (st.mode == BlendMode::kIsosurface) {
+                    vis = bmin <= static_cast<double>(P.iso_value) &&
+                          bmax >= static_cast<double>(P.iso_value);
+                } else {
+                    // Table entries touched by interpolation over [bmin, bmax].
+                    const double xa = bmin * P.tf.scale + P.tf.offset,
+                                 xb = bmax * P.tf.scale + P.tf.offset;
+                    const int ea = std::clamp(static_cast<int>(std::floor(xa)), 0, n - 1);
+                    const int eb = std::clamp(static_cast<int>(std::ceil(xb)), 0, n - 1);
+                    vis = next_visible[static_cast<std::size_t>(ea)] <= eb;
+                }
+                plan->visible[b] = vis ? 1 : 0;
+            }
+            P.skip.visible = plan->visible.data();
+        } else if (st.mode == BlendMode::kAverage) {
+            P.skip = {};
+        }
+    }
+}
+
+template void BuildFramePlan<float>(const Scene&, const Camera&, const BlockGrid*,
+                                    FramePlan<float>*);
+template void BuildFramePlan<double>(const Scene&, const Camera&, const BlockGrid*,
+                                     FramePlan<double>*);
+
+}  // namespace surlens

@@ -1,0 +1,53 @@
+// From a Scene to the core's FrameParams: the work every backend shares before its pixel loop.
+// The plan owns the host copies of the tables; a GPU backend uploads them and swaps the pointers.
+#pragma once
+
+#include <cstdint>
+#include <memory>
+#include <vector>
+
+#include "renderer/core/params.h"
+#include "renderer/scene.h"
+
+namespace surlens {
+
+// Per-volume acceleration data, computed once per volume and cached by backends.
+struct BlockGrid {
+    int block = 8;
+    int bx = 0, by = 0, bz = 0;
+    std::vector<float> minmax;  // 2 per block, stored units, including the +1 border voxels
+    static BlockGrid Build(const Volume& v, int block = 8);
+};
+
+// Step, resolution and termination a quality level implies for a volume.
+struct QualityParams {
+    double step_mm;
+    double resolution_scale;
+    double early_termination;
+    bool double_precision;
+    int tf_table_size;
+};
+QualityParams ResolveQuality(const Scene& scene);
+
+template <typename T>
+struct FramePlan {
+    core::FrameParams<T> params{};
+    std::vector<core::V4<float>> tf_table;
+    std::vector<float> grad_table;
+    std::vector<core::V4<float>> label_table;
+    std::vector<std::uint8_t> visible;  // per block of the BlockGrid
+    QualityParams quality{};
+    int render_width = 0, render_height = 0;  // after the resolution scale
+};
+
+// Builds the plan for one eye's camera (stereo renders call it twice). `grid` may be null (no
+// empty-space skipping). Pointers in params refer to the plan's own vectors and grid->minmax.
+template <typename T>
+void BuildFramePlan(const Scene& scene, const Camera& camera, const BlockGrid* grid,
+                    FramePlan<T>* plan);
+
+// The iso value in real units that a scene asks for (settings, else the middle of the TF's
+// visible range).
+double ResolveIsoValue(const Scene& scene);
+
+}  // namespace surlens

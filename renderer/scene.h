@@ -1,0 +1,77 @@
+// A scene: volume + camera + transfer function + render settings + viewport. Backends render it.
+#pragma once
+
+#include <array>
+#include <cstdint>
+#include <limits>
+#include <memory>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "renderer/camera.h"
+#include "renderer/transfer_function.h"
+#include "renderer/volume.h"
+
+namespace surlens {
+
+enum class BlendMode { kComposite, kMip, kMinip, kAverage, kIsosurface };
+enum class Quality { kInteractive, kStill, kReference };
+
+const char* BlendModeName(BlendMode m);  // "dvr", "mip", "minip", "average", "iso"
+bool ParseBlendMode(const std::string& s, BlendMode* m);
+const char* QualityName(Quality q);  // "interactive", "still", "reference"
+bool ParseQuality(const std::string& s, Quality* q);
+
+// Keeps the half-space the normal points into.
+struct ClipPlane {
+    Vec3d point{0, 0, 0};
+    Vec3d normal{0, 0, 1};
+};
+
+struct RenderSettings {
+    BlendMode mode = BlendMode::kComposite;
+    Quality quality = Quality::kStill;
+    double step_mm = 0;  // 0: chosen from the quality level and the voxel spacing
+    double iso_value = std::numeric_limits<double>::quiet_NaN();  // real units; NaN: from the TF
+    std::optional<bool> shade;  // unset: the transfer function's choice
+    bool gradient_opacity = false;
+    // Crop box as fractions of the volume along its index axes: {i0, j0, k0, i1, j1, k1}.
+    std::array<double, 6> crop{0, 0, 0, 1, 1, 1};
+    std::vector<ClipPlane> clip_planes;  // at most 6
+    bool stereo_anaglyph = false;
+    double eye_separation_mm = 0;  // 0: 1/30 of the camera distance
+    double resolution_scale = 0;   // 0: from the quality level (interactive renders at half size)
+    bool empty_space_skipping = true;
+    bool jitter = true;
+    double early_termination = 0;  // 0: from the quality level
+    std::optional<Highlight> highlight;
+};
+
+// Colours of a label map: per label value, RGB and opacity (0 hides the label).
+struct LabelColours {
+    std::vector<std::array<float, 4>> rgba;  // index = label value
+    static LabelColours Default(int count);  // a fixed, distinguishable palette, label 0 hidden
+};
+
+struct Scene {
+    std::shared_ptr<const Volume> volume;  // intensity volume, or the label map when labels_only
+    std::shared_ptr<const Volume> labels;  // optional overlay on the same grid
+    LabelColours label_colours;
+    bool labels_only = false;  // render `volume` as a label map (nearest, per label)
+    Camera camera;
+    TransferFunction tf;
+    RenderSettings settings;
+    int width = 512, height = 512;
+};
+
+// Limits every backend enforces before rendering.
+struct RenderLimits {
+    int max_width = 8192;
+    int max_height = 8192;
+};
+
+// Checks sizes, camera, transfer function and settings; throws kInvalidArgument naming the field.
+void ValidateScene(const Scene& scene, const RenderLimits& limits = {});
+
+}  // namespace surlens
