@@ -51,6 +51,12 @@ endif()
 
 add_subdirectory(renderer/cli)
 
+option(SURLENS_BUILD_SERVER "Build the daemon (needs gRPC, Protobuf and Boost)" ON)
+if(SURLENS_BUILD_SERVER AND EXISTS ${PROJECT_SOURCE_DIR}/server/CMakeLists.txt)
+  add_subdirectory(proto)
+  add_subdirectory(server)
+endif()
+
 if(SURLENS_BUILD_TESTS)
   enable_testing()
   add_subdirectory(tests)

@@ -241,7 +241,15 @@ SURLENS_HD RayResult<T> MarchRay(const FrameParams<T>& P, const S& vol, const L&
                 }
                 if (P.shade) rgb = Shade(rgb, g, to_light, to_eye, P.material);
             }
-            const T as = CorrectOpacity(a, P.step_ratio);
+            // Each sample stands for the segment around it; the first and last segments reach
+            // the entry and exit points, so a constant medium integrates exactly at any step.
+            T ratio = P.step_ratio;
+            if (k == 0 || k == count - 1) {
+                const T lo = k == 0 ? t0 : Max(t0, t - step * T(0.5));
+                const T hi = k == count - 1 ? t1 : Min(t1, t + step * T(0.5));
+                ratio = P.step_ratio * (hi - lo) / step;
+            }
+            const T as = CorrectOpacity(a, ratio);
             const T w = (T(1) - alpha) * as;
             acc = acc + rgb * w;
             alpha += w;

@@ -1,0 +1,192 @@
+#include "renderer/slice.h"
+
+#include <algorithm>
+#include <cmath>
+
+#include "renderer/core/sampler.h"
+#include "renderer/error.h"
+#include "renderer/histogram.h"
+
+namespace surlens {
+
+namespace {
+
+Vec3d Cross(const Vec3d& a, const Vec3d& b) {
+    return {a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]};
+}
+double Dot(const Vec3d& a, const Vec3d& b) { return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]; }
+Vec3d Unit(const Vec3d& a) {
+    const double n = std::sqrt(Dot(a, a));
+    return n > 0 ? Vec3d{a[0] / n, a[1] / n, a[2] / n} : Vec3d{0, 0, 0};
+}
+
+template <typename S>
+double SampleReal(const Volume& v, double i, double j, double k) {
+    const core::GridSampler<S, double> g{v.As<S>(), static_cast<int>(v.dims[0]),
+                                         static_cast<int>(v.dims[1]), static_cast<int>(v.dims[2])};
+    return g.Sample(core::V3<double>{i, j, k}) * v.slope + v.intercept;
+}
+
+double SampleAt(const Volume& v, double i, double j, double k) {
+    switch (v.type) {
+        case ScalarType::kU8:
+            return SampleReal<std::uint8_t>(v, i, j, k);
+        case ScalarType::kI8:
+            return SampleReal<std::int8_t>(v, i, j, k);
+        case ScalarType::kU16:
+            return SampleReal<std::uint16_t>(v, i, j, k);
+        case ScalarType::kI16:
+            return SampleReal<std::int16_t>(v, i, j, k);
+        case ScalarType::kU32:
+            return SampleReal<std::uint32_t>(v, i, j, k);
+        case ScalarType::kI32:
+            return SampleReal<std::int32_t>(v, i, j, k);
+        case ScalarType::kF32:
+            return SampleReal<float>(v, i, j, k);
+        case ScalarType::kF64:
+            return SampleReal<double>(v, i, j, k);
+    }
+    return 0;
+}
+
+// World -> fractional index: inverse of origin + axes * spacing * ijk.
+struct IndexMap {
+    double m[9];
+    Vec3d origin;
+    explicit IndexMap(const Volume& v) : origin(v.origin) {
+        double a[9];
+        for (int r = 0; r < 3; ++r) {
+            for (int c = 0; c < 3; ++c) a[r * 3 + c] = v.axes[c][r] * v.spacing[c];
+        }
+        const double A = a[4] * a[8] - a[5] * a[7], B = -(a[3] * a[8] - a[5] * a[6]),
+                     C = a[3] * a[7] - a[4] * a[6];
+        const double s = 1.0 / (a[0] * A + a[1] * B + a[2] * C);
+        const double inv[9] = {
+            A * s, -(a[1] * a[8] - a[2] * a[7]) * s, (a[1] * a[5] - a[2] * a[4]) * s,
+            B * s, (a[0] * a[8] - a[2] * a[6]) * s,  -(a[0] * a[5] - a[2] * a[3]) * s,
+            C * s, -(a[0] * a[7] - a[1] * a[6]) * s, (a[0] * a[4] - a[1] * a[3]) * s};
+        std::copy(inv, inv + 9, m);
+    }
+    Vec3d operator()(const Vec3d& p) const {
+        const Vec3d d{p[0] - origin[0], p[1] - origin[1], p[2] - origin[2]};
+        return {m[0] * d[0] + m[1] * d[1] + m[2] * d[2], m[3] * d[0] + m[4] * d[1] + m[5] * d[2],
+                m[6] * d[0] + m[7] * d[1] + m[8] * d[2]};
+    }
+};
+
+}  // namespace
+
+SlicePlane StandardSlicePlane(const Volume& v, SliceOrientation o, const Vec3d* centre) {
+    const Bounds b = VolumeBounds(v);
+    SlicePlane p;
+    p.centre = centre ? *centre : b.Centre();
+    double w = 0, h = 0;
+    const Vec3d ext{b.hi[0] - b.lo[0], b.hi[1] - b.lo[1], b.hi[2] - b.lo[2]};
+    switch (o) {
+        case SliceOrientation::kAxial:
+            p.right = {1, 0, 0};
+            p.up = {0, -1, 0};
+            w = ext[0];
+            h = ext[1];
+            break;
+        case SliceOrientation::kCoronal:
+            p.right = {1, 0, 0};
+            p.up = {0, 0, 1};
+            w = ext[0];
+            h = ext[2];
+            break;
+        case SliceOrientation::kSagittal:
+        case SliceOrientation::kOblique:
+            p.right = {0, 1, 0};
+            p.up = {0, 0, 1};
+            w = ext[1];
+            h = ext[2];
+            break;
+    }
+    p.fov_mm = std::max({w, h, 1.0}) * 1.02;
+    return p;
+}
+
+SlicePlane ObliqueSlicePlane(const Volume& v, const Vec3d& centre, const Vec3d& normal,
+                             const Vec3d& up) {
+    const Vec3d n = Unit(normal);
+    if (Dot(n, n) < 0.5)
+        Fail(ErrorCode::kInvalidArgument, "slice: the oblique normal must be non-zero.");
+    Vec3d right = Unit(Cross(up, n));
+    if (Dot(right, right) < 0.5) right = Unit(Cross(Vec3d{0, 0, 1}, n));
+    if (Dot(right, right) < 0.5) right = Unit(Cross(Vec3d{0, 1, 0}, n));
+    SlicePlane p;
+    p.centre = centre;
+    p.right = right;
+    p.up = Cross(n, right);
+    p.fov_mm = VolumeBounds(v).Radius() * 2.0;
+    return p;
+}
+
+Image RenderSlice(const Volume& v, const SlicePlane& plane, WindowLevel wl, int width, int height,
+                  const Volume* labels, const LabelColours* colours) {
+    CheckImageSize(width, height, "slice");
+    if (!(plane.fov_mm > 0) || !std::isfinite(plane.fov_mm)) {
+        Fail(ErrorCode::kInvalidArgument, "slice: the field of view must be positive.");
+    }
+    if (labels && labels->dims != v.dims) {
+        Fail(ErrorCode::kInvalidArgument, "slice: the label volume must lie on the volume's grid.");
+    }
+    if (!(wl.window > 0)) {
+        const Histogram h = ComputeHistogram(v, 256);
+        const double lo = h.Percentile(0.01), hi = h.Percentile(0.99);
+        wl.window = std::max(hi - lo, 1e-6);
+        wl.level = (lo + hi) / 2;
+    }
+    const IndexMap to_index(v);
+    const double px = plane.fov_mm / height;
+    const double lo = wl.level - wl.window / 2;
+    const double nx = static_cast<double>(v.dims[0]), ny = static_cast<double>(v.dims[1]),
+                 nz = static_cast<double>(v.dims[2]);
+    Image img(width, height);
+    for (int y = 0; y < height; ++y) {
+        for (int x = 0; x < width; ++x) {
+            const double sx = (x + 0.5 - width / 2.0) * px, sy = (height / 2.0 - y - 0.5) * px;
+            const Vec3d p{plane.centre[0] + plane.right[0] * sx + plane.up[0] * sy,
+                          plane.centre[1] + plane.right[1] * sx + plane.up[1] * sy,
+                          plane.centre[2] + plane.right[2] * sx + plane.up[2] * sy};
+            const Vec3d ijk = to_index(p);
+            std::uint8_t* out = img.Pixel(x, y);
+            // Inside the voxel footprint (half a voxel beyond the border centres).
+            if (ijk[0] < -0.5 || ijk[1] < -0.5 || ijk[2] < -0.5 || ijk[0] > nx - 0.5 ||
+                ijk[1] > ny - 0.5 || ijk[2] > nz - 0.5) {
+                out[0] = out[1] = out[2] = 0;
+                out[3] = 255;
+                continue;
+            }
+            const double val = SampleAt(v, ijk[0], ijk[1], ijk[2]);
+            double g = std::isfinite(val) ? (val - lo) / wl.window : 0.0;
+            g = std::clamp(g, 0.0, 1.0);
+            double r = g, gg = g, b = g;
+            if (labels && colours) {
+                const auto li =
+                    static_cast<std::int64_t>(std::lround(std::clamp(ijk[0], 0.0, nx - 1)));
+                const auto lj =
+                    static_cast<std::int64_t>(std::lround(std::clamp(ijk[1], 0.0, ny - 1)));
+                const auto lk =
+                    static_cast<std::int64_t>(std::lround(std::clamp(ijk[2], 0.0, nz - 1)));
+                const double label = labels->ValueAt(li, lj, lk);
+                const auto idx = static_cast<std::size_t>(label);
+                if (label > 0 && idx < colours->rgba.size()) {
+                    const auto& c = colours->rgba[idx];
+                    const double a = 0.5 * c[3];
+                    r = r * (1 - a) + c[0] * a;
+                    gg = gg * (1 - a) + c[1] * a;
+                    b = b * (1 - a) + c[2] * a;
+                }
+            }
+            out[0] = static_cast<std::uint8_t>(std::lround(r * 255));
+            out[1] = static_cast<std::uint8_t>(std::lround(gg * 255));
+            out[2] = static_cast<std::uint8_t>(std::lround(b * 255));
+            out[3] = 255;
+        }
+    }
+    return img;
+}
+
+}  // namespace surlens
