@@ -3,6 +3,7 @@
 #include <spng.h>
 #include <turbojpeg.h>
 #include <unistd.h>
+#include <zlib.h>
 
 #include <algorithm>
 #include <array>
@@ -28,14 +29,16 @@ namespace {
 // bytes). Z_RLE ignores the level beyond 0; it is set to 1 for clarity.
 constexpr int kPngCompressionLevel = 1;
 constexpr int kPngFilterChoice = SPNG_FILTER_CHOICE_UP;
-constexpr int kPngStrategyRle = 3;  // Z_RLE in zlib.h (spng takes the zlib constant)
+constexpr int kPngStrategyRle = Z_RLE;  // spng takes the zlib constant
 
 // DEFLATE cannot expand by more than 1032:1 (a 258-byte match costs at least two bits), so a PNG
 // whose decompressed scanlines exceed this many bytes per byte of file cannot be valid.
 constexpr std::uint64_t kMaxDeflateRatio = 1032;
 
-// Baseline JPEG spends at least about two bits per 8x8 block (256 pixels per byte); a header that
-// claims more than this many pixels per byte of data is refused before allocating its output.
+// Baseline Huffman JPEG spends at least about two bits per 8x8 block of each component (at most
+// 256 pixels per byte); a header that claims more than this many pixels per byte of data is
+// refused before its output is allocated. (Extreme progressive or arithmetic-coded files of flat
+// content could exceed it; the decoders are for our own encodes, tests and tools.)
 constexpr std::uint64_t kMaxJpegPixelsPerByte = 1024;
 
 // A per-thread JPEG output buffer larger than this is freed after use instead of kept.
@@ -114,15 +117,23 @@ struct JpegCompressor {
         if (buffer) tjFree(buffer);
         if (handle) tjDestroy(handle);
     }
+    void ResetHandle() {
+        if (handle) tjDestroy(handle);
+        handle = nullptr;
+    }
     JpegCompressor(const JpegCompressor&) = delete;
     JpegCompressor& operator=(const JpegCompressor&) = delete;
 };
 
+// A handle that failed is dropped (Reset) and made afresh on the next call: after an error
+// inside libjpeg, TurboJPEG 2.1 leaves the handle mid-stream and the next header read fails.
 struct JpegDecompressor {
     tjhandle handle = nullptr;
     JpegDecompressor() : handle(tjInitDecompress()) {}
-    ~JpegDecompressor() {
+    ~JpegDecompressor() { Reset(); }
+    void Reset() {
         if (handle) tjDestroy(handle);
+        handle = nullptr;
     }
     JpegDecompressor(const JpegDecompressor&) = delete;
     JpegDecompressor& operator=(const JpegDecompressor&) = delete;
@@ -483,16 +494,20 @@ std::vector<std::uint8_t> EncodeJpeg(const Image& img, int quality) {
     const int rc =
         tjCompress2(tj.handle, img.rgba.data(), img.width, img.width * 4, img.height, TJPF_RGBA,
                     &tj.buffer, &jpeg_size, subsamp, quality, TJFLAG_NOREALLOC);
-    if (rc != 0) {
-        Fail(ErrorCode::kInternal,
-             std::string("EncodeJpeg: TurboJPEG failed (") + tjGetErrorStr2(tj.handle) + ").");
+    std::vector<std::uint8_t> out;
+    std::string error;
+    if (rc == 0) {
+        out.assign(tj.buffer, tj.buffer + jpeg_size);
+    } else {
+        error = tjGetErrorStr2(tj.handle);
+        tj.ResetHandle();
     }
-    std::vector<std::uint8_t> out(tj.buffer, tj.buffer + jpeg_size);
     if (tj.capacity > kMaxCachedJpegBuffer) {  // do not keep a huge buffer per thread
         tjFree(tj.buffer);
         tj.buffer = nullptr;
         tj.capacity = 0;
     }
+    if (rc != 0) Fail(ErrorCode::kInternal, "EncodeJpeg: TurboJPEG failed (" + error + ").");
     return out;
 }
 
@@ -509,8 +524,9 @@ Image DecodeJpeg(const std::uint8_t* data, std::size_t size) {
     int width = 0, height = 0, subsamp = 0, colorspace = 0;
     if (tjDecompressHeader3(tj.handle, data, static_cast<unsigned long>(size), &width, &height,
                             &subsamp, &colorspace) != 0) {
-        Fail(ErrorCode::kInvalidArgument,
-             std::string("JPEG data: the header is invalid (") + tjGetErrorStr2(tj.handle) + ").");
+        const std::string why = tjGetErrorStr2(tj.handle);
+        tj.Reset();
+        Fail(ErrorCode::kInvalidArgument, "JPEG data: the header is invalid (" + why + ").");
     }
     CheckImageSize(width, height, "JPEG data");
     const std::uint64_t pixels =
@@ -526,9 +542,10 @@ Image DecodeJpeg(const std::uint8_t* data, std::size_t size) {
     if (tjDecompress2(tj.handle, data, static_cast<unsigned long>(size), img.rgba.data(), width,
                       width * 4, height, TJPF_RGBA,
                       TJFLAG_STOPONWARNING | TJFLAG_LIMITSCANS) != 0) {
+        const std::string why = tjGetErrorStr2(tj.handle);
+        tj.Reset();
         Fail(ErrorCode::kInvalidArgument,
-             std::string("JPEG data: the data is corrupt or truncated (") +
-                 tjGetErrorStr2(tj.handle) + ").");
+             "JPEG data: the data is corrupt or truncated (" + why + ").");
     }
     return img;
 }
@@ -559,9 +576,8 @@ void WriteFile(const std::filesystem::path& path, const std::vector<std::uint8_t
         }
         out.write(reinterpret_cast<const char*>(bytes.data()),
                   static_cast<std::streamsize>(bytes.size()));
-        out.flush();
+        out.close();  // flushes; a failure here is a failed write too
         if (!out) {
-            out.close();
             fs::remove(tmp, ec);
             Fail(ErrorCode::kResourceExhausted,
                  path.string() + ": the file could not be written completely (disk full?).");
