@@ -16,6 +16,16 @@ if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
   set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
 endif()
 
+if(SURLENS_BUILD_FUZZERS)
+  if(NOT CMAKE_CXX_COMPILER_ID MATCHES "Clang")
+    message(FATAL_ERROR "SURLENS_BUILD_FUZZERS needs clang (CC=clang CXX=clang++)")
+  endif()
+  # Instrument everything for coverage and memory errors; fuzz targets add -fsanitize=fuzzer.
+  add_compile_options(-fsanitize=address,undefined,fuzzer-no-link -fno-omit-frame-pointer
+                      -fno-sanitize-recover=undefined)
+  add_link_options(-fsanitize=address,undefined)
+endif()
+
 list(APPEND CMAKE_MODULE_PATH ${PROJECT_SOURCE_DIR}/cmake)
 include(SurLensWarnings)
 
@@ -50,6 +60,7 @@ if(TARGET surlens_cuda)
 endif()
 
 add_subdirectory(renderer/cli)
+add_subdirectory(bench)
 
 option(SURLENS_BUILD_SERVER "Build the daemon (needs gRPC, Protobuf and Boost)" ON)
 if(SURLENS_BUILD_SERVER AND EXISTS ${PROJECT_SOURCE_DIR}/server/CMakeLists.txt)

@@ -2,6 +2,8 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
+#include <type_traits>
 
 #include "renderer/error.h"
 
@@ -9,38 +11,64 @@ namespace surlens {
 
 namespace {
 
+// One linear pass over the voxels: each row segment updates the blocks whose support holds it
+// (block b covers voxels [b*B, (b+1)*B] on each axis, so a boundary voxel belongs to two blocks).
+// Non-finite voxels are left out (they are transparent).
 template <typename S>
 void BlockMinMax(const Volume& v, BlockGrid* g) {
     const S* p = v.As<S>();
     const std::int64_t nx = v.dims[0], ny = v.dims[1], nz = v.dims[2];
     const int B = g->block;
-    for (int bz = 0; bz < g->bz; ++bz) {
-        for (int by = 0; by < g->by; ++by) {
+    std::vector<float> lo(static_cast<std::size_t>(g->bx) * g->by * g->bz,
+                          std::numeric_limits<float>::infinity());
+    std::vector<float> hi(lo.size(), -std::numeric_limits<float>::infinity());
+    std::vector<float> row_lo(static_cast<std::size_t>(g->bx)),
+        row_hi(static_cast<std::size_t>(g->bx));
+    for (std::int64_t k = 0; k < nz; ++k) {
+        for (std::int64_t j = 0; j < ny; ++j) {
+            const S* row = p + nx * (j + ny * k);
             for (int bx = 0; bx < g->bx; ++bx) {
-                float lo = std::numeric_limits<float>::infinity();
-                float hi = -std::numeric_limits<float>::infinity();
-                const std::int64_t k1 =
-                    std::min<std::int64_t>(static_cast<std::int64_t>(bz + 1) * B, nz - 1);
-                const std::int64_t j1 =
-                    std::min<std::int64_t>(static_cast<std::int64_t>(by + 1) * B, ny - 1);
-                const std::int64_t i1 =
-                    std::min<std::int64_t>(static_cast<std::int64_t>(bx + 1) * B, nx - 1);
-                for (std::int64_t k = static_cast<std::int64_t>(bz) * B; k <= k1; ++k) {
-                    for (std::int64_t j = static_cast<std::int64_t>(by) * B; j <= j1; ++j) {
-                        const S* row = p + nx * (j + ny * k);
-                        for (std::int64_t i = static_cast<std::int64_t>(bx) * B; i <= i1; ++i) {
-                            const float x = static_cast<float>(row[i]);
-                            if (x < lo) lo = x;
-                            if (x > hi) hi = x;
-                        }
+                const std::int64_t i0 = static_cast<std::int64_t>(bx) * B;
+                const std::int64_t i1 = std::min<std::int64_t>(i0 + B, nx - 1);
+                float mn = std::numeric_limits<float>::infinity(), mx = -mn;
+                for (std::int64_t i = i0; i <= i1; ++i) {
+                    const float x = static_cast<float>(row[i]);
+                    if constexpr (std::is_floating_point_v<S>) {
+                        if (!std::isfinite(x)) continue;
+                    }
+                    mn = x < mn ? x : mn;
+                    mx = x > mx ? x : mx;
+                }
+                row_lo[static_cast<std::size_t>(bx)] = mn;
+                row_hi[static_cast<std::size_t>(bx)] = mx;
+            }
+            // Blocks along j and k whose support holds this row.
+            const int bj1 = std::min(static_cast<int>(j / B), g->by - 1);
+            const int bj0 = (j % B == 0 && j > 0) ? bj1 - 1 : bj1;
+            const int bk1 = std::min(static_cast<int>(k / B), g->bz - 1);
+            const int bk0 = (k % B == 0 && k > 0) ? bk1 - 1 : bk1;
+            for (int bk = std::max(bk0, 0); bk <= bk1; ++bk) {
+                for (int bj = std::max(bj0, 0); bj <= bj1; ++bj) {
+                    float* l = lo.data() + static_cast<std::size_t>(g->bx) *
+                                               (bj + static_cast<std::size_t>(g->by) * bk);
+                    float* h = hi.data() + static_cast<std::size_t>(g->bx) *
+                                               (bj + static_cast<std::size_t>(g->by) * bk);
+                    for (int bx = 0; bx < g->bx; ++bx) {
+                        l[bx] = std::min(l[bx], row_lo[static_cast<std::size_t>(bx)]);
+                        h[bx] = std::max(h[bx], row_hi[static_cast<std::size_t>(bx)]);
                     }
                 }
-                if (lo > hi) lo = hi = 0;  // all NaN: transparent anyway
-                const std::size_t b = static_cast<std::size_t>(bx + g->bx * (by + g->by * bz));
-                g->minmax[2 * b] = lo;
-                g->minmax[2 * b + 1] = hi;
             }
         }
+    }
+    g->finite_min = std::numeric_limits<double>::infinity();
+    g->finite_max = -std::numeric_limits<double>::infinity();
+    for (std::size_t b = 0; b < lo.size(); ++b) {
+        if (lo[b] > hi[b]) lo[b] = hi[b] = 0;  // all non-finite: transparent anyway
+        g->minmax[2 * b] = lo[b];
+        g->minmax[2 * b + 1] = hi[b];
+        g->finite_min = std::min(g->finite_min, static_cast<double>(lo[b]));
+        g->finite_max = std::max(g->finite_max, static_cast<double>(hi[b]));
     }
 }
 
@@ -119,10 +147,16 @@ QualityParams ResolveQuality(const Scene& scene) {
     return q;
 }
 
-double ResolveIsoValue(const Scene& scene) {
+std::array<double, 2> BlockGrid::ValueRange(const Volume& v) const {
+    if (!(finite_min <= finite_max)) return {0, 0};
+    double a = finite_min * v.slope + v.intercept, b = finite_max * v.slope + v.intercept;
+    if (a > b) std::swap(a, b);
+    return {a, b};
+}
+
+double ResolveIsoValue(const Scene& scene, const std::array<double, 2>& range) {
     if (std::isfinite(scene.settings.iso_value)) return scene.settings.iso_value;
     const auto vis = scene.tf.VisibleRange();
-    const auto range = scene.volume->ValueRange();
     const double lo = std::max(vis[0], range[0]);
     const double hi = std::min(vis[1], range[1]);
     return lo <= hi ? lo + 0.25 * (hi - lo) : 0.5 * (range[0] + range[1]);
@@ -214,7 +248,7 @@ void BuildFramePlan(const Scene& scene, const Camera& camera, const BlockGrid* g
     }
 
     // Transfer function table over the volume's value range (real units).
-    const auto range = v.ValueRange();
+    const auto range = grid ? grid->ValueRange(v) : v.ValueRange();
     double lo = range[0], hi = range[1];
     if (!(hi > lo)) hi = lo + 1.0;
     const int N = scene.labels_only ? 0 : q.tf_table_size;
@@ -226,7 +260,7 @@ void BuildFramePlan(const Scene& scene, const Camera& camera, const BlockGrid* g
         for (std::size_t n = 1; n < lc.size(); ++n) {
             plan->tf_table[n] = {lc[n][0], lc[n][1], lc[n][2], lc[n][3]};
         }
-        P.tf = {plan->tf_table.data(), count, static_cast<float>(v.slope),
+        P.tf = {plan->tf_table.data(), nullptr, count, static_cast<float>(v.slope),
                 static_cast<float>(v.intercept)};
     } else {
         plan->tf_table.resize(static_cast<std::size_t>(N));
@@ -247,7 +281,7 @@ void BuildFramePlan(const Scene& scene, const Camera& camera, const BlockGrid* g
                 static_cast<float>(a)};
         }
         const double scale = (N - 1) / (hi - lo);
-        P.tf = {plan->tf_table.data(), N, static_cast<float>(v.slope * scale),
+        P.tf = {plan->tf_table.data(), nullptr, N, static_cast<float>(v.slope * scale),
                 static_cast<float>((v.intercept - lo) * scale)};
     }
 
@@ -297,15 +331,23 @@ void BuildFramePlan(const Scene& scene, const Camera& camera, const BlockGrid* g
     }
     P.step_mm = static_cast<T>(q.step_mm);
     P.step_ratio = static_cast<T>(q.step_mm / scene.tf.unit_distance_mm);
+    // Opacity per full step for every table entry (interior samples without gradient opacity).
+    plan->alpha_step.resize(plan->tf_table.size());
+    for (std::size_t e = 0; e < plan->tf_table.size(); ++e) {
+        const double a = std::clamp(static_cast<double>(plan->tf_table[e].w), 0.0, 0.999999);
+        plan->alpha_step[e] =
+            static_cast<float>(1.0 - std::exp(static_cast<double>(P.step_ratio) * std::log1p(-a)));
+    }
+    P.tf.alpha_step = plan->alpha_step.data();
     P.early_termination = static_cast<T>(q.early_termination);
-    const double iso_real = ResolveIsoValue(scene);
+    const double iso_real = ResolveIsoValue(scene, range);
     P.iso_value = static_cast<T>((iso_real - v.intercept) / v.slope);
     P.slope = static_cast<T>(v.slope);
     P.jitter = st.jitter && scene.settings.quality != Quality::kReference ? 1 : 0;
 
     // Empty-space skipping: a block is visible when the TF is non-zero anywhere in its range.
     plan->visible.clear();
-    if (grid && st.empty_space_skipping) {
+    if (grid && st.empty_space_skipping && !(st.mode == BlendMode::kAverage)) {
         const std::size_t nb = static_cast<std::size_t>(grid->bx) * grid->by * grid->bz;
         P.skip = {nullptr, grid->minmax.data(), grid->bx, grid->by, grid->bz, grid->block};
         if (st.mode == BlendMode::kComposite || st.mode == BlendMode::kIsosurface) {
@@ -336,8 +378,6 @@ void BuildFramePlan(const Scene& scene, const Camera& camera, const BlockGrid* g
                 plan->visible[b] = vis ? 1 : 0;
             }
             P.skip.visible = plan->visible.data();
-        } else if (st.mode == BlendMode::kAverage) {
-            P.skip = {};
         }
     }
 }

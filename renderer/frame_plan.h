@@ -16,7 +16,10 @@ struct BlockGrid {
     int block = 8;
     int bx = 0, by = 0, bz = 0;
     std::vector<float> minmax;  // 2 per block, stored units, including the +1 border voxels
+    double finite_min = 0, finite_max = 0;  // stored units, over all finite voxels
     static BlockGrid Build(const Volume& v, int block = 8);
+    // The volume's finite value range in real units (what Volume::ValueRange computes, for free).
+    std::array<double, 2> ValueRange(const Volume& v) const;
 };
 
 // Step, resolution and termination a quality level implies for a volume.
@@ -33,6 +36,7 @@ template <typename T>
 struct FramePlan {
     core::FrameParams<T> params{};
     std::vector<core::V4<float>> tf_table;
+    std::vector<float> alpha_step;  // tf_table's opacity corrected for one step
     std::vector<float> grad_table;
     std::vector<core::V4<float>> label_table;
     std::vector<std::uint8_t> visible;  // per block of the BlockGrid
@@ -41,13 +45,14 @@ struct FramePlan {
 };
 
 // Builds the plan for one eye's camera (stereo renders call it twice). `grid` may be null (no
-// empty-space skipping). Pointers in params refer to the plan's own vectors and grid->minmax.
+// empty-space skipping; the value range is then computed from the voxels). Pointers in params refer
+// to the plan's own vectors and grid->minmax.
 template <typename T>
 void BuildFramePlan(const Scene& scene, const Camera& camera, const BlockGrid* grid,
                     FramePlan<T>* plan);
 
-// The iso value in real units that a scene asks for (settings, else the middle of the TF's
-// visible range).
-double ResolveIsoValue(const Scene& scene);
+// The iso value in real units that a scene asks for (settings, else a quarter into the TF's
+// visible part of the value range).
+double ResolveIsoValue(const Scene& scene, const std::array<double, 2>& value_range);
 
 }  // namespace surlens

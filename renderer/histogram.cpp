@@ -2,6 +2,8 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
+#include <type_traits>
 
 namespace surlens {
 
@@ -15,16 +17,33 @@ void Bin(const Volume& v, Histogram* h) {
     const double width = h->hi - h->lo;
     const double scale = width > 0 ? bins / width : 0.0;
     const std::size_t last = h->counts.size() - 1;
+    auto bin_of = [&](double x) {
+        const double b = (x - h->lo) * scale;
+        const std::size_t idx = b <= 0 ? 0 : static_cast<std::size_t>(b);
+        return idx > last ? last : idx;
+    };
+    if constexpr (std::is_integral_v<S> && sizeof(S) <= 2) {
+        // Count stored values first (one increment per voxel), then bin the distinct values.
+        constexpr std::int64_t offset =
+            std::is_signed_v<S> ? -static_cast<std::int64_t>(std::numeric_limits<S>::min()) : 0;
+        std::vector<std::uint64_t> raw(static_cast<std::size_t>(1) << (8 * sizeof(S)), 0);
+        for (std::uint64_t i = 0; i < n; ++i)
+            ++raw[static_cast<std::size_t>(static_cast<std::int64_t>(p[i]) + offset)];
+        for (std::size_t r = 0; r < raw.size(); ++r) {
+            if (!raw[r]) continue;
+            const double x =
+                static_cast<double>(static_cast<std::int64_t>(r) - offset) * v.slope + v.intercept;
+            h->counts[bin_of(x)] += raw[r];
+        }
+        return;
+    }
     for (std::uint64_t i = 0; i < n; ++i) {
         const double x = static_cast<double>(p[i]) * v.slope + v.intercept;
         if (!std::isfinite(x)) {
             ++h->non_finite;
             continue;
         }
-        const double b = (x - h->lo) * scale;
-        std::size_t idx = b <= 0 ? 0 : static_cast<std::size_t>(b);
-        if (idx > last) idx = last;
-        ++h->counts[idx];
+        ++h->counts[bin_of(x)];
     }
 }
 

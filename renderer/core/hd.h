@@ -4,6 +4,9 @@
 #if defined(__CUDACC__)
 #define SURLENS_HD __host__ __device__
 #define SURLENS_INLINE __forceinline__
+#elif defined(__GNUC__)
+#define SURLENS_HD
+#define SURLENS_INLINE inline __attribute__((always_inline))
 #else
 #define SURLENS_HD
 #define SURLENS_INLINE inline

@@ -101,6 +101,17 @@ SURLENS_HD SURLENS_INLINE V4<T> LookupTf(const TfView& tf, T s) {
             static_cast<T>(a.w) + (static_cast<T>(b.w) - static_cast<T>(a.w)) * f};
 }
 
+// Linear interpolation in a float table at fractional index x (clamped).
+template <typename T>
+SURLENS_HD SURLENS_INLINE T LookupScalar(const float* table, int size, T x) {
+    x = Clamp(x, T(0), static_cast<T>(size - 1));
+    const int i = Min(static_cast<int>(x), size - 2 < 0 ? 0 : size - 2);
+    const T f = size > 1 ? x - static_cast<T>(i) : T(0);
+    const T a = static_cast<T>(table[i]);
+    const T b = static_cast<T>(table[size > 1 ? i + 1 : i]);
+    return a + (b - a) * f;
+}
+
 template <typename T>
 SURLENS_HD SURLENS_INLINE T LookupGradOpacity(const GradOpacityView& g, T magnitude) {
     T x = Clamp(magnitude * static_cast<T>(g.scale), T(0), static_cast<T>(g.size - 1));
@@ -119,8 +130,12 @@ SURLENS_HD SURLENS_INLINE T CorrectOpacity(T a, T ratio) {
 }
 
 // Gradient of stored values in world units (per mm), by central differences in index space.
+// Samplers may provide IndexGradient(p) (the same differences from fewer fetches).
 template <typename T, class S>
 SURLENS_HD SURLENS_INLINE V3<T> Gradient(const S& vol, const M3<T>& world_to_index, V3<T> p) {
+    if constexpr (requires { vol.IndexGradient(p); }) {
+        return world_to_index.TMul(vol.IndexGradient(p));
+    }
     const V3<T> gi{
         (vol.Sample(V3<T>{p.x + T(1), p.y, p.z}) - vol.Sample(V3<T>{p.x - T(1), p.y, p.z})) *
             T(0.5),
@@ -130,6 +145,21 @@ SURLENS_HD SURLENS_INLINE V3<T> Gradient(const S& vol, const M3<T>& world_to_ind
             T(0.5)};
     // d value / d world = (d index / d world)^T * d value / d index.
     return world_to_index.TMul(gi);
+}
+
+// x^p, exact and cheap for the integer powers presets use (1 .. 64), powf otherwise.
+template <typename T>
+SURLENS_HD SURLENS_INLINE T PowSpecular(T x, T p) {
+    const int n = static_cast<int>(p);
+    if (static_cast<T>(n) == p && n >= 0 && n <= 64) {
+        T r = T(1), b = x;
+        for (int e = n; e > 0; e >>= 1) {
+            if (e & 1) r *= b;
+            b *= b;
+        }
+        return r;
+    }
+    return Pow(x, p);
 }
 
 // Blinn-Phong with a headlight, two-sided: colour * (ka + kd N.L) + ks (N.H)^p.
@@ -147,7 +177,7 @@ SURLENS_HD SURLENS_INLINE V3<T> Shade(V3<T> colour, V3<T> grad, V3<T> to_light, 
     if (ndl > T(0) && m.specular > T(0)) {
         const V3<T> hv = Normalize(to_light + to_eye);
         const T ndh = Dot(n, hv);
-        if (ndh > T(0)) spec = m.specular * Pow(ndh, m.power);
+        if (ndh > T(0)) spec = m.specular * PowSpecular(ndh, m.power);
     }
     const T k = m.ambient + m.diffuse * diffuse;
     return V3<T>{colour.x * k + spec, colour.y * k + spec, colour.z * k + spec};
@@ -243,13 +273,19 @@ SURLENS_HD RayResult<T> MarchRay(const FrameParams<T>& P, const S& vol, const L&
             }
             // Each sample stands for the segment around it; the first and last segments reach
             // the entry and exit points, so a constant medium integrates exactly at any step.
-            T ratio = P.step_ratio;
+            T as;
             if (k == 0 || k == count - 1) {
                 const T lo = k == 0 ? t0 : Max(t0, t - step * T(0.5));
                 const T hi = k == count - 1 ? t1 : Min(t1, t + step * T(0.5));
-                ratio = P.step_ratio * (hi - lo) / step;
+                as = CorrectOpacity(a, P.step_ratio * (hi - lo) / step);
+            } else if (P.tf.alpha_step && !P.grad_opacity.a) {
+                // Interior sample, opacity from the TF alone: the table already holds
+                // 1 - (1 - a)^step_ratio per entry.
+                as = LookupScalar<T>(P.tf.alpha_step, P.tf.size,
+                                     s * static_cast<T>(P.tf.scale) + static_cast<T>(P.tf.offset));
+            } else {
+                as = CorrectOpacity(a, P.step_ratio);
             }
-            const T as = CorrectOpacity(a, ratio);
             const T w = (T(1) - alpha) * as;
             acc = acc + rgb * w;
             alpha += w;

@@ -5,6 +5,7 @@
 // Buffer formats shared with the GPU:
 //   TfView.rgba       float4[size]       colour (linear, not premultiplied) and opacity per unit
 //                                        distance; entry e covers stored value (e - offset) / scale
+//   TfView.alpha_step float[size]        optional: 1 - (1 - rgba.w)^step_ratio, same entries
 //   GradOpacityView.a float[size]        opacity factor; entry e covers |grad| = e / scale
 //   LabelView.rgba    float4[count]      colour and opacity per label value (0 .. count-1)
 //   SkipGridView      uint8 visible[bx*by*bz]      1: the block may contribute under this TF
@@ -51,6 +52,7 @@ struct VolumeGeom {
 
 struct TfView {
     const V4<float>* rgba;
+    const float* alpha_step;  // optional: opacity corrected for one full step, per entry
     int size;
     float scale;
     float offset;

@@ -46,6 +46,40 @@ struct GridSampler {
         return c0 + (c1 - c0) * fz;
     }
 
+    // Gradient in index space by central differences (v[i+1] - v[i-1]) / 2, interpolated
+    // trilinearly at p: the same as differencing trilinear samples one voxel apart, from the 32
+    // voxels around the cell instead of 48 fetches.
+    SURLENS_HD SURLENS_INLINE V3<T> IndexGradient(V3<T> p) const {
+        const T x = Clamp(p.x, T(0), static_cast<T>(nx - 1));
+        const T y = Clamp(p.y, T(0), static_cast<T>(ny - 1));
+        const T z = Clamp(p.z, T(0), static_cast<T>(nz - 1));
+        const int i = Min(static_cast<int>(x), Max(nx - 2, 0));
+        const int j = Min(static_cast<int>(y), Max(ny - 2, 0));
+        const int k = Min(static_cast<int>(z), Max(nz - 2, 0));
+        const T fx = x - static_cast<T>(i), fy = y - static_cast<T>(j), fz = z - static_cast<T>(k);
+        // Clamped coordinates -1, 0, +1, +2 around the cell on each axis.
+        const int xs[4] = {Max(i - 1, 0), i, Min(i + 1, nx - 1), Min(i + 2, nx - 1)};
+        const int ys[4] = {Max(j - 1, 0), j, Min(j + 1, ny - 1), Min(j + 2, ny - 1)};
+        const int zs[4] = {Max(k - 1, 0), k, Min(k + 1, nz - 1), Min(k + 2, nz - 1)};
+        const std::int64_t sy = nx, sz = static_cast<std::int64_t>(nx) * ny;
+        auto at = [&](int a, int b, int c) {
+            return static_cast<T>(data[xs[a] + sy * ys[b] + sz * zs[c]]);
+        };
+        const T wx[2] = {T(1) - fx, fx}, wy[2] = {T(1) - fy, fy}, wz[2] = {T(1) - fz, fz};
+        V3<T> g{T(0), T(0), T(0)};
+        for (int c = 0; c < 2; ++c) {
+            for (int b = 0; b < 2; ++b) {
+                for (int a = 0; a < 2; ++a) {
+                    const T w = wx[a] * wy[b] * wz[c];
+                    g.x += w * (at(a + 2, b + 1, c + 1) - at(a, b + 1, c + 1));
+                    g.y += w * (at(a + 1, b + 2, c + 1) - at(a + 1, b, c + 1));
+                    g.z += w * (at(a + 1, b + 1, c + 2) - at(a + 1, b + 1, c));
+                }
+            }
+        }
+        return g * T(0.5);
+    }
+
     // Nearest voxel (label maps).
     SURLENS_HD SURLENS_INLINE T Nearest(V3<T> p) const {
         return Voxel(static_cast<int>(Floor(p.x + T(0.5))), static_cast<int>(Floor(p.y + T(0.5))),

@@ -1,0 +1,3 @@
+# Benchmarks: the VTK peer scene, the speed/accuracy grid.
+add_executable(surlens-peer-scene peer_scene.cpp)
+target_link_libraries(surlens-peer-scene PRIVATE SurLens::renderer SurLens::warnings)
