@@ -1,0 +1,946 @@
+// VTK XML ImageData (.vti) reader, with its own small XML tokenizer (no XML library).
+//
+// Layouts read, as vtkXMLImageDataWriter writes them:
+//   format="ascii"     numbers in the DataArray's text;
+//   format="binary"    base64 in the DataArray's text: header + data. With a compressor, VTK
+//   encodes
+//                      the block header and the compressed blocks as two separate base64 runs (the
+//                      first ends in '=' padding); a decoder that accepts padding between quads
+//                      reads both that and a single run;
+//   format="appended"  bytes in <AppendedData encoding="raw|base64"> after its '_' marker, at the
+//                      array's offset (in bytes for raw, in base64 characters for base64).
+// Headers are UInt32 or UInt64 words (header_type) in the file's byte_order: uncompressed, one word
+// with the byte count; compressed (vtkZLibDataCompressor), [blocks, block size, last block size,
+// compressed size of each block] followed by the zlib blocks.
+//
+// Geometry: point (i, j, k) of the extent lies at Origin + Direction * (Spacing * (i, j, k)), with
+// Direction row-major (column a is index axis a). VTI carries no anatomical frame; we take its
+// coordinates as LPS, which is what ITK-based pipelines (and VTK readers of DICOM) that write .vti
+// from medical data produce. Only the first Piece is read, and it must cover the WholeExtent.
+#include <algorithm>
+#include <array>
+#include <cctype>
+#include <charconv>
+#include <cmath>
+#include <cstdio>
+#include <cstring>
+#include <limits>
+#include <memory>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include "renderer/error.h"
+#include "renderer/io/reader.h"
+#include "renderer/io/source.h"
+
+namespace surlens::io {
+
+namespace fs = std::filesystem;
+
+namespace {
+
+constexpr std::size_t kReadChunk = 1u << 20;
+constexpr int kMaxDepth = 64;
+constexpr std::size_t kMaxElements = 1u << 16;
+constexpr std::size_t kMaxAttributes = 256;
+constexpr std::int64_t kMaxExtent = std::int64_t{1} << 40;
+
+[[noreturn]] void Bad(const std::string& name, const std::string& what) {
+    Fail(ErrorCode::kInvalidArgument, name + ": " + what);
+}
+
+// ---- File access -------------------------------------------------------------------------------
+
+class PlainFile {
+  public:
+    PlainFile(const fs::path& path, const std::string& name) : name_(name) {
+        std::error_code ec;
+        if (!fs::exists(path, ec)) Fail(ErrorCode::kNotFound, name + ": no such file.");
+        if (fs::is_directory(path, ec)) Bad(name, "is a folder, not a file.");
+        file_ = std::fopen(path.c_str(), "rb");
+        if (!file_) Bad(name, "the file cannot be opened.");
+        if (fseeko(file_, 0, SEEK_END) != 0) Bad(name, "the file cannot be read.");
+        const off_t end = ftello(file_);
+        if (end < 0) Bad(name, "the file cannot be read.");
+        size_ = static_cast<std::uint64_t>(end);
+    }
+    PlainFile(const PlainFile&) = delete;
+    PlainFile& operator=(const PlainFile&) = delete;
+    ~PlainFile() {
+        if (file_) std::fclose(file_);
+    }
+    std::uint64_t size() const { return size_; }
+    // Reads up to n bytes at offset; returns the count read.
+    std::size_t ReadSome(std::uint64_t offset, void* dst, std::size_t n) {
+        if (offset >= size_ || n == 0) return 0;
+        n = static_cast<std::size_t>(std::min<std::uint64_t>(n, size_ - offset));
+        if (fseeko(file_, static_cast<off_t>(offset), SEEK_SET) != 0) return 0;
+        return std::fread(dst, 1, n, file_);
+    }
+
+  private:
+    std::string name_;
+    std::FILE* file_ = nullptr;
+    std::uint64_t size_ = 0;
+};
+
+// ---- XML ---------------------------------------------------------------------------------------
+
+struct Element {
+    std::string name;
+    std::vector<std::pair<std::string, std::string>> attrs;
+    std::vector<std::size_t> children;
+    std::size_t content_begin = 0;  // text between the start tag and the end tag
+    std::size_t content_end = 0;
+
+    const std::string* Attr(std::string_view key) const {
+        for (const auto& [k, v] : attrs) {
+            if (k == key) return &v;
+        }
+        return nullptr;
+    }
+};
+
+struct Document {
+    std::vector<Element> elements;  // elements[0] is the root
+    bool has_appended = false;
+    std::size_t appended_element = 0;
+    std::size_t appended_data = 0;  // offset in the file of the byte after '_'
+};
+
+bool IsNameChar(char c) {
+    return std::isalnum(static_cast<unsigned char>(c)) || c == '_' || c == ':' || c == '-' ||
+           c == '.';
+}
+
+bool IsSpace(char c) { return c == ' ' || c == '\t' || c == '\r' || c == '\n'; }
+
+class XmlParser {
+  public:
+    XmlParser(std::string_view text, const std::string& name) : s_(text), name_(name) {}
+
+    Document Parse() {
+        Document doc;
+        std::vector<std::size_t> stack;
+        bool root_closed = false;
+        if (s_.substr(0, 3) == "\xEF\xBB\xBF") pos_ = 3;  // UTF-8 byte order mark
+        while (pos_ < s_.size()) {
+            const std::size_t lt = s_.find('<', pos_);
+            if (lt == std::string_view::npos) {
+                CheckSpace(pos_, s_.size(), stack);
+                pos_ = s_.size();
+                break;
+            }
+            CheckSpace(pos_, lt, stack);
+            pos_ = lt;
+            if (Starts("<?")) {
+                SkipPast("?>", "processing instruction");
+            } else if (Starts("<!--")) {
+                SkipPast("-->", "comment");
+            } else if (Starts("<![CDATA[")) {
+                if (stack.empty()) Bad(name_, "the XML has character data outside the root.");
+                SkipPast("]]>", "CDATA section");
+            } else if (Starts("<!")) {
+                SkipPast(">", "declaration");
+            } else if (Starts("</")) {
+                pos_ += 2;
+                const std::string tag = ReadName();
+                SkipSpace();
+                Expect('>');
+                if (stack.empty() || doc.elements[stack.back()].name != tag) {
+                    Bad(name_, "the XML end tag </" + tag.substr(0, 64) +
+                                   "> does not match the open element.");
+                }
+                doc.elements[stack.back()].content_end = lt;
+                stack.pop_back();
+                if (stack.empty()) root_closed = true;
+            } else {
+                if (root_closed) Bad(name_, "the XML has more than one root element.");
+                if (doc.elements.size() >= kMaxElements) {
+                    Bad(name_,
+                        "the XML has more than " + std::to_string(kMaxElements) + " elements.");
+                }
+                ++pos_;
+                Element el;
+                el.name = ReadName();
+                bool self_closing = false;
+                for (;;) {
+                    const bool spaced = SkipSpace();
+                    if (pos_ >= s_.size()) Bad(name_, "the XML ends inside a tag.");
+                    if (s_[pos_] == '>') {
+                        ++pos_;
+                        break;
+                    }
+                    if (Starts("/>")) {
+                        pos_ += 2;
+                        self_closing = true;
+                        break;
+                    }
+                    if (!spaced) Bad(name_, "the XML tag <" + el.name + "> is malformed.");
+                    if (el.attrs.size() >= kMaxAttributes) {
+                        Bad(name_, "the XML tag <" + el.name + "> has too many attributes.");
+                    }
+                    std::string key = ReadName();
+                    SkipSpace();
+                    Expect('=');
+                    SkipSpace();
+                    el.attrs.emplace_back(std::move(key), ReadValue());
+                }
+                const std::size_t index = doc.elements.size();
+                if (!stack.empty()) doc.elements[stack.back()].children.push_back(index);
+                el.content_begin = el.content_end = pos_;
+                const bool appended = el.name == "AppendedData" && !self_closing;
+                doc.elements.push_back(std::move(el));
+                if (appended) {
+                    // Raw bytes follow: stop tokenizing at the '_' marker.
+                    SkipSpace();
+                    if (pos_ >= s_.size() || s_[pos_] != '_') {
+                        Bad(name_, "<AppendedData> does not start with the '_' marker.");
+                    }
+                    doc.has_appended = true;
+                    doc.appended_element = index;
+                    doc.appended_data = pos_ + 1;
+                    return doc;
+                }
+                if (!self_closing) {
+                    if (static_cast<int>(stack.size()) >= kMaxDepth) {
+                        Bad(name_, "the XML nests deeper than " + std::to_string(kMaxDepth) +
+                                       " elements.");
+                    }
+                    stack.push_back(index);
+                } else if (stack.empty()) {
+                    root_closed = true;
+                }
+            }
+        }
+        if (doc.elements.empty()) Bad(name_, "the file holds no XML element; is it a .vti file?");
+        if (!stack.empty()) {
+            Bad(name_, "the XML ends before <" + doc.elements[stack.back()].name +
+                           "> is closed (the file is truncated).");
+        }
+        return doc;
+    }
+
+  private:
+    bool Starts(std::string_view p) const { return s_.substr(pos_, p.size()) == p; }
+
+    void SkipPast(std::string_view end, const char* what) {
+        const std::size_t at = s_.find(end, pos_);
+        if (at == std::string_view::npos)
+            Bad(name_, std::string("the XML ends inside a ") + what + ".");
+        pos_ = at + end.size();
+    }
+
+    bool SkipSpace() {
+        const std::size_t start = pos_;
+        while (pos_ < s_.size() && IsSpace(s_[pos_])) ++pos_;
+        return pos_ > start;
+    }
+
+    // Text outside the root must be blank (catches binary files and stray text).
+    void CheckSpace(std::size_t from, std::size_t to, const std::vector<std::size_t>& stack) const {
+        if (!stack.empty()) return;
+        for (std::size_t i = from; i < to; ++i) {
+            if (!IsSpace(s_[i])) {
+                Bad(name_,
+                    "the file is not XML (text outside the root element); is it a .vti "
+                    "file?");
+            }
+        }
+    }
+
+    void Expect(char c) {
+        if (pos_ >= s_.size() || s_[pos_] != c) {
+            Bad(name_, std::string("the XML is malformed near byte ") + std::to_string(pos_) +
+                           " (expected '" + c + "').");
+        }
+        ++pos_;
+    }
+
+    std::string ReadName() {
+        const std::size_t start = pos_;
+        while (pos_ < s_.size() && IsNameChar(s_[pos_]) && pos_ - start < 256) ++pos_;
+        if (pos_ == start) {
+            Bad(name_,
+                "the XML is malformed near byte " + std::to_string(pos_) + " (expected a name).");
+        }
+        return std::string(s_.substr(start, pos_ - start));
+    }
+
+    std::string ReadValue() {
+        if (pos_ >= s_.size() || (s_[pos_] != '"' && s_[pos_] != '\'')) {
+            Bad(name_, "the XML attribute near byte " + std::to_string(pos_) + " is not quoted.");
+        }
+        const char quote = s_[pos_++];
+        const std::size_t end = s_.find(quote, pos_);
+        if (end == std::string_view::npos) Bad(name_, "the XML ends inside an attribute value.");
+        const std::string_view raw = s_.substr(pos_, end - pos_);
+        pos_ = end + 1;
+        std::string out;
+        out.reserve(raw.size());
+        for (std::size_t i = 0; i < raw.size(); ++i) {
+            if (raw[i] != '&') {
+                out.push_back(raw[i]);
+                continue;
+            }
+            const std::size_t semi = raw.find(';', i);
+            if (semi == std::string_view::npos || semi - i > 10) {
+                out.push_back('&');
+                continue;
+            }
+            const std::string_view ent = raw.substr(i + 1, semi - i - 1);
+            char c = 0;
+            if (ent == "amp")
+                c = '&';
+            else if (ent == "lt")
+                c = '<';
+            else if (ent == "gt")
+                c = '>';
+            else if (ent == "quot")
+                c = '"';
+            else if (ent == "apos")
+                c = '\'';
+            else if (ent.size() > 1 && ent[0] == '#') {
+                unsigned code = 0;
+                const bool hex = ent[1] == 'x' || ent[1] == 'X';
+                const std::string_view digits = ent.substr(hex ? 2 : 1);
+                const auto [p, ec] = std::from_chars(digits.data(), digits.data() + digits.size(),
+                                                     code, hex ? 16 : 10);
+                if (ec == std::errc() && p == digits.data() + digits.size() && code > 0 &&
+                    code < 128) {
+                    c = static_cast<char>(code);
+                }
+            }
+            if (c == 0) {
+                out.push_back('&');
+                continue;
+            }
+            out.push_back(c);
+            i = semi;
+        }
+        return out;
+    }
+
+    std::string_view s_;
+    const std::string& name_;
+    std::size_t pos_ = 0;
+};
+
+// Reads the XML part of the file: all of it, or up to the '_' that starts <AppendedData>.
+std::string ReadXmlPart(PlainFile& file, const std::string& name, const ReadLimits& limits) {
+    // Inline ascii takes a few characters per byte of voxels; bound the XML by that.
+    const std::uint64_t cap =
+        std::min<std::uint64_t>(limits.max_bytes, 1ull << 60) * 4 + (64u << 20);
+    std::string text;
+    std::size_t search_from = 0;
+    while (text.size() < file.size()) {
+        if (text.size() >= cap) {
+            Fail(ErrorCode::kResourceExhausted,
+                 name + ": the XML part of the file is larger than the limit of " +
+                     std::to_string(cap) + " bytes.");
+        }
+        const std::size_t old = text.size();
+        const std::size_t want =
+            static_cast<std::size_t>(std::min<std::uint64_t>(kReadChunk, file.size() - old));
+        text.resize(old + want);
+        const std::size_t got = file.ReadSome(old, text.data() + old, want);
+        text.resize(old + got);
+        if (got == 0) Bad(name, "the file cannot be read.");
+        if (old == 0) {
+            // Refuse a binary file early instead of reading all of it as XML.
+            std::size_t first = text.compare(0, 3, "\xEF\xBB\xBF") == 0 ? 3 : 0;
+            while (first < text.size() && IsSpace(text[first])) ++first;
+            if (first < text.size() && text[first] != '<') {
+                Bad(name, "the file is not XML (it does not start with '<'); is it a .vti file?");
+            }
+        }
+        // Stop at the appended data's '_' marker: what follows may be binary.
+        const std::size_t at = text.find("<AppendedData", search_from);
+        if (at == std::string::npos) {
+            search_from = text.size() > 16 ? text.size() - 16 : 0;
+            continue;
+        }
+        search_from = at;
+        const std::size_t gt = text.find('>', at);
+        if (gt == std::string::npos) continue;
+        std::size_t u = gt + 1;
+        while (u < text.size() && IsSpace(text[u])) ++u;
+        if (u < text.size()) {
+            text.resize(u + 1);
+            return text;
+        }
+    }
+    return text;
+}
+
+// ---- Numbers in attributes ---------------------------------------------------------------------
+
+template <typename T>
+std::vector<T> AttrNumbers(const Element& el, const char* key, std::size_t count,
+                           const std::string& name, bool required, std::vector<T> fallback) {
+    const std::string* v = el.Attr(key);
+    if (!v) {
+        if (required) Bad(name, "<" + el.name + "> has no " + key + " attribute.");
+        return fallback;
+    }
+    std::vector<T> out;
+    std::size_t i = 0;
+    while (i < v->size()) {
+        while (i < v->size() && IsSpace((*v)[i])) ++i;
+        if (i >= v->size()) break;
+        std::size_t j = i;
+        while (j < v->size() && !IsSpace((*v)[j])) ++j;
+        if (out.size() >= count) {
+            Bad(name, "<" + el.name + "> " + key + " has more than " + std::to_string(count) +
+                          " values.");
+        }
+        std::string_view word(v->data() + i, j - i);
+        if (!word.empty() && word.front() == '+') word.remove_prefix(1);
+        T x{};
+        const auto [p, ec] = std::from_chars(word.data(), word.data() + word.size(), x);
+        bool ok = ec == std::errc() && p == word.data() + word.size();
+        if constexpr (std::is_floating_point_v<T>) ok = ok && std::isfinite(x);
+        if (!ok) {
+            Bad(name, "<" + el.name + "> " + key + " value '" + std::string(word.substr(0, 32)) +
+                          "' is not a valid number.");
+        }
+        out.push_back(x);
+        i = j;
+    }
+    if (out.size() != count) {
+        Bad(name, "<" + el.name + "> " + key + " has " + std::to_string(out.size()) +
+                      " values where " + std::to_string(count) + " are needed.");
+    }
+    return out;
+}
+
+const Element* Child(const Document& doc, const Element& el, std::string_view tag) {
+    for (std::size_t c : el.children) {
+        if (doc.elements[c].name == tag) return &doc.elements[c];
+    }
+    return nullptr;
+}
+
+// ---- Byte streams: raw file bytes, base64 from memory or from the file --------------------------
+
+class ByteStream {
+  public:
+    virtual ~ByteStream() = default;
+    // Reads exactly n bytes or throws "truncated".
+    virtual void Read(void* dst, std::size_t n) = 0;
+    // An upper bound of the bytes still available (for checks before allocating).
+    virtual std::uint64_t MaxRemaining() const = 0;
+};
+
+class RawFileStream final : public ByteStream {
+  public:
+    RawFileStream(PlainFile& file, std::uint64_t offset, const std::string& name)
+        : file_(file), pos_(offset), name_(name) {}
+    void Read(void* dst, std::size_t n) override {
+        if (n > MaxRemaining() || file_.ReadSome(pos_, dst, n) != n) {
+            Bad(name_, "the appended data is truncated.");
+        }
+        pos_ += n;
+    }
+    std::uint64_t MaxRemaining() const override {
+        return pos_ >= file_.size() ? 0 : file_.size() - pos_;
+    }
+
+  private:
+    PlainFile& file_;
+    std::uint64_t pos_;
+    const std::string& name_;
+};
+
+// Characters for the base64 decoder, in chunks.
+class CharSource {
+  public:
+    virtual ~CharSource() = default;
+    virtual std::string_view Next() = 0;  // empty at the end
+    virtual std::uint64_t Remaining() const = 0;
+};
+
+class MemoryChars final : public CharSource {
+  public:
+    explicit MemoryChars(std::string_view s) : s_(s) {}
+    std::string_view Next() override {
+        const std::string_view out = s_;
+        s_ = {};
+        return out;
+    }
+    std::uint64_t Remaining() const override { return s_.size(); }
+
+  private:
+    std::string_view s_;
+};
+
+class FileChars final : public CharSource {
+  public:
+    FileChars(PlainFile& file, std::uint64_t offset) : file_(file), pos_(offset), buf_(1u << 16) {}
+    std::string_view Next() override {
+        const std::size_t got = file_.ReadSome(pos_, buf_.data(), buf_.size());
+        pos_ += got;
+        return std::string_view(buf_.data(), got);
+    }
+    std::uint64_t Remaining() const override {
+        return pos_ >= file_.size() ? 0 : file_.size() - pos_;
+    }
+
+  private:
+    PlainFile& file_;
+    std::uint64_t pos_;
+    std::vector<char> buf_;
+};
+
+int Base64Value(unsigned char c) {
+    if (c >= 'A' && c <= 'Z') return c - 'A';
+    if (c >= 'a' && c <= 'z') return c - 'a' + 26;
+    if (c >= '0' && c <= '9') return c - '0' + 52;
+    if (c == '+') return 62;
+    if (c == '/') return 63;
+    if (c == '=') return 64;
+    return -1;
+}
+
+// Decodes base64 quads, skipping white space; a padded quad may be followed by another run (VTK
+// writes the compression header and the blocks as separate runs).
+class Base64Stream final : public ByteStream {
+  public:
+    Base64Stream(std::unique_ptr<CharSource> chars, const std::string& name)
+        : chars_(std::move(chars)), name_(name) {}
+
+    void Read(void* dst, std::size_t n) override {
+        auto* out = static_cast<std::uint8_t*>(dst);
+        std::size_t done = 0;
+        while (done < n) {
+            if (have_ == used_) DecodeQuad();
+            const std::size_t take = std::min<std::size_t>(n - done, have_ - used_);
+            std::memcpy(out + done, bytes_ + used_, take);
+            used_ += take;
+            done += take;
+        }
+    }
+    std::uint64_t MaxRemaining() const override {
+        return (chunk_.size() + chars_->Remaining()) / 4 * 3 + (have_ - used_) + 3;
+    }
+
+  private:
+    int NextChar() {
+        for (;;) {
+            if (chunk_.empty()) {
+                chunk_ = chars_->Next();
+                if (chunk_.empty()) return -1;
+            }
+            const unsigned char c = static_cast<unsigned char>(chunk_.front());
+            chunk_.remove_prefix(1);
+            ++offset_;
+            if (!IsSpace(static_cast<char>(c))) return c;
+        }
+    }
+
+    void DecodeQuad() {
+        int v[4];
+        for (int q = 0; q < 4; ++q) {
+            const int c = NextChar();
+            if (c < 0) Bad(name_, "the base64 data is truncated.");
+            v[q] = Base64Value(static_cast<unsigned char>(c));
+            if (v[q] < 0) {
+                Bad(name_, "the base64 data holds an invalid character (code " + std::to_string(c) +
+                               ") near character " + std::to_string(offset_) +
+                               ", or it is truncated.");
+            }
+        }
+        if (v[0] == 64 || v[1] == 64 || (v[2] == 64 && v[3] != 64)) {
+            Bad(name_, "the base64 data is invalid (misplaced '=' padding near character " +
+                           std::to_string(offset_) + ").");
+        }
+        const std::uint32_t bits =
+            static_cast<std::uint32_t>(v[0]) << 18 | static_cast<std::uint32_t>(v[1]) << 12 |
+            static_cast<std::uint32_t>(v[2] & 63) << 6 | static_cast<std::uint32_t>(v[3] & 63);
+        bytes_[0] = static_cast<std::uint8_t>(bits >> 16);
+        bytes_[1] = static_cast<std::uint8_t>(bits >> 8);
+        bytes_[2] = static_cast<std::uint8_t>(bits);
+        have_ = v[2] == 64 ? 1 : v[3] == 64 ? 2 : 3;
+        used_ = 0;
+    }
+
+    std::unique_ptr<CharSource> chars_;
+    const std::string& name_;
+    std::string_view chunk_;
+    std::uint64_t offset_ = 0;
+    std::uint8_t bytes_[3] = {0, 0, 0};
+    std::size_t have_ = 0;
+    std::size_t used_ = 0;
+};
+
+// ---- VTK data blocks ---------------------------------------------------------------------------
+
+struct Format {
+    bool big_endian = false;
+    std::size_t header_word = 4;  // UInt32 or UInt64
+    bool zlib = false;
+};
+
+std::uint64_t ReadWord(ByteStream& in, const Format& f) {
+    std::uint8_t b[8] = {0, 0, 0, 0, 0, 0, 0, 0};
+    in.Read(b, f.header_word);
+    std::uint64_t v = 0;
+    for (std::size_t i = 0; i < f.header_word; ++i) {
+        const std::size_t shift = f.big_endian ? (f.header_word - 1 - i) * 8 : i * 8;
+        v |= static_cast<std::uint64_t>(b[i]) << shift;
+    }
+    return v;
+}
+
+std::vector<std::uint8_t> ReadBlocks(ByteStream& in, const Format& f, std::uint64_t expected,
+                                     const std::string& name) {
+    std::vector<std::uint8_t> out;
+    if (!f.zlib) {
+        const std::uint64_t n = ReadWord(in, f);
+        if (n != expected) {
+            Bad(name, "the data array holds " + std::to_string(n) +
+                          " bytes where the extent needs " + std::to_string(expected) + ".");
+        }
+        if (in.MaxRemaining() < expected) {
+            Bad(name, "the data array is truncated: at most " + std::to_string(in.MaxRemaining()) +
+                          " bytes follow where the extent needs " + std::to_string(expected) + ".");
+        }
+        out.resize(static_cast<std::size_t>(expected));
+        in.Read(out.data(), out.size());
+        return out;
+    }
+    const std::uint64_t blocks = ReadWord(in, f);
+    const std::uint64_t block_size = ReadWord(in, f);
+    const std::uint64_t last_size = ReadWord(in, f);
+    if (blocks == 0 || block_size == 0 || last_size > block_size) {
+        Bad(name, "the compression header is invalid (" + std::to_string(blocks) + " blocks of " +
+                      std::to_string(block_size) + " bytes, last " + std::to_string(last_size) +
+                      ").");
+    }
+    // Total = (blocks - 1) * block_size + last, computed without overflow.
+    if (blocks - 1 > expected / block_size) {
+        Bad(name, "the compression header claims " + std::to_string(blocks) +
+                      " blocks, more than the extent needs.");
+    }
+    const std::uint64_t last = last_size ? last_size : block_size;
+    const std::uint64_t full = (blocks - 1) * block_size;  // <= expected, checked above
+    if (last != expected - full) {
+        Bad(name, "the compressed blocks hold " +
+                      std::to_string(static_cast<double>(full) + static_cast<double>(last)) +
+                      " bytes where the extent needs " + std::to_string(expected) + ".");
+    }
+    if (blocks > in.MaxRemaining() / f.header_word) {
+        Bad(name, "the compression header is truncated.");
+    }
+    std::vector<std::uint64_t> sizes(static_cast<std::size_t>(blocks));
+    std::uint64_t packed_total = 0;
+    for (auto& s : sizes) {
+        s = ReadWord(in, f);
+        packed_total += s;
+        if (s == 0 || s > in.MaxRemaining() || packed_total > in.MaxRemaining()) {
+            Bad(name, "the compressed data is truncated or its block sizes are invalid.");
+        }
+    }
+    // Deflate expands at most ~1032:1: a header claiming more than that is refused before any
+    // allocation, and the output grows only as blocks inflate.
+    for (std::uint64_t b = 0; b < blocks; ++b) {
+        const std::uint64_t usize = b + 1 == blocks ? last : block_size;
+        if (usize / 1032 > sizes[static_cast<std::size_t>(b)] + 1) {
+            Bad(name, "compressed block " + std::to_string(b) + " (" +
+                          std::to_string(sizes[static_cast<std::size_t>(b)]) +
+                          " bytes) is far too small to hold " + std::to_string(usize) + " bytes.");
+        }
+    }
+    out.reserve(static_cast<std::size_t>(expected));
+    std::vector<std::uint8_t> packed;
+    for (std::uint64_t b = 0; b < blocks; ++b) {
+        const std::uint64_t usize = b + 1 == blocks ? last : block_size;
+        packed.resize(static_cast<std::size_t>(sizes[static_cast<std::size_t>(b)]));
+        in.Read(packed.data(), packed.size());
+        const std::vector<std::uint8_t> plain =
+            Inflate(packed.data(), packed.size(), usize, name, usize);
+        if (plain.size() != usize) {
+            Bad(name, "compressed block " + std::to_string(b) + " inflates to " +
+                          std::to_string(plain.size()) + " bytes instead of " +
+                          std::to_string(usize) + ".");
+        }
+        out.insert(out.end(), plain.begin(), plain.end());
+    }
+    return out;
+}
+
+template <typename T>
+void ParseAscii(std::string_view text, std::uint64_t count, std::uint8_t* dst,
+                const std::string& name) {
+    std::size_t i = 0;
+    std::uint64_t n = 0;
+    for (; n < count; ++n) {
+        while (i < text.size() && IsSpace(text[i])) ++i;
+        if (i >= text.size()) {
+            Bad(name, "the ascii data array has " + std::to_string(n) +
+                          " values where the extent needs " + std::to_string(count) + ".");
+        }
+        std::size_t j = i;
+        while (j < text.size() && !IsSpace(text[j])) ++j;
+        std::string_view word = text.substr(i, j - i);
+        if (!word.empty() && word.front() == '+') word.remove_prefix(1);
+        T value{};
+        bool ok = false;
+        if constexpr (std::is_floating_point_v<T>) {
+            const auto [p, ec] = std::from_chars(word.data(), word.data() + word.size(), value);
+            ok = (ec == std::errc() || ec == std::errc::result_out_of_range) &&
+                 p == word.data() + word.size();
+        } else {
+            std::int64_t x = 0;
+            const auto [p, ec] = std::from_chars(word.data(), word.data() + word.size(), x);
+            ok = ec == std::errc() && p == word.data() + word.size() &&
+                 x >= static_cast<std::int64_t>(std::numeric_limits<T>::lowest()) &&
+                 x <= static_cast<std::int64_t>(std::numeric_limits<T>::max());
+            value = static_cast<T>(x);
+        }
+        if (!ok) {
+            Bad(name, "ascii value " + std::to_string(n) + " ('" + std::string(word.substr(0, 32)) +
+                          "') is not a valid number of the "
+                          "array's type.");
+        }
+        std::memcpy(dst + n * sizeof(T), &value, sizeof(T));
+        i = j;
+    }
+}
+
+struct TypeName {
+    const char* name;
+    ScalarType type;
+};
+constexpr TypeName kTypes[] = {
+    {"UInt8", ScalarType::kU8},    {"Int8", ScalarType::kI8},     {"UInt16", ScalarType::kU16},
+    {"Int16", ScalarType::kI16},   {"UInt32", ScalarType::kU32},  {"Int32", ScalarType::kI32},
+    {"Float32", ScalarType::kF32}, {"Float64", ScalarType::kF64},
+};
+
+}  // namespace
+
+Volume ReadVti(const fs::path& path, const ReadOptions& options) {
+    const std::string name = path.filename().string();
+    PlainFile file(path, name);
+    const std::string xml = ReadXmlPart(file, name, options.limits);
+    const Document doc = XmlParser(xml, name).Parse();
+
+    const Element& root = doc.elements[0];
+    if (root.name != "VTKFile")
+        Bad(name, "the root element is <" + root.name.substr(0, 64) + ">, not <VTKFile>.");
+    const std::string* type = root.Attr("type");
+    if (!type || *type != "ImageData") {
+        Bad(name, "the VTK file type is '" + (type ? type->substr(0, 64) : std::string()) +
+                      "'; only ImageData (.vti) is supported.");
+    }
+    Format fmt;
+    if (const std::string* bo = root.Attr("byte_order")) {
+        if (*bo == "BigEndian") {
+            fmt.big_endian = true;
+        } else if (*bo != "LittleEndian") {
+            Bad(name,
+                "byte_order '" + bo->substr(0, 64) + "' is neither LittleEndian nor BigEndian.");
+        }
+    }
+    if (const std::string* ht = root.Attr("header_type")) {
+        if (*ht == "UInt64") {
+            fmt.header_word = 8;
+        } else if (*ht != "UInt32") {
+            Bad(name, "header_type '" + ht->substr(0, 64) + "' is neither UInt32 nor UInt64.");
+        }
+    }
+    if (const std::string* comp = root.Attr("compressor")) {
+        if (*comp == "vtkZLibDataCompressor") {
+            fmt.zlib = true;
+        } else if (!comp->empty()) {
+            Bad(name, "the compressor '" + comp->substr(0, 64) +
+                          "' is not supported; write the file with vtkZLibDataCompressor or none.");
+        }
+    }
+
+    const Element* image = Child(doc, root, "ImageData");
+    if (!image) Bad(name, "the file has no <ImageData> element.");
+    const auto whole = AttrNumbers<std::int64_t>(*image, "WholeExtent", 6, name, true, {});
+    const auto origin = AttrNumbers<double>(*image, "Origin", 3, name, false, {0, 0, 0});
+    const auto spacing = AttrNumbers<double>(*image, "Spacing", 3, name, false, {1, 1, 1});
+    const auto dir =
+        AttrNumbers<double>(*image, "Direction", 9, name, false, {1, 0, 0, 0, 1, 0, 0, 0, 1});
+    const Element* piece = Child(doc, *image, "Piece");
+    if (!piece) Bad(name, "<ImageData> has no <Piece>.");
+    const auto extent = AttrNumbers<std::int64_t>(*piece, "Extent", 6, name, false, whole);
+    for (int n = 0; n < 6; ++n) {
+        if (std::abs(whole[static_cast<std::size_t>(n)]) > kMaxExtent) {
+            Bad(name, "WholeExtent value " + std::to_string(whole[static_cast<std::size_t>(n)]) +
+                          " is out of range.");
+        }
+    }
+    if (extent != whole) {
+        Bad(name,
+            "the first <Piece> does not cover the WholeExtent; files split into several "
+            "pieces are not supported.");
+    }
+
+    Volume vol;
+    for (std::size_t a = 0; a < 3; ++a) vol.dims[a] = whole[2 * a + 1] - whole[2 * a] + 1;
+
+    const Element* point_data = Child(doc, *piece, "PointData");
+    if (!point_data) {
+        Bad(name, Child(doc, *piece, "CellData") ? "the piece holds only cell data; point data "
+                                                   "(one value per voxel) is needed."
+                                                 : "the piece has no <PointData>.");
+    }
+    const Element* array = nullptr;
+    const std::string* scalars = point_data->Attr("Scalars");
+    for (std::size_t c : point_data->children) {
+        const Element& el = doc.elements[c];
+        if (el.name != "DataArray") continue;
+        if (!array) array = &el;
+        if (scalars) {
+            const std::string* n = el.Attr("Name");
+            if (n && *n == *scalars) {
+                array = &el;
+                break;
+            }
+        }
+    }
+    if (!array) Bad(name, "<PointData> holds no <DataArray>.");
+    if (scalars && (!array->Attr("Name") || *array->Attr("Name") != *scalars)) {
+        vol.warnings.push_back(name + ": the Scalars array '" + scalars->substr(0, 64) +
+                               "' is missing; the first array was read.");
+    }
+    const std::string* array_type = array->Attr("type");
+    if (!array_type) Bad(name, "the <DataArray> has no type.");
+    bool known = false;
+    for (const auto& t : kTypes) {
+        if (*array_type == t.name) {
+            vol.type = t.type;
+            known = true;
+        }
+    }
+    if (!known) {
+        Bad(name, "the data array type '" + array_type->substr(0, 64) +
+                      "' is not supported; use UInt8, Int8, UInt16, Int16, UInt32, Int32, Float32 "
+                      "or Float64.");
+    }
+    if (const std::string* nc = array->Attr("NumberOfComponents")) {
+        if (*nc != "1") {
+            Bad(name, "the data array has NumberOfComponents = " + nc->substr(0, 32) +
+                          "; only single-component (scalar) arrays are supported.");
+        }
+    }
+    const std::uint64_t bytes = CheckedVoxelBytes(vol.dims, vol.type, options.limits, name);
+
+    const std::string* format = array->Attr("format");
+    if (!format) Bad(name, "the <DataArray> has no format attribute.");
+    const std::string_view content(xml.data() + array->content_begin,
+                                   array->content_end - array->content_begin);
+    if (*format == "ascii") {
+        if (content.size() / 2 + 1 < vol.VoxelCount()) {
+            Bad(name, "the ascii data array is too short for the extent (" +
+                          std::to_string(vol.VoxelCount()) + " values).");
+        }
+        vol.data.resize(static_cast<std::size_t>(bytes));
+        std::uint8_t* d = vol.data.data();
+        const std::uint64_t n = vol.VoxelCount();
+        switch (vol.type) {
+            case ScalarType::kU8:
+                ParseAscii<std::uint8_t>(content, n, d, name);
+                break;
+            case ScalarType::kI8:
+                ParseAscii<std::int8_t>(content, n, d, name);
+                break;
+            case ScalarType::kU16:
+                ParseAscii<std::uint16_t>(content, n, d, name);
+                break;
+            case ScalarType::kI16:
+                ParseAscii<std::int16_t>(content, n, d, name);
+                break;
+            case ScalarType::kU32:
+                ParseAscii<std::uint32_t>(content, n, d, name);
+                break;
+            case ScalarType::kI32:
+                ParseAscii<std::int32_t>(content, n, d, name);
+                break;
+            case ScalarType::kF32:
+                ParseAscii<float>(content, n, d, name);
+                break;
+            case ScalarType::kF64:
+                ParseAscii<double>(content, n, d, name);
+                break;
+        }
+    } else if (*format == "binary") {
+        Base64Stream in(std::make_unique<MemoryChars>(content), name);
+        vol.data = ReadBlocks(in, fmt, bytes, name);
+    } else if (*format == "appended") {
+        if (!doc.has_appended)
+            Bad(name, "the data array is appended but there is no <AppendedData>.");
+        const std::string* off_s = array->Attr("offset");
+        std::uint64_t offset = 0;
+        if (!off_s) Bad(name, "the appended data array has no offset.");
+        {
+            std::string_view o(*off_s);
+            while (!o.empty() && IsSpace(o.front())) o.remove_prefix(1);
+            while (!o.empty() && IsSpace(o.back())) o.remove_suffix(1);
+            const auto [p, ec] = std::from_chars(o.data(), o.data() + o.size(), offset);
+            if (ec != std::errc() || p != o.data() + o.size() || o.empty()) {
+                Bad(name,
+                    "the appended data offset '" + off_s->substr(0, 32) + "' is not a byte count.");
+            }
+        }
+        const std::uint64_t base = doc.appended_data;
+        if (offset >= file.size() || base > file.size() - offset) {
+            Bad(name, "the appended data offset " + std::to_string(offset) +
+                          " is past the end of the file.");
+        }
+        const Element& appended = doc.elements[doc.appended_element];
+        const std::string* enc = appended.Attr("encoding");
+        if (enc && *enc == "raw") {
+            RawFileStream in(file, base + offset, name);
+            vol.data = ReadBlocks(in, fmt, bytes, name);
+        } else if (enc && *enc == "base64") {
+            Base64Stream in(std::make_unique<FileChars>(file, base + offset), name);
+            vol.data = ReadBlocks(in, fmt, bytes, name);
+        } else {
+            Bad(name, "<AppendedData> encoding '" + (enc ? enc->substr(0, 32) : std::string()) +
+                          "' is neither raw nor base64.");
+        }
+    } else {
+        Bad(name, "the data array format '" + format->substr(0, 32) +
+                      "' is not ascii, binary or appended.");
+    }
+    if (fmt.big_endian == HostIsLittleEndian() && *format != "ascii") {
+        SwapBytesInPlace(vol.data.data(), static_cast<std::size_t>(vol.VoxelCount()),
+                         ScalarSize(vol.type));
+    }
+
+    // Geometry: column a of the row-major Direction is index axis a. Negative spacing flips the
+    // axis; VTK allows it.
+    for (std::size_t a = 0; a < 3; ++a) {
+        Vec3d axis{dir[a], dir[3 + a], dir[6 + a]};
+        const double norm = std::sqrt(axis[0] * axis[0] + axis[1] * axis[1] + axis[2] * axis[2]);
+        if (std::abs(norm - 1.0) > 1e-2) {
+            Bad(name, "Direction column " + std::to_string(a) + " is not a unit vector (length " +
+                          std::to_string(norm) + ").");
+        }
+        if (spacing[a] == 0) Bad(name, "Spacing along axis " + std::to_string(a) + " is zero.");
+        const double sign = spacing[a] < 0 ? -1.0 : 1.0;
+        for (double& x : axis) x = x / norm * sign;
+        vol.axes[a] = axis;
+        vol.spacing[a] = std::abs(spacing[a]);
+    }
+    // Voxel 0 is extent index (x0, y0, z0).
+    for (std::size_t c = 0; c < 3; ++c) {
+        double p = origin[c];
+        for (std::size_t a = 0; a < 3; ++a) {
+            p += dir[3 * c + a] * spacing[a] * static_cast<double>(whole[2 * a]);
+        }
+        vol.origin[c] = p;
+    }
+    vol.description = "VTK ImageData " + name;
+    vol.Validate(name);
+    return vol;
+}
+
+}  // namespace surlens::io
