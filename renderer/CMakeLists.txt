@@ -7,7 +7,7 @@ file(GLOB SURLENS_RENDERER_SOURCES CONFIGURE_DEPENDS
 add_library(surlens_renderer STATIC ${SURLENS_RENDERER_SOURCES})
 add_library(SurLens::renderer ALIAS surlens_renderer)
 target_include_directories(surlens_renderer PUBLIC $<BUILD_INTERFACE:${PROJECT_SOURCE_DIR}>)
-target_compile_features(surlens_renderer PUBLIC cxx_std_20)
+# C++20 comes from CMAKE_CXX_STANDARD (a PUBLIC cxx_std_20 would ask nvcc for CUDA20, which CMake 3.25 cannot).
 target_link_libraries(surlens_renderer
   PUBLIC Threads::Threads
   PRIVATE SurLens::warnings SurLens::fast ZLIB::ZLIB PkgConfig::SPNG PkgConfig::TURBOJPEG TIFF::TIFF

@@ -12,6 +12,7 @@ namespace surlens {
 
 struct RenderStats {
     double render_ms = 0;
+    double kernel_ms = 0;        // GPU: the render kernels alone (CUDA events)
     std::uint64_t samples = 0;  // samples classified
     std::uint64_t skipped = 0;  // samples skipped by empty-space skipping
     double step_mm = 0;

@@ -43,6 +43,9 @@ struct RenderSettings {
     double eye_separation_mm = 0;  // 0: 1/30 of the camera distance
     double resolution_scale = 0;   // 0: from the quality level (interactive renders at half size)
     bool empty_space_skipping = true;
+    // GPU: hardware trilinear filtering (fast, 8-bit interpolation weights) or software trilinear in
+    // float (exact, what the CPU computes). The CPU backend always interpolates in software.
+    bool hardware_trilinear = true;
     bool jitter = true;
     double early_termination = 0;  // 0: from the quality level
     std::optional<Highlight> highlight;

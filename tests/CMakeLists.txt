@@ -20,6 +20,22 @@ foreach(src ${SURLENS_UNIT_TESTS})
   surlens_add_test(${name} ${src})
 endforeach()
 
+# GPU tests: CTest label "gpu", built with the CUDA backend; without a device they skip, loudly.
+if(TARGET surlens_cuda)
+  file(GLOB SURLENS_GPU_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/gpu/*_test.cpp)
+  foreach(src ${SURLENS_GPU_TESTS})
+    get_filename_component(name ${src} NAME_WE)
+    add_executable(${name} ${src})
+    target_link_libraries(${name} PRIVATE SurLens::backends SurLens::warnings GTest::gtest_main)
+    target_compile_definitions(${name} PRIVATE SURLENS_DATA_DIR="${SURLENS_DATA_DIR}"
+      SURLENS_SOURCE_DIR="${PROJECT_SOURCE_DIR}" SURLENS_BINARY_DIR="${PROJECT_BINARY_DIR}")
+    gtest_discover_tests(${name} DISCOVERY_MODE PRE_TEST
+      PROPERTIES LABELS gpu TIMEOUT 900 SKIP_REGULAR_EXPRESSION "GPU TEST SKIPPED")
+  endforeach()
+endif()
+
+add_subdirectory(integration)
+
 if(SURLENS_BUILD_FUZZERS)
   add_subdirectory(fuzz)
 endif()

@@ -1,14 +1,18 @@
 // Shared helpers for the unit tests.
 #pragma once
 
+#include <cstdlib>
 #include <filesystem>
 #include <string>
 
 namespace surlens::test {
 
-// Path of a file under the data folder that scripts/setup.sh fills (mricron/, pydicom/).
+// Path of a file under the data folder that scripts/setup.sh fills (mricron/, pydicom/). The
+// environment variable SURLENS_DATA_DIR overrides the folder baked in at build time (test binaries
+// carried to another machine).
 inline std::filesystem::path DataPath(const std::string& relative) {
-    return std::filesystem::path(SURLENS_DATA_DIR) / relative;
+    const char* env = std::getenv("SURLENS_DATA_DIR");
+    return std::filesystem::path(env && *env ? env : SURLENS_DATA_DIR) / relative;
 }
 
 // A fresh, empty scratch folder for one test, under the build tree.

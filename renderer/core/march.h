@@ -8,6 +8,8 @@
 #pragma once
 
 #include <cstdint>
+#include <type_traits>
+#include <utility>
 
 #include "renderer/core/params.h"
 
@@ -131,9 +133,15 @@ SURLENS_HD SURLENS_INLINE T CorrectOpacity(T a, T ratio) {
 
 // Gradient of stored values in world units (per mm), by central differences in index space.
 // Samplers may provide IndexGradient(p) (the same differences from fewer fetches).
+template <class S, class P, class = void>
+struct HasIndexGradient : std::false_type {};
+template <class S, class P>
+struct HasIndexGradient<S, P, std::void_t<decltype(std::declval<const S&>().IndexGradient(std::declval<P>()))>>
+    : std::true_type {};
+
 template <typename T, class S>
 SURLENS_HD SURLENS_INLINE V3<T> Gradient(const S& vol, const M3<T>& world_to_index, V3<T> p) {
-    if constexpr (requires { vol.IndexGradient(p); }) {
+    if constexpr (HasIndexGradient<S, V3<T>>::value) {
         return world_to_index.TMul(vol.IndexGradient(p));
     }
     const V3<T> gi{
