@@ -18,10 +18,47 @@ if [ ${#targets[@]} -eq 0 ]; then
   mapfile -t targets < <(ls tests/fuzz/*_fuzz.cpp | xargs -n1 basename | sed 's/\.cpp$//')
 fi
 cmake --build build-fuzz -j "${SURLENS_JOBS:-$(nproc)}" --target "${targets[@]}"
+# Seed corpora made from the real data (scripts/setup.sh fetched it).
+seeds_root=build-fuzz/seeds
+mkdir -p "$seeds_root"
+[ -d "$seeds_root/nifti" ] || /usr/bin/python3 tests/fixtures/make_nifti_fuzz_seeds.py data/mricron/ch2.nii.gz "$seeds_root/nifti" >/dev/null
+if [ ! -d "$seeds_root/dicom" ]; then
+  mkdir -p "$seeds_root/dicom"
+  cp data/pydicom/{CT_small,MR_small,MR_small_RLE,MR_small_jpeg_ls_lossless,JPEG-lossy,rtdose,no_meta}.dcm "$seeds_root/dicom/" 2>/dev/null || true
+fi
+if [ ! -d "$seeds_root/metaimage" ]; then
+  mkdir -p "$seeds_root/metaimage"
+  printf 'ObjectType = Image\nNDims = 3\nDimSize = 2 2 2\nElementSpacing = 1 1 2\nOffset = 0 0 0\nTransformMatrix = 1 0 0 0 1 0 0 0 1\nElementType = MET_UCHAR\nElementDataFile = LOCAL\n' > "$seeds_root/metaimage/u8.mha"
+  printf '\001\002\003\004\005\006\007\010' >> "$seeds_root/metaimage/u8.mha"
+  printf 'NDims = 2\nDimSize = 2 1\nElementType = MET_SHORT\nBinaryDataByteOrderMSB = True\nElementDataFile = LOCAL\n\000\001\000\002' > "$seeds_root/metaimage/i16.mha"
+fi
+if [ ! -d "$seeds_root/vti" ]; then
+  mkdir -p "$seeds_root/vti"
+  cat > "$seeds_root/vti/ascii.vti" <<'VTI'
+<?xml version="1.0"?>
+<VTKFile type="ImageData" version="1.0" byte_order="LittleEndian" header_type="UInt32">
+  <ImageData WholeExtent="0 1 0 1 0 1" Origin="0 0 0" Spacing="1 1 1" Direction="1 0 0 0 1 0 0 0 1">
+    <Piece Extent="0 1 0 1 0 1">
+      <PointData Scalars="s"><DataArray type="UInt8" Name="s" format="ascii">1 2 3 4 5 6 7 8</DataArray></PointData>
+    </Piece>
+  </ImageData>
+</VTKFile>
+VTI
+  cat > "$seeds_root/vti/binary.vti" <<'VTI'
+<?xml version="1.0"?>
+<VTKFile type="ImageData" version="1.0" byte_order="LittleEndian" header_type="UInt32">
+  <ImageData WholeExtent="0 1 0 0 0 0" Origin="0 0 0" Spacing="1 1 1">
+    <Piece Extent="0 1 0 0 0 0">
+      <PointData Scalars="s"><DataArray type="Int16" Name="s" format="binary">BAAAAAEAAgA=</DataArray></PointData>
+    </Piece>
+  </ImageData>
+</VTKFile>
+VTI
+fi
 for t in "${targets[@]}"; do
   corpus=build-fuzz/corpus/$t
   mkdir -p "$corpus"
-  seeds=tests/fuzz/seeds/${t%_fuzz}
+  seeds=$seeds_root/${t%_fuzz}
   echo "fuzz: $t for ${seconds}s"
   build-fuzz/tests/fuzz/$t -max_total_time="$seconds" -timeout=10 -rss_limit_mb=2048 \
     -max_len=1048576 -print_final_stats=1 "$corpus" $( [ -d "$seeds" ] && echo "$seeds" ) 2>&1 | tail -n 12
