@@ -13,6 +13,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <cstring>
 #include <list>
 #include <mutex>
 #include <vector>
@@ -209,30 +210,87 @@ cudaTextureObject_t MakeTexture(cudaArray_t array, bool linear, bool normalized)
     return tex;
 }
 
-// Frees device buffers at scope exit (stream-ordered).
-struct Scratch {
-    cudaStream_t stream;
-    std::vector<void*> ptrs;
-    explicit Scratch(cudaStream_t s) : stream(s) {}
-    ~Scratch() {
-        for (void* p : ptrs) cudaFreeAsync(p, stream);
+// Per-render resources, pooled: a stream, device buffers for the frame tables and the output,
+// pinned host memory for the table upload and the frame download. Grown as needed, never shrunk.
+struct FrameContext {
+    cudaStream_t stream = nullptr;
+    cudaEvent_t e0 = nullptr, e1 = nullptr;
+    std::uint8_t* d_tables = nullptr;
+    std::uint8_t* h_tables = nullptr;
+    std::size_t tables_cap = 0;
+    float4* d_out = nullptr;
+    uchar4* d_out8 = nullptr;
+    uchar4* h_frame = nullptr;
+    std::size_t pixels_cap = 0;
+    Counters* d_counters = nullptr;
+    Counters* h_counters = nullptr;
+
+    FrameContext() {
+        Check(cudaStreamCreateWithFlags(&stream, cudaStreamNonBlocking), "create stream");
+        Check(cudaEventCreate(&e0), "create event");
+        Check(cudaEventCreate(&e1), "create event");
+        Check(cudaMalloc(&d_counters, sizeof(Counters)), "allocate counters");
+        Check(cudaMallocHost(&h_counters, sizeof(Counters)), "allocate pinned counters");
+    }
+    ~FrameContext() {
+        cudaStreamSynchronize(stream);
+        cudaFree(d_tables);
+        cudaFreeHost(h_tables);
+        cudaFree(d_out);
+        cudaFree(d_out8);
+        cudaFreeHost(h_frame);
+        cudaFree(d_counters);
+        cudaFreeHost(h_counters);
+        cudaEventDestroy(e0);
+        cudaEventDestroy(e1);
+        cudaStreamDestroy(stream);
+    }
+    void Reserve(std::size_t table_bytes, std::size_t pixels) {
+        if (table_bytes > tables_cap) {
+            cudaFree(d_tables);
+            cudaFreeHost(h_tables);
+            d_tables = h_tables = nullptr;
+            tables_cap = 0;
+            Check(cudaMalloc(&d_tables, table_bytes), "allocate frame tables");
+            Check(cudaMallocHost(&h_tables, table_bytes), "allocate pinned frame tables");
+            tables_cap = table_bytes;
+        }
+        if (pixels > pixels_cap) {
+            cudaFree(d_out);
+            cudaFree(d_out8);
+            cudaFreeHost(h_frame);
+            d_out = nullptr;
+            d_out8 = nullptr;
+            h_frame = nullptr;
+            pixels_cap = 0;
+            Check(cudaMalloc(&d_out, pixels * sizeof(float4)), "allocate frame buffer");
+            Check(cudaMalloc(&d_out8, pixels * sizeof(uchar4)), "allocate frame buffer");
+            Check(cudaMallocHost(&h_frame, pixels * sizeof(uchar4)), "allocate pinned frame");
+            pixels_cap = pixels;
+        }
+    }
+};
+
+// Packs host vectors into one staging buffer (16-byte aligned pieces) for a single upload.
+struct TablePacker {
+    std::vector<std::pair<const void*, std::size_t>> pieces;
+    std::size_t size = 0;
+    std::size_t Add(const void* data, std::size_t bytes) {
+        const std::size_t offset = size;
+        pieces.emplace_back(data, bytes);
+        size += (bytes + 15) & ~static_cast<std::size_t>(15);
+        return offset;
     }
     template <typename U>
-    const U* Upload(const std::vector<U>& v) {
-        if (v.empty()) return nullptr;
-        void* p = nullptr;
-        Check(cudaMallocAsync(&p, v.size() * sizeof(U), stream), "allocate frame tables");
-        ptrs.push_back(p);
-        Check(cudaMemcpyAsync(p, v.data(), v.size() * sizeof(U), cudaMemcpyHostToDevice, stream),
-              "upload frame tables");
-        return static_cast<const U*>(p);
+    std::size_t Add(const std::vector<U>& v) {
+        return Add(v.data(), v.size() * sizeof(U));
     }
-    template <typename U>
-    U* Alloc(std::size_t n) {
-        void* p = nullptr;
-        Check(cudaMallocAsync(&p, n * sizeof(U), stream), "allocate frame buffers");
-        ptrs.push_back(p);
-        return static_cast<U*>(p);
+    void CopyTo(std::uint8_t* dst) const {
+        std::size_t offset = 0;
+        for (const auto& [p, n] : pieces) {
+            if (n) std::memcpy(dst + offset, p, n);
+            offset += (n + 15) & ~static_cast<std::size_t>(15);
+        }
     }
 };
 
@@ -466,66 +524,78 @@ class CudaRenderer final : public CudaRendererApi {
         }
     }
 
-    template <typename T>
-    Image RenderPlanned(const Scene& scene, const Camera& camera, DeviceVolume* dv,
-                        DeviceVolume* lv, RenderStats* stats) {
-        FramePlan<T> plan;
-        BuildFramePlan(scene, camera, &dv->grid, &plan);
-        cudaStream_t stream;
-        Check(cudaStreamCreateWithFlags(&stream, cudaStreamNonBlocking), "create stream");
-        Image img(plan.render_width, plan.render_height);
+    std::unique_ptr<FrameContext> TakeContext() {
         {
-            Scratch scratch(stream);
-            core::FrameParams<T> P = plan.params;
-            P.tf.rgba = scratch.Upload(plan.tf_table);
-            P.tf.alpha_step = scratch.Upload(plan.alpha_step);
-            if (P.grad_opacity.a) P.grad_opacity.a = scratch.Upload(plan.grad_table);
-            if (P.labels.rgba) P.labels.rgba = scratch.Upload(plan.label_table);
-            if (P.skip.visible) P.skip.visible = scratch.Upload(plan.visible);
-            if (P.skip.minmax) P.skip.minmax = dv->d_minmax;
-            const std::size_t n = static_cast<std::size_t>(P.width) * P.height;
-            float4* out = scratch.Alloc<float4>(n);
-            uchar4* out8 = scratch.Alloc<uchar4>(n);
-            Counters* counters = scratch.Alloc<Counters>(1);
-            Check(cudaMemsetAsync(counters, 0, sizeof(Counters), stream), "clear counters");
-            cudaEvent_t e0, e1;
-            cudaEventCreate(&e0);
-            cudaEventCreate(&e1);
-            cudaEventRecord(e0, stream);
-            if (lv && !scene.labels_only) {
-                const SoftwareSampler<T, float> lab{lv->point_tex, lv->scale, P.geom.nx, P.geom.ny,
-                                                    P.geom.nz};
-                DispatchType(scene, *dv, P, lab, out, counters, stream);
-            } else {
-                DispatchType(scene, *dv, P, NoLabels<T>{}, out, counters, stream);
-            }
-            cudaEventRecord(e1, stream);
-            ToRgba8<<<static_cast<unsigned>((n + 255) / 256), 256, 0, stream>>>(
-                out, out8, static_cast<int>(n));
-            Check(cudaGetLastError(), "launch conversion");
-            Counters host_counters{};
-            Check(cudaMemcpyAsync(img.rgba.data(), out8, n * 4, cudaMemcpyDeviceToHost, stream),
-                  "download frame");
-            Check(cudaMemcpyAsync(&host_counters, counters, sizeof(Counters),
-                                  cudaMemcpyDeviceToHost, stream),
-                  "download counters");
-            const cudaError_t done = cudaStreamSynchronize(stream);
-            float kernel_ms = 0;
-            cudaEventElapsedTime(&kernel_ms, e0, e1);
-            cudaEventDestroy(e0);
-            cudaEventDestroy(e1);
-            Check(done, "render");
-            if (stats) {
-                stats->kernel_ms += kernel_ms;
-                stats->samples += host_counters.samples;
-                stats->skipped += host_counters.skipped;
-                stats->step_mm = plan.quality.step_mm;
-                stats->quality = scene.settings.quality;
-                stats->render_width = P.width;
-                stats->render_height = P.height;
+            std::lock_guard<std::mutex> lock(context_mutex_);
+            if (!contexts_.empty()) {
+                auto c = std::move(contexts_.back());
+                contexts_.pop_back();
+                return c;
             }
         }
-        cudaStreamDestroy(stream);
+        return std::make_unique<FrameContext>();
+    }
+    void GiveContext(std::unique_ptr<FrameContext> c) {
+        std::lock_guard<std::mutex> lock(context_mutex_);
+        if (contexts_.size() < 8) contexts_.push_back(std::move(c));
+    }
+
+    template <typename T>
+    Image RenderPlanned(const Scene& scene, const Camera& camera, DeviceVolume* dv, DeviceVolume* lv, RenderStats* stats) {
+        FramePlan<T> plan;
+        BuildFramePlan(scene, camera, &dv->grid, &plan);
+        core::FrameParams<T> P = plan.params;
+        const std::size_t n = static_cast<std::size_t>(P.width) * P.height;
+        TablePacker pack;
+        const std::size_t o_tf = pack.Add(plan.tf_table);
+        const std::size_t o_alpha = pack.Add(plan.alpha_step);
+        const std::size_t o_grad = pack.Add(plan.grad_table);
+        const std::size_t o_labels = pack.Add(plan.label_table);
+        const std::size_t o_visible = pack.Add(plan.visible);
+        std::unique_ptr<FrameContext> ctx = TakeContext();
+        FrameContext& c = *ctx;
+        c.Reserve(std::max<std::size_t>(pack.size, 16), n);
+        pack.CopyTo(c.h_tables);
+        cudaStream_t stream = c.stream;
+        Check(cudaMemcpyAsync(c.d_tables, c.h_tables, pack.size, cudaMemcpyHostToDevice, stream), "upload frame tables");
+        P.tf.rgba = reinterpret_cast<const core::V4<float>*>(c.d_tables + o_tf);
+        P.tf.alpha_step = reinterpret_cast<const float*>(c.d_tables + o_alpha);
+        if (P.grad_opacity.a) P.grad_opacity.a = reinterpret_cast<const float*>(c.d_tables + o_grad);
+        if (P.labels.rgba) P.labels.rgba = reinterpret_cast<const core::V4<float>*>(c.d_tables + o_labels);
+        if (P.skip.visible) P.skip.visible = c.d_tables + o_visible;
+        if (P.skip.minmax) P.skip.minmax = dv->d_minmax;
+        Check(cudaMemsetAsync(c.d_counters, 0, sizeof(Counters), stream), "clear counters");
+        cudaEventRecord(c.e0, stream);
+        if (lv && !scene.labels_only) {
+            const SoftwareSampler<T, float> lab{lv->point_tex, lv->scale, P.geom.nx, P.geom.ny, P.geom.nz};
+            DispatchType(scene, *dv, P, lab, c.d_out, c.d_counters, stream);
+        } else {
+            DispatchType(scene, *dv, P, NoLabels<T>{}, c.d_out, c.d_counters, stream);
+        }
+        cudaEventRecord(c.e1, stream);
+        ToRgba8<<<static_cast<unsigned>((n + 255) / 256), 256, 0, stream>>>(c.d_out, c.d_out8, static_cast<int>(n));
+        Check(cudaGetLastError(), "launch conversion");
+        Check(cudaMemcpyAsync(c.h_frame, c.d_out8, n * 4, cudaMemcpyDeviceToHost, stream), "download frame");
+        Check(cudaMemcpyAsync(c.h_counters, c.d_counters, sizeof(Counters), cudaMemcpyDeviceToHost, stream), "download counters");
+        const cudaError_t done = cudaStreamSynchronize(stream);
+        if (done != cudaSuccess) {
+            cudaGetLastError();
+            Fail(ErrorCode::kInternal, std::string("CUDA: render: ") + cudaGetErrorString(done));  // context dropped
+        }
+        float kernel_ms = 0;
+        cudaEventElapsedTime(&kernel_ms, c.e0, c.e1);
+        Image img(P.width, P.height);
+        std::memcpy(img.rgba.data(), c.h_frame, n * 4);
+        if (stats) {
+            stats->kernel_ms += kernel_ms;
+            stats->samples += c.h_counters->samples;
+            stats->skipped += c.h_counters->skipped;
+            stats->step_mm = plan.quality.step_mm;
+            stats->quality = scene.settings.quality;
+            stats->render_width = P.width;
+            stats->render_height = P.height;
+        }
+        GiveContext(std::move(ctx));
         return img;
     }
 
@@ -553,6 +623,8 @@ class CudaRenderer final : public CudaRendererApi {
     std::list<DeviceVolume> cache_;
     std::uint64_t budget_ = 0, used_ = 0, clock_ = 0;
     int max_3d_[3] = {0, 0, 0};
+    std::mutex context_mutex_;
+    std::vector<std::unique_ptr<FrameContext>> contexts_;
 };
 
 }  // namespace
