@@ -39,3 +39,13 @@ add_subdirectory(integration)
 if(SURLENS_BUILD_FUZZERS)
   add_subdirectory(fuzz)
 endif()
+
+# Browser end-to-end tests (tests/e2e/, node's test runner driving Debian's Chromium through
+# playwright-core) against the real daemon. `npm ci` at the repo root installs playwright-core.
+find_program(SURLENS_NODE node)
+if(TARGET surlens-server AND SURLENS_NODE AND EXISTS ${PROJECT_SOURCE_DIR}/tests/e2e)
+  add_test(NAME web_e2e COMMAND ${SURLENS_NODE} --test ${PROJECT_SOURCE_DIR}/tests/e2e/
+           WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
+  set_tests_properties(web_e2e PROPERTIES LABELS e2e TIMEOUT 600 RUN_SERIAL TRUE
+    ENVIRONMENT "SURLENS_SERVER_BIN=$<TARGET_FILE:surlens-server>;SURLENS_DATA_DIR=${SURLENS_DATA_DIR}")
+endif()

@@ -1,0 +1,214 @@
+// Shared pieces of the browser tests: the real daemon (started and restarted on fixed ports with a
+// temporary state dir), headless Chromium through playwright-core, PNG header checks, image digests.
+
+import { spawn } from 'node:child_process';
+import fs from 'node:fs';
+import net from 'node:net';
+import os from 'node:os';
+import path from 'node:path';
+import { fileURLToPath } from 'node:url';
+
+import { chromium } from 'playwright-core';
+
+export const REPO = path.resolve(path.dirname(fileURLToPath(import.meta.url)), '..', '..');
+export const SERVER_BIN = path.resolve(REPO, process.env.SURLENS_SERVER_BIN || 'build/server/surlens-server');
+export const CHROMIUM = process.env.SURLENS_CHROMIUM || '/usr/bin/chromium';
+const CHROMIUM_ARGS = ['--no-sandbox', '--disable-gpu', '--disable-background-networking',
+    '--disable-component-update', '--disable-sync', '--no-first-run', '--disable-quic'];
+
+export const sleep = (ms) => new Promise((r) => setTimeout(r, ms));
+
+// A port nobody listens on right now (the daemon binds it a moment later).
+export function freePort() {
+    return new Promise((resolve, reject) => {
+        const srv = net.createServer();
+        srv.unref();
+        srv.on('error', reject);
+        srv.listen(0, '127.0.0.1', () => {
+            const { port } = srv.address();
+            srv.close(() => resolve(port));
+        });
+    });
+}
+
+async function waitForHttp(port, ms, proc) {
+    const deadline = Date.now() + ms;
+    let last = '';
+    while (Date.now() < deadline) {
+        if (proc.exitCode !== null) throw new Error(`surlens-server exited with ${proc.exitCode}`);
+        try {
+            const res = await fetch(`http://127.0.0.1:${port}/`);
+            if (res.ok) return;
+            last = `HTTP ${res.status}`;
+        } catch (err) {
+            last = String(err.cause?.code || err.message);
+        }
+        await sleep(100);
+    }
+    throw new Error(`surlens-server did not serve http://127.0.0.1:${port}/ within ${ms} ms (${last})`);
+}
+
+// The daemon on fixed ports; start() again after stop() comes back on the same ports and state.
+export class Daemon {
+    constructor({ httpPort, grpcPort, stateDir, demo = 'data/mricron/ch2.nii.gz', extra = [] }) {
+        Object.assign(this, { httpPort, grpcPort, stateDir, demo, extra });
+        this.proc = null;
+        this.log = '';
+    }
+
+    async start() {
+        if (!fs.existsSync(SERVER_BIN)) {
+            throw new Error(`no daemon at ${SERVER_BIN}: build surlens-server or set SURLENS_SERVER_BIN`);
+        }
+        const args = [
+            '--host', '127.0.0.1',
+            '--grpc-port', String(this.grpcPort),
+            '--http-port', String(this.httpPort),
+            '--state-dir', this.stateDir,
+            '--data-root', path.join(REPO, 'data'),
+            '--web-root', path.join(REPO, 'web-client'),
+            '--demo', path.resolve(REPO, this.demo),
+            '--backend', 'cpu',
+            ...this.extra,
+        ];
+        const proc = spawn(SERVER_BIN, args, { cwd: REPO, stdio: ['ignore', 'pipe', 'pipe'] });
+        this.proc = proc;
+        const keep = (d) => {
+            this.log = (this.log + d.toString()).slice(-20000);
+        };
+        proc.stdout.on('data', keep);
+        proc.stderr.on('data', keep);
+        try {
+            await waitForHttp(this.httpPort, 30000, proc);
+        } catch (err) {
+            err.message += `\n--- daemon log ---\n${this.log}`;
+            throw err;
+        }
+    }
+
+    // SIGKILL by default: the page must cope with a daemon that vanishes without a goodbye.
+    async stop(signal = 'SIGKILL') {
+        const proc = this.proc;
+        if (!proc || proc.exitCode !== null || proc.signalCode !== null) return;
+        const gone = new Promise((r) => proc.once('exit', r));
+        proc.kill(signal);
+        await Promise.race([gone, sleep(15000)]);
+        if (proc.exitCode === null && proc.signalCode === null) {
+            proc.kill('SIGKILL');
+            await gone;
+        }
+        this.proc = null;
+    }
+
+    get url() {
+        return `http://127.0.0.1:${this.httpPort}/`;
+    }
+}
+
+export async function launchBrowser({ width = 1200, height = 760 } = {}) {
+    const userDataDir = fs.mkdtempSync(path.join(os.tmpdir(), 'surlens-chromium-'));
+    const context = await chromium.launchPersistentContext(userDataDir, {
+        executablePath: CHROMIUM,
+        headless: true,
+        args: CHROMIUM_ARGS,
+        viewport: { width, height },
+        deviceScaleFactor: 1,
+        acceptDownloads: true,
+    });
+    return {
+        context,
+        async close() {
+            await context.close();
+            fs.rmSync(userDataDir, { recursive: true, force: true });
+        },
+    };
+}
+
+// Width and height from a PNG's IHDR; throws when the signature or the first chunk is wrong.
+export function pngSize(buf) {
+    const sig = [0x89, 0x50, 0x4e, 0x47, 0x0d, 0x0a, 0x1a, 0x0a];
+    if (buf.length < 33) throw new Error(`PNG too short (${buf.length} bytes)`);
+    sig.forEach((b, i) => {
+        if (buf[i] !== b) throw new Error('not a PNG signature');
+    });
+    if (buf.readUInt32BE(8) !== 13 || buf.toString('latin1', 12, 16) !== 'IHDR') {
+        throw new Error('the first PNG chunk is not a 13-byte IHDR');
+    }
+    return { width: buf.readUInt32BE(16), height: buf.readUInt32BE(20) };
+}
+
+// Mean absolute difference of two RGB digests (0..255 per channel).
+export function meanAbsDiff(a, b) {
+    if (!a || !b || a.length !== b.length) throw new Error('digests differ in size');
+    let s = 0;
+    for (let i = 0; i < a.length; ++i) s += Math.abs(a[i] - b[i]);
+    return s / a.length;
+}
+
+export function spread(d) {
+    return Math.max(...d) - Math.min(...d);
+}
+
+// Polls fn() inside the page until it returns a truthy value.
+export async function waitFor(page, fn, arg, timeout = 20000, what = 'condition') {
+    try {
+        const handle = await page.waitForFunction(fn, arg, { timeout, polling: 50 });
+        return await handle.jsonValue();
+    } catch (err) {
+        const snap = await page.evaluate(() => ({
+            connected: window.__surlens?.connected,
+            counts: window.__surlens?.debug.counts,
+            frame3d: window.__surlens?.debug.frames['3d'],
+            lastUpdateId: window.__surlens?.debug.lastUpdateId,
+            errors: window.__surlens?.debug.errors,
+        })).catch(() => ({}));
+        throw new Error(`timed out waiting for ${what}: ${err.message}\npage: ${JSON.stringify(snap)}`);
+    }
+}
+
+// Resolves when the 3-D pane shows a still frame answering the newest update sent.
+export function waitForStill(page, timeout = 30000) {
+    return waitFor(page, () => {
+        const d = window.__surlens.debug;
+        const f = d.frames['3d'];
+        return !window.__surlens.pending() && f && d.lastUpdateId && f.updateId === d.lastUpdateId && f.quality !== 'QUALITY_INTERACTIVE'
+            ? f : null;
+    }, undefined, timeout, 'a still frame answering the last update');
+}
+
+// Resolves when `pane` shows (decoded) the slice answering the newest request sent for it.
+export async function sliceDigest(page, pane, timeout = 20000) {
+    await waitFor(page, (p) => {
+        const s = window.__surlens;
+        const f = s.debug.frames[p];
+        const id = s.debug.lastSliceId[p];
+        return !s.slicesPending() && f && id && f.updateId === id && s.decodedSeq(p) === f.sequence;
+    }, pane, timeout, `the ${pane} slice answering the last request`);
+    return digestOf(page, pane);
+}
+
+// An RGB digest of the last decoded frame of `pane`, once that frame is on screen.
+export async function digestOf(page, pane) {
+    for (let i = 0; i < 50; ++i) {
+        const d = await page.evaluate((p) => window.__surlens.digest(p), pane);
+        if (d) return d;
+        await sleep(50);
+    }
+    throw new Error(`no decoded frame in pane ${pane}`);
+}
+
+// Waits until the decoded 3-D frame is the still one (decoding is asynchronous).
+export async function stillDigest(page, timeout) {
+    const f = await waitForStill(page, timeout);
+    await waitFor(page, (seq) => window.__surlens.decodedSeq('3d') >= seq, f.sequence, 10000,
+        'the still frame to be decoded');
+    return { frame: f, digest: await digestOf(page, '3d') };
+}
+
+export function screenshotDir() {
+    const dir = process.env.SURLENS_E2E_SCREENSHOTS;
+    if (!dir) return null;
+    const abs = path.resolve(REPO, dir);
+    fs.mkdirSync(abs, { recursive: true });
+    return abs;
+}

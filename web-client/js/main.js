@@ -1,0 +1,969 @@
+// Wires the viewer together: the connection, the view state, the panes, the controls, the status
+// line. The daemon renders every pixel of the volume; this page only shows frames and draws
+// overlays (crosshair, editor, labels).
+
+import { cloneCamera, defaultCamera, scale, add, volumeAxes, volumeBounds } from './camera.js';
+import { Connection } from './connection.js';
+import { histogramPercentile, knownPreset, presetShade, seedPoints } from './presets.js';
+import {
+    MODES, ORIENTATIONS, decodeHash, defaultState, encodeHash, hexToRgb, rgbToHex, sceneMessage,
+} from './state.js';
+import { SlicePane, TITLES, clampToBounds, slicePlane, sliceRequest, sliceStep } from './slices.js';
+import { TfEditor, fmt } from './tf_editor.js';
+import { View3D } from './view3d.js';
+
+const $ = (id) => document.getElementById(id);
+const UPDATE_INTERVAL_MS = 16;     // at most one scene update per display frame
+const MAX_BUFFERED = 256 * 1024;   // hold interactive updates while the socket is backed up
+
+// ---- state ------------------------------------------------------------------------------------
+
+const state = decodeHash(location.hash);
+let hello = null;
+let volumes = [];
+let info = null;            // VolumeInfo of the shown volume, with its histogram
+let pendingVolumeId = '';   // asked for with getVolume, not yet answered
+let fetched = false;        // the shown volume's details arrived on this connection
+let interacting = false;
+let lastStill = null;       // {image, width, height, sequence} of the last still 3-D frame
+const lastSeq = new Map();  // pane -> newest sequence drawn or being decoded
+const frameTimes = [];      // arrival times of 3-D frames (fps)
+const bitmaps = {};         // pane -> last decoded frame
+const bitmapSeq = {};       // pane -> sequence of that frame
+const debug = {
+    frames: {}, counts: {}, stills: 0, errors: [], hellos: 0, lastSliceId: {}, progress: [],
+};
+
+const params = new URLSearchParams(location.search);
+const wsUrl = `${location.protocol === 'https:' ? 'wss' : 'ws'}://${location.host}/ws`;
+const conn = new Connection(wsUrl, {
+    token: params.get('token') ?? sessionStorage.getItem('surlens-token') ?? '',
+});
+
+// ---- panes ------------------------------------------------------------------------------------
+
+const viewer = $('viewer');
+const view3d = new View3D($('view3d'), {
+    getCamera: () => state.camera,
+    setCamera: (cam) => {
+        if (!info) return;
+        state.camera = cam;
+        sceneChanged();
+        if (state.panes.includes('oblique')) slicesChanged();
+    },
+    reset: () => resetCamera(),
+    interaction: (active) => {
+        interacting = active;
+    },
+});
+
+const slotEls = [...document.querySelectorAll('.pane-slice')];
+const slicePanes = slotEls.map((el, slot) => {
+    const select = el.querySelector('select.orientation');
+    for (const o of ORIENTATIONS) select.add(new Option(TITLES[o], o));
+    select.addEventListener('change', () => setOrientation(slot, select.value));
+    return new SlicePane(el, state.panes[slot], {
+        setCentre: (p) => {
+            if (!info || !p) return;
+            state.centre = clampToBounds(p, volumeBounds(info));
+            slicesChanged();
+        },
+        windowLevel: (name, delta, start) => windowLevelDrag(delta, start),
+        scroll: (name, steps) => scrollSlice(name, steps),
+    });
+});
+
+function paneByName(name) {
+    if (name === '3d') return view3d;
+    return slicePanes.find((p) => p.name === name) ?? null;
+}
+
+function setOrientation(slot, orientation) {
+    const other = state.panes.indexOf(orientation);
+    if (other === slot) return;
+    // Swap with the pane that shows it, so each orientation has one pane (frames name their pane).
+    if (other >= 0) state.panes[other] = state.panes[slot];
+    state.panes[slot] = orientation;
+    applyPaneNames();
+    slicesChanged(true);
+    hashChanged();
+}
+
+function applyPaneNames() {
+    slicePanes.forEach((pane, slot) => {
+        pane.name = state.panes[slot];
+        pane.bitmap = null;
+        slotEls[slot].querySelector('select.orientation').value = pane.name;
+        slotEls[slot].setAttribute('aria-label', `${TITLES[pane.name]} slice`);
+        lastSeq.delete(pane.name);
+    });
+}
+
+function visible(name) {
+    return state.layout === '2x2' || state.maximized === name;
+}
+
+function applyLayout() {
+    viewer.classList.toggle('layout-2x2', state.layout === '2x2');
+    viewer.classList.toggle('layout-1x1', state.layout === '1x1');
+    const names = ['3d', ...state.panes];
+    if (!names.includes(state.maximized)) state.maximized = '3d';
+    document.querySelectorAll('.pane').forEach((el) => {
+        const name = el.dataset.pane === '3d' ? '3d' : state.panes[Number(el.dataset.slot)];
+        el.classList.toggle('shown', state.maximized === name);
+        const btn = el.querySelector('.maximize');
+        btn.textContent = state.layout === '1x1' ? '⤡' : '⤢';
+        btn.setAttribute('aria-label', state.layout === '1x1' ? 'Back to the 2×2 layout' : 'Show this pane alone');
+    });
+    $('layout').firstChild.textContent = state.layout === '2x2' ? 'Layout 1×1 ' : 'Layout 2×2 ';
+    resizeCanvases();
+}
+
+function toggleLayout(name) {
+    if (state.layout === '2x2') {
+        state.layout = '1x1';
+        if (name) state.maximized = name;
+    } else {
+        state.layout = '2x2';
+    }
+    applyLayout();
+    hashChanged();
+}
+
+document.querySelectorAll('.maximize').forEach((btn) => {
+    btn.addEventListener('click', () => {
+        toggleLayout(btn.dataset.pane === '3d' ? '3d' : state.panes[Number(btn.dataset.slot)]);
+    });
+});
+
+// Canvas backing sizes follow their boxes (device pixels, within the daemon's limits).
+function requestSize(canvas) {
+    const r = canvas.getBoundingClientRect();
+    const dpr = Math.min(window.devicePixelRatio || 1, 2);
+    const maxW = hello?.maxWidth || 4096;
+    const maxH = hello?.maxHeight || 4096;
+    let w = Math.max(16, Math.round(r.width * dpr));
+    let h = Math.max(16, Math.round(r.height * dpr));
+    const k = Math.min(1, maxW / w, maxH / h);
+    w = Math.max(16, Math.floor(w * k));
+    h = Math.max(16, Math.floor(h * k));
+    return { w, h };
+}
+
+function resizeCanvases() {
+    let changed3d = false;
+    let changedSlices = false;
+    for (const canvas of document.querySelectorAll('.pane canvas')) {
+        if (canvas.getBoundingClientRect().width === 0) continue;
+        const { w, h } = requestSize(canvas);
+        if (canvas.width !== w || canvas.height !== h) {
+            canvas.width = w;
+            canvas.height = h;
+            if (canvas.id === 'view3d') changed3d = true;
+            else changedSlices = true;
+        }
+    }
+    view3d.paint();
+    updatePlanes();
+    slicePanes.forEach((p) => p.paint());
+    if (changed3d) sceneChanged();
+    // Resized panes, and panes that just became visible, need a slice.
+    slicesChanged(changedSlices);
+}
+
+let resizeTimer = null;
+new ResizeObserver(() => {
+    clearTimeout(resizeTimer);
+    resizeTimer = setTimeout(resizeCanvases, 120);
+}).observe(viewer);
+
+// ---- sending --------------------------------------------------------------------------------
+
+let sceneTimer = null;
+let sceneDirty = false;
+let lastSceneSent = 0;
+
+function sceneChanged() {
+    sceneDirty = true;
+    hashChanged();
+    if (!sceneTimer) {
+        const wait = Math.max(0, UPDATE_INTERVAL_MS - (performance.now() - lastSceneSent));
+        sceneTimer = setTimeout(flushScene, wait);
+    }
+}
+
+function flushScene() {
+    sceneTimer = null;
+    if (!sceneDirty || !info || !state.camera || !conn.connected || !visible('3d')) return;
+    if (conn.buffered > MAX_BUFFERED) {
+        sceneTimer = setTimeout(flushScene, UPDATE_INTERVAL_MS);
+        return;
+    }
+    sceneDirty = false;
+    lastSceneSent = performance.now();
+    const c = $('view3d');
+    const scene = sceneMessage(state, info, info.histogram, c.width, c.height, 'QUALITY_INTERACTIVE');
+    const id = conn.sendUpdate(scene);
+    if (id) {
+        debug.lastUpdateId = id;
+        debug.lastScene = scene;
+        debug.updatesSent = (debug.updatesSent ?? 0) + 1;
+    }
+}
+
+let slicesTimer = null;
+const sentSlices = new Map();   // pane -> JSON of the last request sent
+
+function slicesChanged(force = false) {
+    if (force) sentSlices.clear();
+    hashChanged();
+    if (!slicesTimer) slicesTimer = setTimeout(flushSlices, UPDATE_INTERVAL_MS);
+}
+
+function windowLevel() {
+    return state.window !== null ? { window: state.window, level: state.level } : null;
+}
+
+function updatePlanes() {
+    if (!info || !state.centre) return;
+    for (const pane of slicePanes) {
+        const c = pane.canvas;
+        pane.plane = slicePlane(pane.name, info, state.centre, state.camera, c.width, c.height);
+        pane.crosshair = state.centre;
+        const along = pane.name === 'oblique' ? '' : sliceLabel(pane.name, state.centre);
+        pane.info = `${along}${state.window !== null ? `  W ${fmt(state.window)} L ${fmt(state.level)}` : ''}`;
+    }
+}
+
+function sliceLabel(name, p) {
+    const v = name === 'axial' ? p[2] : name === 'coronal' ? p[1] : p[0];
+    const l = name === 'axial' ? (v >= 0 ? 'S' : 'I') : name === 'coronal' ? (v >= 0 ? 'P' : 'A') : (v >= 0 ? 'L' : 'R');
+    return `${l} ${Math.abs(v).toFixed(1)} mm`;
+}
+
+function flushSlices() {
+    slicesTimer = null;
+    if (!info || !state.centre || !conn.connected) return;
+    updatePlanes();
+    for (const pane of slicePanes) {
+        pane.paint();
+        if (!visible(pane.name) || !pane.plane) continue;
+        const c = pane.canvas;
+        const req = sliceRequest(pane.name, pane.plane, state.volumeId, windowLevel(), c.width, c.height);
+        const text = JSON.stringify(req);
+        if (sentSlices.get(pane.name) === text) continue;
+        const id = conn.sendSlice(req);
+        if (id) {
+            sentSlices.set(pane.name, text);
+            debug.slicesSent = (debug.slicesSent ?? 0) + 1;
+            debug.lastSliceId[pane.name] = id;
+        }
+    }
+}
+
+// ---- volumes ----------------------------------------------------------------------------------
+
+function describe(v) {
+    const d = (v.dims ?? []).map(Number);
+    const s = v.spacing ?? {};
+    const sp = [s.x, s.y, s.z].map((x) => Number(x ?? 0).toFixed(2)).join(' × ');
+    return `${d.join(' × ')} · ${sp} mm${v.modality ? ` · ${v.modality}` : ''}`;
+}
+
+function renderVolumeList() {
+    const ul = $('volume-list');
+    ul.replaceChildren();
+    if (volumes.length === 0) {
+        const li = document.createElement('li');
+        li.className = 'empty';
+        li.textContent = 'No volume loaded. Load one by its path under a data root.';
+        ul.append(li);
+        return;
+    }
+    for (const v of volumes) {
+        const li = document.createElement('li');
+        const b = document.createElement('button');
+        b.type = 'button';
+        b.setAttribute('role', 'option');
+        b.setAttribute('aria-selected', String(v.id === state.volumeId));
+        b.dataset.id = v.id;
+        const name = document.createElement('span');
+        name.className = 'name';
+        name.textContent = v.name || v.id;
+        const meta = document.createElement('span');
+        meta.className = 'meta';
+        meta.textContent = describe(v);
+        b.append(name, meta);
+        b.title = v.description || v.name || v.id;
+        b.addEventListener('click', () => selectVolume(v.id, false));
+        li.append(b);
+        ul.append(li);
+    }
+}
+
+function selectVolume(id, keepView) {
+    if (!keepView && id !== state.volumeId) {
+        // A new volume starts from its own defaults; the layout stays.
+        const fresh = defaultState();
+        Object.assign(state, {
+            camera: null, points: null, centre: null, window: null, level: null, iso: null,
+            shift: 0, shade: null, crop: fresh.crop, clip: fresh.clip,
+            highlight: { ...fresh.highlight, colour: state.highlight.colour },
+            preset: '',
+        });
+        lastStill = null;
+    }
+    state.volumeId = id;
+    pendingVolumeId = id;
+    renderVolumeList();
+    conn.send({ getVolume: { id } });
+}
+
+function volumeArrived(v) {
+    if (v.id !== pendingVolumeId && v.id !== state.volumeId) return;
+    pendingVolumeId = '';
+    fetched = true;
+    info = v;
+    const b = volumeBounds(info);
+    const hist = info.histogram ?? { lo: info.valueRange?.[0] ?? 0, hi: info.valueRange?.[1] ?? 1, counts: [] };
+    info.histogram = hist;
+    const lo = Number(hist.lo ?? 0);
+    const hi = Number(hist.hi ?? 1);
+    if (!state.camera) state.camera = defaultCamera(info);
+    if (!state.centre) state.centre = b.centre;
+    state.centre = clampToBounds(state.centre, b);
+    if (state.window === null) {
+        const p1 = histogramPercentile(hist, 0.01);
+        const p99 = histogramPercentile(hist, 0.99);
+        state.window = Math.max(p99 - p1, 1e-6);
+        state.level = (p1 + p99) / 2;
+    }
+    if (state.iso === null) state.iso = histogramPercentile(hist, 0.5);
+    if (!state.highlight.on && state.highlight.lo === state.highlight.hi) {
+        state.highlight.lo = histogramPercentile(hist, 0.7);
+        state.highlight.hi = histogramPercentile(hist, 0.9);
+    }
+    if (!state.preset || !(hello?.presets ?? []).includes(state.preset)) state.preset = defaultPreset(info);
+    $('volume-title').textContent = `${info.name || info.id} — ${describe(info)}`;
+    for (const w of info.warnings ?? []) toast(`${info.name}: ${w}`);
+    setRange('iso', lo, hi, state.iso);
+    setRange('hl-lo', lo, hi, state.highlight.lo);
+    setRange('hl-hi', lo, hi, state.highlight.hi);
+    setRange('shift', -(hi - lo), hi - lo, state.shift);
+    editor.setHistogram(hist);
+    cropLegend();
+    syncControls();
+    sceneChanged();
+    slicesChanged(true);
+}
+
+// The daemon's own choice (server DefaultPreset): CT-Bone for CT, MR-Default otherwise.
+function defaultPreset(v) {
+    const list = hello?.presets ?? [];
+    const ct = (v.modality ?? '').toUpperCase() === 'CT' || Number(v.valueRange?.[0] ?? 0) <= -500;
+    const want = ct ? 'CT-Bone' : 'MR-Default';
+    return list.includes(want) ? want : (list[0] ?? want);
+}
+
+$('load-form').addEventListener('submit', (e) => {
+    e.preventDefault();
+    const path = $('load-path').value.trim();
+    if (!path) {
+        showError('Nothing to load.', 'Type a file or DICOM folder path relative to a data root, e.g. mricron/ch2.nii.gz.');
+        return;
+    }
+    if (!conn.send({ loadVolume: { path } })) {
+        showError('Not connected.', 'The daemon is unreachable; loading will work once the connection is back.');
+        return;
+    }
+    loading = { path };
+    $('load-progress').hidden = false;
+    $('load-bar').value = 0;
+    $('load-stage').textContent = 'starting';
+});
+
+let loading = null;
+
+function progressArrived(p) {
+    debug.progress.push({ fraction: p.fraction, stage: p.stage, volume: p.volume?.id ?? '' });
+    const bar = $('load-bar');
+    $('load-progress').hidden = false;
+    bar.value = Math.min(1, Math.max(0, Number(p.fraction ?? 0)));
+    $('load-stage').textContent = `${p.stage || 'loading'} ${Math.round(bar.value * 100)} %`;
+    if (p.volume) {
+        loading = null;
+        setTimeout(() => { $('load-progress').hidden = true; }, 800);
+        toast(`Loaded ${p.volume.name || p.volume.id}`);
+        state.volumeId = '';   // so selecting it starts fresh
+        selectVolume(p.volume.id, false);
+        conn.send({ listVolumes: {} });
+    }
+}
+
+// ---- controls ---------------------------------------------------------------------------------
+
+const editor = new TfEditor($('tf'), {
+    change: (points) => {
+        if (!info) return;
+        state.points = points.map((p) => ({ ...p, x: p.x - state.shift }));
+        $('tf-source').textContent = 'edited';
+        sceneChanged();
+    },
+    select: (p) => showSelectedPoint(p),
+});
+new ResizeObserver(() => editor.paint()).observe($('tf'));
+
+function showSelectedPoint(p) {
+    const input = $('tf-colour');
+    input.disabled = !p;
+    if (p) {
+        input.value = rgbToHex(p);
+        $('tf-readout').textContent = `value ${fmt(p.x)} · opacity ${p.a.toFixed(2)}`;
+    } else {
+        input.value = '#ffffff';
+        $('tf-readout').textContent = 'no point selected';
+    }
+}
+
+$('tf-colour').addEventListener('input', (e) => editor.setSelectedColour(hexToRgb(e.target.value)));
+$('tf-reset').addEventListener('click', () => {
+    state.points = null;
+    syncEditor();
+    sceneChanged();
+});
+
+function syncEditor() {
+    if (!info) return;
+    const hist = info.histogram;
+    const pts = state.points
+        ? state.points.map((p) => ({ ...p, x: p.x + state.shift }))
+        : seedPoints(state.preset, hist, state.shift);
+    editor.setPoints(pts, true);
+    showSelectedPoint(editor.selectedPoint());
+    $('tf-source').textContent = state.points ? 'edited'
+        : knownPreset(state.preset) ? `preset ${state.preset}` : 'default ramp (preset points unknown)';
+}
+
+MODES.forEach((m) => {
+    const b = document.createElement('button');
+    b.type = 'button';
+    b.setAttribute('role', 'radio');
+    b.dataset.mode = m.value;
+    b.innerHTML = `${m.label} <kbd>${m.key}</kbd>`;
+    b.addEventListener('click', () => setMode(m.value));
+    $('modes').append(b);
+});
+
+function setMode(mode) {
+    state.mode = mode;
+    syncControls();
+    sceneChanged();
+}
+
+function setRange(id, lo, hi, value) {
+    const el = $(id);
+    el.min = String(lo);
+    el.max = String(hi > lo ? hi : lo + 1);
+    el.step = String((hi - lo) / 1000 || 0.001);
+    el.value = String(value);
+}
+
+function bindSlider(id, apply) {
+    $(id).addEventListener('input', (e) => {
+        apply(Number(e.target.value));
+        syncControls();
+        sceneChanged();
+    });
+}
+bindSlider('iso', (v) => { state.iso = v; });
+bindSlider('shift', (v) => { state.shift = v; syncEditor(); });
+bindSlider('hl-lo', (v) => { state.highlight.lo = v; });
+bindSlider('hl-hi', (v) => { state.highlight.hi = v; });
+bindSlider('clip-offset', (v) => { state.clip.offset = v; });
+
+function bindCheck(id, apply) {
+    $(id).addEventListener('change', (e) => {
+        apply(e.target.checked);
+        syncControls();
+        sceneChanged();
+    });
+}
+bindCheck('shade', (on) => { state.shade = on; });
+bindCheck('gradient', (on) => { state.gradientOpacity = on; });
+bindCheck('stereo', (on) => { state.stereo = on; });
+bindCheck('hl-on', (on) => { state.highlight.on = on; });
+bindCheck('clip-on', (on) => { state.clip.on = on; });
+bindCheck('clip-flip', (on) => { state.clip.flip = on; });
+
+$('hl-colour').addEventListener('input', (e) => {
+    state.highlight.colour = e.target.value;
+    sceneChanged();
+});
+$('clip-axis').addEventListener('change', (e) => {
+    state.clip.axis = e.target.value;
+    sceneChanged();
+});
+$('preset').addEventListener('change', (e) => {
+    state.preset = e.target.value;
+    state.points = null;
+    state.shade = null;
+    syncControls();
+    sceneChanged();
+});
+
+// Crop: six sliders, from/to per index axis, kept at least 1 % apart.
+const cropInputs = [];
+['i', 'j', 'k'].forEach((axis, a) => {
+    const label = document.createElement('span');
+    label.className = 'axis';
+    label.id = `crop-${axis}`;
+    label.textContent = axis;
+    $('crop').append(label);
+    for (const end of [0, 1]) {
+        const input = document.createElement('input');
+        input.type = 'range';
+        input.min = '0';
+        input.max = '1';
+        input.step = '0.01';
+        const idx = a + 3 * end;
+        input.value = String(state.crop[idx]);
+        input.setAttribute('aria-label', `Crop ${axis} ${end ? 'to' : 'from'} (fraction)`);
+        input.addEventListener('input', () => {
+            const v = Number(input.value);
+            if (end === 0) state.crop[idx] = Math.min(v, state.crop[idx + 3] - 0.01);
+            else state.crop[idx] = Math.max(v, state.crop[idx - 3] + 0.01);
+            input.value = String(state.crop[idx]);
+            sceneChanged();
+        });
+        cropInputs[idx] = input;
+        $('crop').append(input);
+    }
+});
+
+function cropLegend() {
+    const names = [['R', 'L'], ['A', 'P'], ['I', 'S']];
+    volumeAxes(info).forEach((ax, a) => {
+        const m = ax.map(Math.abs);
+        const i = m.indexOf(Math.max(...m));
+        const from = names[i][ax[i] > 0 ? 0 : 1];
+        const to = names[i][ax[i] > 0 ? 1 : 0];
+        $(`crop-${'ijk'[a]}`).textContent = `${'ijk'[a]} ${from}→${to}`;
+    });
+}
+
+// Puts every control in line with the state.
+function syncControls() {
+    document.querySelectorAll('#modes button').forEach((b) => {
+        b.setAttribute('aria-checked', String(b.dataset.mode === state.mode));
+        b.setAttribute('aria-pressed', String(b.dataset.mode === state.mode));
+    });
+    $('iso-row').hidden = state.mode !== 'BLEND_MODE_ISO';
+    if (state.iso !== null) $('iso-out').textContent = fmt(state.iso);
+    $('preset').value = state.preset;
+    $('shift').value = String(state.shift);
+    $('shift-out').textContent = fmt(state.shift);
+    $('shade').checked = state.shade ?? presetShade(state.preset);
+    $('gradient').checked = state.gradientOpacity;
+    $('stereo').checked = state.stereo;
+    $('hl-on').checked = state.highlight.on;
+    $('hl-lo-out').textContent = fmt(state.highlight.lo);
+    $('hl-hi-out').textContent = fmt(state.highlight.hi);
+    $('hl-colour').value = state.highlight.colour;
+    state.crop.forEach((v, i) => { if (cropInputs[i]) cropInputs[i].value = String(v); });
+    $('clip-on').checked = state.clip.on;
+    $('clip-axis').value = state.clip.axis;
+    $('clip-offset').value = String(state.clip.offset);
+    $('clip-offset-out').textContent = state.clip.offset.toFixed(2);
+    $('clip-flip').checked = state.clip.flip;
+    syncEditor();
+}
+
+function resetCamera() {
+    if (!info) return;
+    state.camera = defaultCamera(info);
+    sceneChanged();
+    if (state.panes.includes('oblique')) slicesChanged();
+}
+
+// Window/level by right-drag: horizontal widens the window, vertical raises the level.
+let wlStart = null;
+function windowLevelDrag(delta, start) {
+    if (!info) return;
+    if (start) wlStart = { window: state.window, level: state.level };
+    if (!delta || !wlStart) {
+        wlStart = null;
+        return;
+    }
+    const hist = info.histogram;
+    const range = Math.max(Number(hist.hi) - Number(hist.lo), 1e-6);
+    const k = range / 400;
+    state.window = Math.max(range / 1000, wlStart.window + delta.dx * k);
+    state.level = wlStart.level + delta.dy * k;
+    slicesChanged();
+}
+
+function scrollSlice(name, steps) {
+    const pane = paneByName(name);
+    if (!info || !pane?.plane) return;
+    const into = scale(pane.plane.towardsViewer, -1);
+    const step = sliceStep(info, into);
+    state.centre = clampToBounds(add(state.centre, scale(into, step * steps)), volumeBounds(info));
+    slicesChanged();
+}
+
+// ---- frames -----------------------------------------------------------------------------------
+
+function mimeOf(image) {
+    if (image[0] === 0x89 && image[1] === 0x50) return 'image/png';
+    if (image[0] === 0xff && image[1] === 0xd8) return 'image/jpeg';
+    return '';
+}
+
+async function frameArrived({ header, image, latencyMs, bytes }) {
+    const name = header.pane || '3d';
+    const pane = paneByName(name);
+    if (!pane) return;
+    const seq = Number(header.sequence ?? 0);
+    if (seq < (lastSeq.get(name) ?? -1)) return;   // an older frame overtaken by a newer one
+    lastSeq.set(name, seq);
+    const quality = header.stats?.quality ?? 'QUALITY_STILL';
+    const still = quality !== 'QUALITY_INTERACTIVE';
+    const type = mimeOf(image);
+    debug.counts[name] = (debug.counts[name] ?? 0) + 1;
+    debug.frames[name] = {
+        sequence: seq, updateId: header.updateId ?? '', quality, width: header.width,
+        height: header.height, format: header.format ?? '', bytes, imageBytes: image.length,
+        latencyMs, at: performance.now(), stats: header.stats ?? {},
+    };
+    if (name === '3d') {
+        if (!still) debug.interactives = (debug.interactives ?? 0) + 1;
+        if (still) {
+            debug.stills += 1;
+            if (type === 'image/png') {
+                lastStill = { image: image.slice(), width: header.width, height: header.height, sequence: seq };
+            }
+        }
+        frameTimes.push(performance.now());
+        statusFrame(header, latencyMs, bytes, still);
+    }
+    if (!type) {
+        showError('Unreadable frame.', 'The daemon sent an image that is neither PNG nor JPEG.');
+        return;
+    }
+    let bitmap;
+    try {
+        bitmap = await createImageBitmap(new Blob([image], { type }));
+    } catch {
+        return;
+    }
+    if (seq !== lastSeq.get(name)) {
+        bitmap.close();
+        return;   // a newer frame arrived while this one decoded
+    }
+    bitmaps[name] = bitmap;
+    bitmapSeq[name] = seq;
+    pane.show(bitmap);
+}
+
+// ---- status line --------------------------------------------------------------------------------
+
+function statusFrame(header, latencyMs, bytes, still) {
+    const badge = $('badge');
+    badge.textContent = still ? 'still' : 'interactive';
+    badge.className = `badge ${still ? 'still' : 'interactive'}`;
+    $('st-quality').textContent = still ? 'still' : 'interactive';
+    $('st-size').textContent = `${header.width}×${header.height}, ${(bytes / 1024).toFixed(1)} KiB`;
+    const s = header.stats ?? {};
+    if (s.renderMs !== undefined) $('st-render').textContent = `${Number(s.renderMs).toFixed(0)} ms`;
+    if (s.backend) $('st-backend').textContent = s.backend;
+    if (latencyMs !== null) {
+        const st = conn.latencyStats();
+        $('st-latency').textContent = `${latencyMs.toFixed(0)} ms (p50 ${st.p50.toFixed(0)})`;
+    }
+}
+
+setInterval(() => {
+    const now = performance.now();
+    while (frameTimes.length && now - frameTimes[0] > 1000) frameTimes.shift();
+    $('st-fps').textContent = String(frameTimes.length);
+}, 500);
+
+// ---- connection events ------------------------------------------------------------------------
+
+function setConn(text, cls) {
+    const el = $('conn');
+    el.textContent = text;
+    el.className = `conn ${cls}`;
+}
+
+conn.on('connecting', () => {
+    if (!conn.everConnected) setConn('Connecting…', '');
+});
+conn.on('hello', ({ hello: h, reconnected }) => {
+    hello = h;
+    debug.hellos += 1;
+    setConn(`Connected${reconnected ? ' again' : ''}`, 'ok');
+    $('conn-retry').hidden = true;
+    viewer.classList.remove('offline');
+    $('st-backend').textContent = h.backend || '–';
+    const select = $('preset');
+    select.replaceChildren(...(h.presets ?? []).map((p) => new Option(p, p)));
+    lastSeq.clear();
+    for (const k of Object.keys(bitmapSeq)) delete bitmapSeq[k];
+    sentSlices.clear();
+    fetched = false;
+    hideError('connection');
+    resizeCanvases();
+    conn.send({ listVolumes: {} });
+});
+conn.on('authRequired', () => {
+    setConn('Token needed', 'bad');
+    const input = document.createElement('input');
+    input.type = 'password';
+    input.autocomplete = 'off';
+    input.setAttribute('aria-label', 'Access token');
+    const go = document.createElement('button');
+    go.type = 'button';
+    go.textContent = 'Connect';
+    go.addEventListener('click', () => {
+        const token = input.value.trim();
+        if (!token) return;
+        sessionStorage.setItem('surlens-token', token);
+        hideError();
+        conn.authenticate(token);
+    });
+    input.addEventListener('keydown', (e) => { if (e.key === 'Enter') go.click(); });
+    showError('This daemon needs an access token.', 'Enter the token you were given:', []);
+    $('error-actions').replaceChildren(input, go);
+    input.focus();
+});
+conn.on('disconnected', () => {
+    viewer.classList.add('offline');
+});
+conn.on('retrying', ({ delayMs, attempt }) => {
+    setConn(`Disconnected — reconnecting in ${(delayMs / 1000).toFixed(1)} s (attempt ${attempt})`, 'bad');
+    $('conn-retry').hidden = false;
+    viewer.classList.add('offline');
+});
+$('conn-retry').addEventListener('click', () => conn.retryNow());
+
+conn.on('volumes', (list) => {
+    volumes = list;
+    renderVolumeList();
+    if (pendingVolumeId && volumes.some((v) => v.id === pendingVolumeId)) return;
+    if (state.volumeId && volumes.some((v) => v.id === state.volumeId)) {
+        // Reconnected, or opened from a link: keep the view, fetch the volume's details again.
+        if (!fetched || info?.id !== state.volumeId) selectVolume(state.volumeId, true);
+    } else if (volumes.length) {
+        if (state.volumeId) {
+            showError('Volume not found.', 'The volume this view showed is not on the daemon any more; showing the first loaded volume instead.');
+        }
+        selectVolume(volumes[0].id, false);
+    } else {
+        info = null;
+        state.volumeId = '';
+        $('volume-title').textContent = 'no volume loaded';
+    }
+});
+conn.on('volume', (v) => {
+    // A load may end with the volume itself rather than a last progress message carrying it.
+    if (loading && v.id !== pendingVolumeId && v.id !== state.volumeId) {
+        progressArrived({ fraction: 1, stage: 'done', volume: v });
+        return;
+    }
+    volumeArrived(v);
+});
+conn.on('progress', (p) => progressArrived(p));
+conn.on('frame', (f) => { void frameArrived(f); });
+conn.on('protocolError', ({ message }) => showError('Protocol error.', message));
+conn.on('error', (e) => {
+    debug.errors.push(e);
+    const code = e.code || 'ERROR';
+    let advice = '';
+    if (code === 'UNAUTHENTICATED' || code === 'PERMISSION_DENIED') {
+        // A wrong token: forget it, so the next connection asks for the right one.
+        sessionStorage.removeItem('surlens-token');
+        conn.token = '';
+        advice = ' Enter the right token when asked, or open this page with ?token=YOUR_TOKEN.';
+    } else if (code === 'RESOURCE_EXHAUSTED') {
+        advice = ' Try a smaller window or the 2×2 layout.';
+    }
+    if (loading) {
+        loading = null;
+        $('load-progress').hidden = true;
+        showError('Loading failed.', `${e.message || code}`);
+        return;
+    }
+    if (code === 'NOT_FOUND' && pendingVolumeId) {
+        pendingVolumeId = '';
+        showError('Volume not found.', `${e.message} The list is refreshed.`, [
+            { label: 'Refresh list', fn: () => conn.send({ listVolumes: {} }) },
+        ]);
+        conn.send({ listVolumes: {} });
+        return;
+    }
+    showError(`${code.replace(/_/g, ' ').toLowerCase()}:`, `${e.message || ''}${advice}`);
+});
+
+// ---- messages to the user -----------------------------------------------------------------------
+
+let errorTag = '';
+function showError(title, message, actions = [], tag = '') {
+    errorTag = tag;
+    $('error-title').textContent = title;
+    $('error-message').textContent = message;
+    $('error-actions').replaceChildren(...actions.map((a) => {
+        const b = document.createElement('button');
+        b.type = 'button';
+        b.textContent = a.label;
+        b.addEventListener('click', () => { hideError(); a.fn(); });
+        return b;
+    }));
+    $('error').hidden = false;
+}
+function hideError(tag) {
+    if (tag && errorTag !== tag) return;
+    $('error').hidden = true;
+}
+$('error-close').addEventListener('click', () => hideError());
+
+let toastTimer = null;
+function toast(text) {
+    const t = $('toast');
+    t.textContent = text;
+    t.hidden = false;
+    clearTimeout(toastTimer);
+    toastTimer = setTimeout(() => { t.hidden = true; }, 3000);
+}
+
+// ---- view actions -------------------------------------------------------------------------------
+
+function savePng() {
+    if (!lastStill) {
+        toast('No still frame yet: wait until the view stops moving.');
+        return;
+    }
+    const blob = new Blob([lastStill.image], { type: 'image/png' });
+    const a = document.createElement('a');
+    a.href = URL.createObjectURL(blob);
+    const name = (info?.name || 'view').replace(/\.(nii|gz|nrrd|mha|mhd|vti)/g, '').replace(/[^\w.-]+/g, '_');
+    const stamp = new Date().toISOString().replace(/[:T]/g, '-').slice(0, 19);
+    a.download = `surlens-${name}-${stamp}.png`;
+    document.body.append(a);
+    a.click();
+    a.remove();
+    setTimeout(() => URL.revokeObjectURL(a.href), 10000);
+}
+
+function viewLink() {
+    return `${location.origin}${location.pathname}${location.search}#${encodeHash(state)}`;
+}
+
+async function copyLink() {
+    const link = viewLink();
+    const out = $('link-out');
+    out.value = link;
+    try {
+        await navigator.clipboard.writeText(link);
+        out.hidden = true;
+        toast('Link to this view copied.');
+    } catch {
+        out.hidden = false;
+        out.focus();
+        out.select();
+        toast('Copy the selected link (Ctrl+C).');
+    }
+}
+
+let hashTimer = null;
+function hashChanged() {
+    clearTimeout(hashTimer);
+    hashTimer = setTimeout(() => {
+        if (state.volumeId) history.replaceState(null, '', `#${encodeHash(state)}`);
+    }, 400);
+}
+
+$('layout').addEventListener('click', () => toggleLayout(null));
+$('reset').addEventListener('click', () => resetCamera());
+$('save').addEventListener('click', () => savePng());
+$('copy-link').addEventListener('click', () => { void copyLink(); });
+
+function openHelp(open) {
+    $('help').hidden = !open;
+    if (open) $('help-close').focus();
+}
+$('help-button').addEventListener('click', () => openHelp(true));
+$('help-close').addEventListener('click', () => openHelp(false));
+$('help').addEventListener('click', (e) => { if (e.target === $('help')) openHelp(false); });
+
+document.addEventListener('keydown', (e) => {
+    if (e.key === 'Escape') {
+        openHelp(false);
+        return;
+    }
+    const t = e.target;
+    if (e.ctrlKey || e.metaKey || e.altKey) return;
+    if (t instanceof HTMLInputElement && t.type !== 'checkbox' && t.type !== 'range') return;
+    if (t instanceof HTMLSelectElement || t instanceof HTMLTextAreaElement) return;
+    const mode = MODES.find((m) => m.key === e.key);
+    const toggles = { s: 'shade', g: 'gradient', a: 'stereo' };
+    if (mode) setMode(mode.value);
+    else if (e.key === 'r') resetCamera();
+    else if (toggles[e.key]) $(toggles[e.key]).click();
+    else if (e.key === 'l') toggleLayout(null);
+    else if (e.key === 'p') savePng();
+    else if (e.key === '?') openHelp($('help').hidden);
+    else return;
+    e.preventDefault();
+});
+
+// ---- debug hook for the browser tests ---------------------------------------------------------
+
+// A 32x32 RGB digest of the last decoded frame of a pane (the frame only, no overlays).
+async function digest(name) {
+    const bmp = bitmaps[name];
+    if (!bmp) return null;
+    const c = new OffscreenCanvas(32, 32);
+    const ctx = c.getContext('2d');
+    ctx.drawImage(bmp, 0, 0, 32, 32);
+    const d = ctx.getImageData(0, 0, 32, 32).data;
+    const out = [];
+    for (let i = 0; i < d.length; i += 4) out.push(d[i], d[i + 1], d[i + 2]);
+    return out;
+}
+
+window.__surlens = {
+    state,
+    debug,
+    get info() { return info; },
+    get hello() { return hello; },
+    get connected() { return conn.connected; },
+    get reconnects() { return conn.reconnects; },
+    get lastStill() { return lastStill; },
+    get interacting() { return interacting; },
+    // True while a change waits to be sent (the next frame will not answer it yet).
+    pending: () => sceneDirty || sceneTimer !== null,
+    slicesPending: () => slicesTimer !== null,
+    latency: () => conn.latencyStats(),
+    resetLatency: () => conn.resetLatencies(),
+    latencies: () => [...conn.latencies],
+    digest,
+    decodedSeq: (name) => bitmapSeq[name] ?? -1,
+    viewLink,
+    // CSS-pixel centres of the editor's handles, relative to the page.
+    tfHandles: () => {
+        const r = $('tf').getBoundingClientRect();
+        return editor.points.map((p) => {
+            const s = editor.toScreen(p);
+            return { x: r.left + s.x, y: r.top + s.y, value: p.x, opacity: p.a };
+        });
+    },
+    camera: () => (state.camera ? cloneCamera(state.camera) : null),
+};
+
+// ---- start ------------------------------------------------------------------------------------
+
+applyPaneNames();
+applyLayout();
+syncControls();
+conn.open();

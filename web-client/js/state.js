@@ -1,0 +1,223 @@
+// The view state (what the user sees and can restore), its URL-hash codec, and its translation to
+// the daemon's messages (proto3 JSON of Scene and SliceRequest). One place maps state to proto.
+
+import { add, scale, validCamera, viewBasis, volumeBounds } from './camera.js';
+import { defaultGradientOpacity, presetLighting, presetShade } from './presets.js';
+
+export const MODES = [
+    { key: '1', value: 'BLEND_MODE_DVR', label: 'DVR' },
+    { key: '2', value: 'BLEND_MODE_MIP', label: 'MIP' },
+    { key: '3', value: 'BLEND_MODE_MINIP', label: 'MinIP' },
+    { key: '4', value: 'BLEND_MODE_AVERAGE', label: 'Average' },
+    { key: '5', value: 'BLEND_MODE_ISO', label: 'Isosurface' },
+];
+export const ORIENTATIONS = ['axial', 'coronal', 'sagittal', 'oblique'];
+export const CLIP_AXES = ['view', 'x', 'y', 'z'];
+
+export function defaultState() {
+    return {
+        volumeId: '',
+        camera: null,                 // {position, focalPoint, viewUp, viewAngleDeg, orthographic, parallelScale}
+        mode: 'BLEND_MODE_DVR',
+        iso: null,                    // real units; null: the median tissue value
+        preset: '',                   // '' until the server's list arrives
+        shift: 0,                     // real units added to every point
+        shade: null,                  // null: the preset's choice
+        gradientOpacity: false,
+        points: null,                 // editor points [{x, a, r, g, b}] before shift; null: the preset
+        highlight: { on: false, lo: 0, hi: 0, colour: '#ff3030' },
+        crop: [0, 0, 0, 1, 1, 1],
+        clip: { on: false, axis: 'view', offset: 0, flip: false },
+        stereo: false,
+        layout: '2x2',
+        maximized: '3d',              // the pane shown alone in the 1x1 layout
+        panes: ['axial', 'coronal', 'sagittal'],
+        centre: null,                 // shared crosshair point, LPS mm
+        window: null,                 // slice window/level, real units; null: from the histogram
+        level: null,
+    };
+}
+
+// ---- URL hash -------------------------------------------------------------------------------
+
+const round = (x, d = 3) => Math.round(x * 10 ** d) / 10 ** d;
+const roundVec = (v) => v.map((x) => round(x));
+
+function b64urlEncode(text) {
+    const bytes = new TextEncoder().encode(text);
+    let bin = '';
+    for (const b of bytes) bin += String.fromCharCode(b);
+    return btoa(bin).replace(/\+/g, '-').replace(/\//g, '_').replace(/=+$/, '');
+}
+
+function b64urlDecode(text) {
+    const b64 = text.replace(/-/g, '+').replace(/_/g, '/');
+    const bin = atob(b64 + '='.repeat((4 - (b64.length % 4)) % 4));
+    const bytes = Uint8Array.from(bin, (c) => c.charCodeAt(0));
+    return new TextDecoder().decode(bytes);
+}
+
+export function encodeHash(s) {
+    const compact = {
+        v: s.volumeId,
+        m: s.mode,
+        p: s.preset,
+        sh: round(s.shift),
+        l: s.layout,
+        mx: s.maximized,
+        pn: s.panes,
+    };
+    if (s.camera) {
+        compact.c = [roundVec(s.camera.position), roundVec(s.camera.focalPoint),
+            roundVec(s.camera.viewUp), round(s.camera.viewAngleDeg), s.camera.orthographic ? 1 : 0,
+            round(s.camera.parallelScale)];
+    }
+    if (s.iso !== null) compact.iso = round(s.iso);
+    if (s.shade !== null) compact.sd = s.shade ? 1 : 0;
+    if (s.gradientOpacity) compact.go = 1;
+    if (s.points) compact.pts = s.points.map((q) => [round(q.x), round(q.a), round(q.r), round(q.g), round(q.b)]);
+    if (s.highlight.on) compact.hl = [round(s.highlight.lo), round(s.highlight.hi), s.highlight.colour];
+    if (s.crop.some((x, i) => x !== (i < 3 ? 0 : 1))) compact.cr = s.crop.map((x) => round(x, 4));
+    if (s.clip.on) compact.cl = [s.clip.axis, round(s.clip.offset, 4), s.clip.flip ? 1 : 0];
+    if (s.stereo) compact.st = 1;
+    if (s.centre) compact.ce = roundVec(s.centre);
+    if (s.window !== null) compact.wl = [round(s.window), round(s.level)];
+    return 's=' + b64urlEncode(JSON.stringify(compact));
+}
+
+const isNum = (x) => typeof x === 'number' && Number.isFinite(x);
+const isVec = (v) => Array.isArray(v) && v.length === 3 && v.every(isNum);
+const clamp01 = (x) => Math.min(1, Math.max(0, x));
+
+// Reads a hash written by encodeHash; anything missing or malformed keeps its default.
+export function decodeHash(hash) {
+    const s = defaultState();
+    const m = /(?:^#?|&)s=([A-Za-z0-9_-]+)/.exec(hash || '');
+    if (!m) return s;
+    let c;
+    try {
+        c = JSON.parse(b64urlDecode(m[1]));
+    } catch {
+        return s;
+    }
+    if (typeof c !== 'object' || c === null) return s;
+    if (typeof c.v === 'string') s.volumeId = c.v;
+    if (MODES.some((x) => x.value === c.m)) s.mode = c.m;
+    if (typeof c.p === 'string') s.preset = c.p;
+    if (isNum(c.sh)) s.shift = c.sh;
+    if (c.l === '1x1' || c.l === '2x2') s.layout = c.l;
+    if (typeof c.mx === 'string') s.maximized = c.mx;
+    if (Array.isArray(c.pn) && c.pn.length === 3 && c.pn.every((o) => ORIENTATIONS.includes(o)) &&
+        new Set(c.pn).size === 3) {
+        s.panes = c.pn;
+    }
+    if (Array.isArray(c.c) && c.c.length === 6 && isVec(c.c[0]) && isVec(c.c[1]) && isVec(c.c[2])) {
+        const cam = {
+            position: c.c[0], focalPoint: c.c[1], viewUp: c.c[2],
+            viewAngleDeg: isNum(c.c[3]) ? c.c[3] : 30, orthographic: c.c[4] === 1,
+            parallelScale: isNum(c.c[5]) ? c.c[5] : 100,
+        };
+        if (validCamera(cam)) s.camera = cam;
+    }
+    if (isNum(c.iso)) s.iso = c.iso;
+    if (c.sd === 0 || c.sd === 1) s.shade = c.sd === 1;
+    s.gradientOpacity = c.go === 1;
+    if (Array.isArray(c.pts) && c.pts.length >= 2 && c.pts.length <= 256 &&
+        c.pts.every((q) => Array.isArray(q) && q.length === 5 && q.every(isNum))) {
+        const pts = c.pts.map(([x, a, r, g, b]) => ({ x, a: clamp01(a), r: clamp01(r), g: clamp01(g), b: clamp01(b) }));
+        if (pts.every((q, i) => i === 0 || q.x >= pts[i - 1].x)) s.points = pts;
+    }
+    if (Array.isArray(c.hl) && c.hl.length === 3 && isNum(c.hl[0]) && isNum(c.hl[1]) &&
+        /^#[0-9a-f]{6}$/i.test(c.hl[2])) {
+        s.highlight = { on: true, lo: c.hl[0], hi: c.hl[1], colour: c.hl[2] };
+    }
+    if (Array.isArray(c.cr) && c.cr.length === 6 && c.cr.every(isNum)) {
+        const cr = c.cr.map(clamp01);
+        if (cr[0] < cr[3] && cr[1] < cr[4] && cr[2] < cr[5]) s.crop = cr;
+    }
+    if (Array.isArray(c.cl) && c.cl.length === 3 && CLIP_AXES.includes(c.cl[0]) && isNum(c.cl[1])) {
+        s.clip = { on: true, axis: c.cl[0], offset: Math.min(1, Math.max(-1, c.cl[1])), flip: c.cl[2] === 1 };
+    }
+    s.stereo = c.st === 1;
+    if (isVec(c.ce)) s.centre = c.ce;
+    if (Array.isArray(c.wl) && c.wl.length === 2 && isNum(c.wl[0]) && c.wl[0] > 0 && isNum(c.wl[1])) {
+        s.window = c.wl[0];
+        s.level = c.wl[1];
+    }
+    return s;
+}
+
+// ---- State -> proto JSON --------------------------------------------------------------------
+
+export const toVec3 = (v) => ({ x: v[0], y: v[1], z: v[2] });
+
+export function hexToRgb(hex) {
+    const n = parseInt(hex.slice(1), 16);
+    return { r: ((n >> 16) & 255) / 255, g: ((n >> 8) & 255) / 255, b: (n & 255) / 255 };
+}
+
+export function rgbToHex({ r, g, b }) {
+    const h = (x) => Math.round(clamp01(x) * 255).toString(16).padStart(2, '0');
+    return `#${h(r)}${h(g)}${h(b)}`;
+}
+
+// The clip plane's point and normal: an offset (-1..1 of the bounding radius) from the volume
+// centre along the view direction or a patient axis; `flip` keeps the other side.
+export function clipPlane(s, info) {
+    const b = volumeBounds(info);
+    let n;
+    if (s.clip.axis === 'view' && s.camera) n = viewBasis(s.camera).forward;
+    else n = s.clip.axis === 'x' ? [1, 0, 0] : s.clip.axis === 'y' ? [0, 1, 0] : [0, 0, 1];
+    const point = add(b.centre, scale(n, s.clip.offset * b.radius));
+    return { point: toVec3(point), normal: toVec3(s.clip.flip ? scale(n, -1) : n) };
+}
+
+export function transferFunctionMessage(s, hist) {
+    const tf = { preset: s.preset };
+    const lighting = presetLighting(s.preset);
+    if (s.points) {
+        // Explicit points carry the shift themselves, so the daemon need not apply it to them.
+        tf.colour = s.points.map((p) => ({ x: p.x + s.shift, r: p.r, g: p.g, b: p.b }));
+        tf.opacity = s.points.map((p) => ({ x: p.x + s.shift, a: p.a }));
+        tf.gradientOpacity = defaultGradientOpacity(hist);
+        tf.shade = s.shade ?? presetShade(s.preset);
+        Object.assign(tf, lighting);
+    } else {
+        tf.shift = s.shift;
+        if (s.shade !== null) tf.shade = s.shade;
+    }
+    return tf;
+}
+
+export function sceneMessage(s, info, hist, width, height, quality) {
+    const settings = {
+        mode: s.mode,
+        quality,
+        gradientOpacity: s.gradientOpacity,
+        stereoAnaglyph: s.stereo,
+    };
+    if (s.mode === 'BLEND_MODE_ISO' && s.iso !== null) settings.isoValue = s.iso;
+    if (s.crop.some((x, i) => x !== (i < 3 ? 0 : 1))) settings.crop = [...s.crop];
+    if (s.clip.on) settings.clipPlanes = [clipPlane(s, info)];
+    if (s.highlight.on) {
+        settings.highlight = { lo: Math.min(s.highlight.lo, s.highlight.hi),
+            hi: Math.max(s.highlight.lo, s.highlight.hi), ...hexToRgb(s.highlight.colour), opacity: 1 };
+    }
+    const cam = s.camera;
+    return {
+        volumeId: s.volumeId,
+        camera: {
+            orthographic: cam.orthographic,
+            position: toVec3(cam.position),
+            focalPoint: toVec3(cam.focalPoint),
+            viewUp: toVec3(cam.viewUp),
+            viewAngleDeg: cam.viewAngleDeg,
+            parallelScale: cam.parallelScale,
+        },
+        transferFunction: transferFunctionMessage(s, hist),
+        settings,
+        width,
+        height,
+    };
+}
+

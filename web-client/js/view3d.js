@@ -1,0 +1,153 @@
+// The 3-D pane: shows the daemon's frames and turns pointer, wheel and touch input into camera
+// moves (left-drag rotate, right-drag or wheel zoom, middle- or shift-drag pan, double-click reset;
+// one finger rotates, two fingers pinch-zoom and pan).
+
+import { capture } from './pointer.js';
+import { pan, trackball, zoom } from './camera.js';
+
+export class View3D {
+    // callbacks: getCamera() -> camera, setCamera(camera) (while dragging), reset(),
+    //            interaction(active: bool)
+    constructor(canvas, callbacks) {
+        this.canvas = canvas;
+        this.cb = callbacks;
+        this.pointers = new Map();   // pointerId -> {x, y}
+        this.drag = null;            // {mode, x, y, camera, pinch?}
+        this.bitmap = null;
+        this.listen();
+    }
+
+    cssSize() {
+        const r = this.canvas.getBoundingClientRect();
+        return { w: Math.max(1, r.width), h: Math.max(1, r.height) };
+    }
+
+    listen() {
+        const c = this.canvas;
+        c.addEventListener('pointerdown', (e) => this.down(e));
+        c.addEventListener('pointermove', (e) => this.move(e));
+        c.addEventListener('pointerup', (e) => this.up(e));
+        c.addEventListener('pointercancel', (e) => this.up(e));
+        c.addEventListener('contextmenu', (e) => e.preventDefault());
+        c.addEventListener('dblclick', (e) => {
+            e.preventDefault();
+            this.cb.reset();
+        });
+        c.addEventListener('wheel', (e) => {
+            e.preventDefault();
+            const lines = e.deltaMode === 1 ? 40 : e.deltaMode === 2 ? 400 : 1;
+            const factor = Math.exp((-e.deltaY * lines) / 500);
+            this.cb.setCamera(zoom(this.cb.getCamera(), factor));
+        }, { passive: false });
+        c.addEventListener('keydown', (e) => this.key(e));
+    }
+
+    pos(e) {
+        const r = this.canvas.getBoundingClientRect();
+        return { x: e.clientX - r.left, y: e.clientY - r.top };
+    }
+
+    // Starts a gesture from the current pointers, so adding or lifting a finger never jumps.
+    begin(mode) {
+        const pts = [...this.pointers.values()];
+        const cam = this.cb.getCamera();
+        if (!cam) return;
+        if (pts.length >= 2) {
+            const [a, b] = pts;
+            this.drag = {
+                mode: 'pinch', camera: cam,
+                dist: Math.hypot(a.x - b.x, a.y - b.y) || 1,
+                cx: (a.x + b.x) / 2, cy: (a.y + b.y) / 2,
+            };
+        } else if (pts.length === 1) {
+            this.drag = { mode, camera: cam, x: pts[0].x, y: pts[0].y };
+        } else {
+            this.drag = null;
+        }
+    }
+
+    down(e) {
+        if (e.pointerType === 'mouse' && this.pointers.size > 0) return;
+        this.canvas.focus({ preventScroll: true });
+        capture(this.canvas, e.pointerId);
+        this.pointers.set(e.pointerId, this.pos(e));
+        let mode = 'rotate';
+        if (e.pointerType === 'mouse') {
+            if (e.button === 1 || (e.button === 0 && e.shiftKey)) mode = 'pan';
+            else if (e.button === 2) mode = 'zoom';
+            else if (e.button !== 0) return;
+        }
+        e.preventDefault();
+        if (this.pointers.size === 1) this.cb.interaction(true);
+        this.begin(mode);
+    }
+
+    move(e) {
+        if (!this.pointers.has(e.pointerId) || !this.drag) return;
+        this.pointers.set(e.pointerId, this.pos(e));
+        const { w, h } = this.cssSize();
+        const d = this.drag;
+        let cam;
+        if (d.mode === 'pinch') {
+            const [a, b] = [...this.pointers.values()];
+            const dist = Math.hypot(a.x - b.x, a.y - b.y) || 1;
+            const cx = (a.x + b.x) / 2;
+            const cy = (a.y + b.y) / 2;
+            cam = pan(zoom(d.camera, dist / d.dist), cx - d.cx, cy - d.cy, h);
+        } else {
+            const p = this.pointers.values().next().value;
+            const dx = p.x - d.x;
+            const dy = p.y - d.y;
+            if (d.mode === 'rotate') cam = trackball(d.camera, dx, dy, Math.min(w, h));
+            else if (d.mode === 'pan') cam = pan(d.camera, dx, dy, h);
+            else cam = zoom(d.camera, Math.exp(-dy / 200));
+        }
+        this.cb.setCamera(cam);
+    }
+
+    up(e) {
+        if (!this.pointers.has(e.pointerId)) return;
+        this.pointers.delete(e.pointerId);
+        if (this.pointers.size === 0) {
+            this.drag = null;
+            this.cb.interaction(false);
+        } else {
+            this.begin('rotate');
+        }
+    }
+
+    // Arrow keys rotate by 5 degrees-ish steps, +/- zoom: the view works without a pointer.
+    key(e) {
+        const cam = this.cb.getCamera();
+        if (!cam) return;
+        const { w, h } = this.cssSize();
+        const step = Math.min(w, h) / 36;
+        const moves = {
+            ArrowLeft: () => trackball(cam, -step, 0, Math.min(w, h)),
+            ArrowRight: () => trackball(cam, step, 0, Math.min(w, h)),
+            ArrowUp: () => trackball(cam, 0, -step, Math.min(w, h)),
+            ArrowDown: () => trackball(cam, 0, step, Math.min(w, h)),
+            '+': () => zoom(cam, 1.1),
+            '=': () => zoom(cam, 1.1),
+            '-': () => zoom(cam, 1 / 1.1),
+        };
+        const f = moves[e.key];
+        if (!f) return;
+        e.preventDefault();
+        e.stopPropagation();
+        this.cb.setCamera(f());
+    }
+
+    // Draws a decoded frame scaled to the canvas.
+    show(bitmap) {
+        this.bitmap = bitmap;
+        this.paint();
+    }
+
+    paint() {
+        const ctx = this.canvas.getContext('2d');
+        ctx.fillStyle = '#000';
+        ctx.fillRect(0, 0, this.canvas.width, this.canvas.height);
+        if (this.bitmap) ctx.drawImage(this.bitmap, 0, 0, this.canvas.width, this.canvas.height);
+    }
+}
