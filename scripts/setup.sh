@@ -16,7 +16,7 @@ PACKAGES=(
   libgtest-dev libgmock-dev libbenchmark-dev
   clang libclang-rt-14-dev
   python3 python3-pydicom python3-numpy
-  admesh python3-vtk9 xvfb
+  admesh python3-vtk9 xvfb xauth
 )
 if [ "${SURLENS_SETUP_BROWSER:-1}" = 1 ]; then
   PACKAGES+=(chromium)

@@ -34,7 +34,9 @@ if(TARGET surlens_cuda)
   endforeach()
 endif()
 
-add_subdirectory(integration)
+if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/integration/CMakeLists.txt AND TARGET surlens-server)
+  add_subdirectory(integration)
+endif()
 
 if(SURLENS_BUILD_FUZZERS)
   add_subdirectory(fuzz)
