@@ -77,7 +77,14 @@ std::string JsonNumber(double v) {
 }
 
 std::string JsonVec(const Vec3d& v) {
-    return "[" + JsonNumber(v[0]) + ", " + JsonNumber(v[1]) + ", " + JsonNumber(v[2]) + "]";
+    std::string s = "[";
+    s += JsonNumber(v[0]);
+    s += ", ";
+    s += JsonNumber(v[1]);
+    s += ", ";
+    s += JsonNumber(v[2]);
+    s += "]";
+    return s;
 }
 
 double Ms(std::chrono::steady_clock::time_point a, std::chrono::steady_clock::time_point b) {
