@@ -1,0 +1,28 @@
+# surlens-server: the daemon. surlens_server_lib holds everything but main() so that tests and
+# tools can link the pieces; the executable is main.cpp alone.
+find_package(OpenSSL REQUIRED)
+find_package(Boost 1.81 REQUIRED)
+
+file(GLOB SURLENS_SERVER_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.cpp)
+list(REMOVE_ITEM SURLENS_SERVER_SOURCES ${CMAKE_CURRENT_SOURCE_DIR}/main.cpp)
+
+add_library(surlens_server_lib STATIC ${SURLENS_SERVER_SOURCES})
+add_library(SurLens::server ALIAS surlens_server_lib)
+target_include_directories(surlens_server_lib PUBLIC $<BUILD_INTERFACE:${PROJECT_SOURCE_DIR}>)
+# Boost headers as SYSTEM: Beast/Asio/JSON are not warning-clean under -Wconversion -Wshadow.
+target_include_directories(surlens_server_lib SYSTEM PUBLIC ${Boost_INCLUDE_DIRS})
+target_compile_definitions(surlens_server_lib
+  PUBLIC BOOST_ASIO_NO_DEPRECATED BOOST_BEAST_USE_STD_STRING_VIEW
+  PRIVATE SURLENS_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
+          SURLENS_VERSION="${PROJECT_VERSION}")
+target_link_libraries(surlens_server_lib
+  PUBLIC SurLens::backends SurLens::proto SurLens::grpc_reflection OpenSSL::SSL OpenSSL::Crypto Threads::Threads
+  PRIVATE SurLens::warnings)
+
+if(TARGET surlens_cuda)
+  # /metrics reports the CUDA backend's device memory.
+  target_compile_definitions(surlens_server_lib PRIVATE SURLENS_SERVER_WITH_CUDA=1)
+endif()
+
+add_executable(surlens-server main.cpp)
+target_link_libraries(surlens-server PRIVATE surlens_server_lib SurLens::warnings)

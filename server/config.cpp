@@ -1,0 +1,425 @@
+#include "server/config.h"
+
+#include <algorithm>
+#include <cctype>
+#include <charconv>
+#include <cmath>
+#include <fstream>
+#include <limits>
+#include <optional>
+#include <sstream>
+
+namespace surlens::server {
+
+namespace fs = std::filesystem;
+
+namespace {
+
+struct Flag {
+    const char* name;  // without the leading dashes
+    const char* arg;   // value placeholder; nullptr: a switch
+    const char* help;
+    bool repeatable = false;
+};
+
+const std::vector<Flag>& Flags() {
+    static const std::vector<Flag> flags = {
+        {"host", "ADDR", "address to listen on (default 127.0.0.1; 0.0.0.0 for every interface)"},
+        {"grpc-port", "N", "gRPC port (default 50051; 0 picks a free port)"},
+        {"http-port", "N", "HTTP/WebSocket port (default 8080; 0 picks a free port)"},
+        {"data-root", "DIR",
+         "folder that LoadVolume paths are relative to; repeatable (environment: a ':'-separated "
+         "list). Default: the repository's data/ folder. Top-level symbolic links in a root count "
+         "as roots too; any other path leaving every root is refused",
+         true},
+        {"state-dir", "DIR",
+         "where loaded volumes are kept across restarts (default ~/.cache/surlens, or "
+         "./.surlens-state without $HOME)"},
+        {"web-root", "DIR", "static files for the browser (default: the repository's web-client/)"},
+        {"token-file", "FILE",
+         "file holding the bearer token clients must send (SURLENS_TOKEN gives the token itself)"},
+        {"no-demo", nullptr, "do not load the demo volume at start-up"},
+        {"demo", "PATH",
+         "demo volume to load at start-up (default: data/mricron/ch2better.nii.gz)"},
+        {"backend", "NAME", "renderer: auto (CUDA when a device is present), cpu or cuda"},
+        {"tls-cert", "FILE", "PEM certificate chain: serve gRPC and HTTPS/WSS over TLS"},
+        {"tls-key", "FILE", "PEM private key for --tls-cert"},
+        {"allow-origin", "ORIGIN",
+         "WebSocket Origin allowed besides the daemon's own host, e.g. https://viewer.example; "
+         "repeatable (environment: a ','-separated list)",
+         true},
+        {"max-sessions", "N",
+         "interactive sessions (gRPC streams + WebSockets) at once (default 64)"},
+        {"max-frame", "WxH", "largest frame a client may ask for (default 4096x4096)"},
+        {"max-volume-bytes", "BYTES",
+         "largest volume (voxel bytes) and largest upload; K, M, G suffixes (default 8G)"},
+        {"max-message-bytes", "BYTES", "largest gRPC message (default 64M)"},
+        {"max-ws-message-bytes", "BYTES", "largest WebSocket message from a client (default 1M)"},
+        {"max-update-rate", "N",
+         "scene updates rendered per session per second; more are coalesced (default 60)"},
+        {"still-delay-ms", "MS",
+         "quiet time after the last update before the lossless still frame (default 150)"},
+        {"render-workers", "N", "frames rendered at once (default 2)"},
+        {"job-workers", "N", "volume loads, uploads and meshes at once (default 2)"},
+        {"http-threads", "N", "threads serving HTTP and WebSockets (default 2)"},
+        {"cache-bytes", "BYTES", "voxel bytes the volume store keeps in memory (default 8G)"},
+        {"drain-timeout-s", "S",
+         "on SIGTERM/SIGINT, how long running frames may take to finish (default 10)"},
+        {"ports-file", "FILE", "write the bound ports as JSON to FILE once listening"},
+        {"help", nullptr, "print this help and exit"},
+    };
+    return flags;
+}
+
+std::string EnvName(const std::string& flag) {
+    std::string s = "SURLENS_";
+    for (char c : flag) {
+        s += c == '-' ? '_' : static_cast<char>(std::toupper(static_cast<unsigned char>(c)));
+    }
+    return s;
+}
+
+const Flag* FindFlag(const std::string& name) {
+    for (const auto& f : Flags()) {
+        if (name == f.name) return &f;
+    }
+    return nullptr;
+}
+
+std::string Trim(const std::string& s) {
+    std::size_t a = 0, b = s.size();
+    while (a < b && std::isspace(static_cast<unsigned char>(s[a]))) ++a;
+    while (b > a && std::isspace(static_cast<unsigned char>(s[b - 1]))) --b;
+    return s.substr(a, b - a);
+}
+
+std::vector<std::string> Split(const std::string& s, char sep) {
+    std::vector<std::string> out;
+    std::string cur;
+    std::istringstream in(s);
+    while (std::getline(in, cur, sep)) {
+        cur = Trim(cur);
+        if (!cur.empty()) out.push_back(cur);
+    }
+    return out;
+}
+
+class BadValue : public std::runtime_error {
+  public:
+    using std::runtime_error::runtime_error;
+};
+
+std::int64_t ParseInt(const std::string& flag, const std::string& v, std::int64_t lo,
+                      std::int64_t hi) {
+    std::int64_t x = 0;
+    const auto r = std::from_chars(v.data(), v.data() + v.size(), x);
+    if (r.ec != std::errc() || r.ptr != v.data() + v.size() || x < lo || x > hi) {
+        throw BadValue("--" + flag + ": '" + v + "' is not a whole number in " +
+                       std::to_string(lo) + ".." + std::to_string(hi) + ".");
+    }
+    return x;
+}
+
+double ParseDouble(const std::string& flag, const std::string& v, double lo, double hi) {
+    double x = 0;
+    const auto r = std::from_chars(v.data(), v.data() + v.size(), x);
+    if (r.ec != std::errc() || r.ptr != v.data() + v.size() || !(x >= lo && x <= hi)) {
+        std::ostringstream m;
+        m << "--" << flag << ": '" << v << "' is not a number in " << lo << ".." << hi << ".";
+        throw BadValue(m.str());
+    }
+    return x;
+}
+
+std::uint64_t ParseBytes(const std::string& flag, const std::string& v) {
+    std::string digits = v;
+    std::uint64_t mult = 1;
+    if (!digits.empty()) {
+        const char c = static_cast<char>(std::toupper(static_cast<unsigned char>(digits.back())));
+        if (c == 'K' || c == 'M' || c == 'G' || c == 'T') {
+            mult = c == 'K'   ? 1ull << 10
+                   : c == 'M' ? 1ull << 20
+                   : c == 'G' ? 1ull << 30
+                              : 1ull << 40;
+            digits.pop_back();
+        }
+    }
+    std::uint64_t x = 0;
+    const auto r = std::from_chars(digits.data(), digits.data() + digits.size(), x);
+    if (digits.empty() || r.ec != std::errc() || r.ptr != digits.data() + digits.size() || x == 0 ||
+        x > (std::numeric_limits<std::uint64_t>::max() / mult)) {
+        throw BadValue("--" + flag + ": '" + v +
+                       "' is not a positive byte count (digits with an optional K, M, G or T).");
+    }
+    return x * mult;
+}
+
+int ParsePort(const std::string& flag, const std::string& v) {
+    return static_cast<int>(ParseInt(flag, v, 0, 65535));
+}
+
+void Apply(const std::string& name, const std::string& value, Config* c) {
+    if (name == "host") {
+        if (value.empty()) throw BadValue("--host: the address is empty.");
+        c->host = value;
+    } else if (name == "grpc-port") {
+        c->grpc_port = ParsePort(name, value);
+    } else if (name == "http-port") {
+        c->http_port = ParsePort(name, value);
+    } else if (name == "data-root") {
+        c->data_roots.emplace_back(value);
+    } else if (name == "state-dir") {
+        c->state_dir = value;
+    } else if (name == "web-root") {
+        c->web_root = value;
+    } else if (name == "token-file") {
+        c->token_file = value;
+    } else if (name == "no-demo") {
+        c->demo = false;
+    } else if (name == "demo") {
+        c->demo_path = value;
+    } else if (name == "backend") {
+        if (!ParseBackend(value, &c->backend)) {
+            throw BadValue("--backend: '" + value + "' is not one of auto, cpu, cuda.");
+        }
+    } else if (name == "tls-cert") {
+        c->tls_cert = value;
+    } else if (name == "tls-key") {
+        c->tls_key = value;
+    } else if (name == "allow-origin") {
+        c->allow_origins.push_back(value);
+    } else if (name == "max-sessions") {
+        c->max_sessions = static_cast<int>(ParseInt(name, value, 1, 100000));
+    } else if (name == "max-frame") {
+        const auto x = value.find_first_of("xX");
+        if (x == std::string::npos) throw BadValue("--max-frame: '" + value + "' is not WxH.");
+        c->max_width = static_cast<int>(ParseInt(name, value.substr(0, x), 1, 16384));
+        c->max_height = static_cast<int>(ParseInt(name, value.substr(x + 1), 1, 16384));
+    } else if (name == "max-volume-bytes") {
+        c->max_volume_bytes = ParseBytes(name, value);
+    } else if (name == "max-message-bytes") {
+        c->max_message_bytes = ParseBytes(name, value);
+        if (c->max_message_bytes > (1ull << 31) - 1) {
+            throw BadValue("--max-message-bytes: gRPC messages are limited to 2 GiB.");
+        }
+    } else if (name == "max-ws-message-bytes") {
+        c->max_ws_message_bytes = ParseBytes(name, value);
+    } else if (name == "max-update-rate") {
+        c->max_update_rate = ParseDouble(name, value, 0.1, 10000);
+    } else if (name == "still-delay-ms") {
+        c->still_delay_ms = static_cast<int>(ParseInt(name, value, 0, 600000));
+    } else if (name == "render-workers") {
+        c->render_workers = static_cast<int>(ParseInt(name, value, 1, 256));
+    } else if (name == "job-workers") {
+        c->job_workers = static_cast<int>(ParseInt(name, value, 1, 256));
+    } else if (name == "http-threads") {
+        c->http_threads = static_cast<int>(ParseInt(name, value, 1, 256));
+    } else if (name == "cache-bytes") {
+        c->cache_bytes = ParseBytes(name, value);
+    } else if (name == "drain-timeout-s") {
+        c->drain_timeout_s = ParseDouble(name, value, 0, 3600);
+    } else if (name == "ports-file") {
+        c->ports_file = value;
+    }
+}
+
+bool Truthy(const std::string& v) {
+    std::string s;
+    for (char ch : v) s += static_cast<char>(std::tolower(static_cast<unsigned char>(ch)));
+    return s == "1" || s == "true" || s == "yes" || s == "on";
+}
+
+// The first existing `relative` under the baked-in source folder or a parent of the executable.
+std::optional<fs::path> FindRepoPath(const fs::path& exe, const fs::path& relative) {
+    std::vector<fs::path> bases;
+#ifdef SURLENS_SOURCE_DIR
+    bases.emplace_back(SURLENS_SOURCE_DIR);
+#endif
+    std::error_code ec;
+    fs::path dir = exe.parent_path();
+    for (int up = 0; up < 5 && !dir.empty(); ++up) {
+        bases.push_back(dir);
+        if (dir == dir.parent_path()) break;
+        dir = dir.parent_path();
+    }
+    for (const auto& b : bases) {
+        const fs::path p = b / relative;
+        if (fs::exists(p, ec)) return p;
+    }
+    return std::nullopt;
+}
+
+}  // namespace
+
+std::string HelpText() {
+    std::ostringstream o;
+    o << "usage: surlens-server [options]\n\n"
+         "The SurLens render daemon: gRPC (VolumeService, RenderService, MeshService, health,\n"
+         "reflection) and HTTP (the browser client, /ws, /healthz, /metrics).\n"
+         "Every option can also be set through the environment variable shown; flags win.\n\n";
+    for (const auto& f : Flags()) {
+        o << "  --" << f.name << (f.arg ? std::string(" ") + f.arg : "") << "\n";
+        std::string text = std::string(f.help) + ".";
+        if (std::string(f.name) != "help") text += " [" + EnvName(f.name) + "]";
+        // Wrapped at 80 columns under a 6-space indent.
+        std::istringstream words(text);
+        std::string word, line;
+        while (words >> word) {
+            if (!line.empty() && line.size() + 1 + word.size() > 74) {
+                o << "      " << line << "\n";
+                line.clear();
+            }
+            line += (line.empty() ? "" : " ") + word;
+        }
+        if (!line.empty()) o << "      " << line << "\n";
+    }
+    o << "  SURLENS_TOKEN\n      the bearer token itself (instead of --token-file).\n\n"
+         "With no options: listens on 127.0.0.1 (gRPC 50051, HTTP 8080), keeps volumes in\n"
+         "~/.cache/surlens, serves the repository's data/ and web-client/ folders and loads the\n"
+         "Colin27 demo volume. Exit status: 0 after a clean shutdown (SIGTERM/SIGINT), 1 when\n"
+         "start-up fails (a port in use, a bad option, unreadable TLS files), 2 for usage "
+         "errors.\n";
+    return o.str();
+}
+
+ParseResult ParseConfig(const std::vector<std::string>& args, const GetEnv& getenv,
+                        const fs::path& exe, Config* config) {
+    ParseResult result;
+    Config& c = *config;
+    try {
+        // Environment first, then flags (which win; repeatable flags replace the environment's
+        // list rather than adding to it).
+        for (const auto& f : Flags()) {
+            if (std::string(f.name) == "help") continue;
+            const char* v = getenv(EnvName(f.name).c_str());
+            if (!v || !*v) continue;
+            const std::string value = v;
+            if (!f.arg) {
+                if (Truthy(value)) Apply(f.name, "", &c);
+            } else if (std::string(f.name) == "data-root") {
+                for (const auto& p : Split(value, ':')) Apply(f.name, p, &c);
+            } else if (std::string(f.name) == "allow-origin") {
+                for (const auto& p : Split(value, ',')) Apply(f.name, p, &c);
+            } else {
+                Apply(f.name, value, &c);
+            }
+        }
+        if (const char* t = getenv("SURLENS_TOKEN"); t && *t) c.token = Trim(t);
+
+        bool flag_roots = false, flag_origins = false;
+        for (std::size_t i = 0; i < args.size(); ++i) {
+            std::string a = args[i];
+            if (a.rfind("--", 0) != 0) {
+                result.exit_code = 2;
+                result.message = "unexpected argument '" + a + "' (see --help).";
+                return result;
+            }
+            a = a.substr(2);
+            std::optional<std::string> value;
+            if (const auto eq = a.find('='); eq != std::string::npos) {
+                value = a.substr(eq + 1);
+                a = a.substr(0, eq);
+            }
+            const Flag* f = FindFlag(a);
+            if (!f) {
+                result.exit_code = 2;
+                result.message = "unknown option --" + a + " (see --help).";
+                return result;
+            }
+            if (a == "help") {
+                result.exit_code = 0;
+                result.message = HelpText();
+                return result;
+            }
+            if (f->arg && !value) {
+                if (i + 1 >= args.size()) {
+                    result.exit_code = 2;
+                    result.message = "--" + a + " needs a value (" + f->arg + ").";
+                    return result;
+                }
+                value = args[++i];
+            }
+            if (!f->arg && value) {
+                result.exit_code = 2;
+                result.message = "--" + a + " takes no value.";
+                return result;
+            }
+            if (a == "data-root" && !flag_roots) {
+                c.data_roots.clear();
+                flag_roots = true;
+            }
+            if (a == "allow-origin" && !flag_origins) {
+                c.allow_origins.clear();
+                flag_origins = true;
+            }
+            if (a == "token-file") c.token.clear();
+            Apply(a, value.value_or(""), &c);
+        }
+    } catch (const BadValue& e) {
+        result.exit_code = 2;
+        result.message = e.what();
+        return result;
+    }
+
+    // Defaults that depend on the file system.
+    if (c.state_dir.empty()) {
+        const char* home = getenv("HOME");
+        c.state_dir = (home && *home) ? fs::path(home) / ".cache" / "surlens"
+                                      : fs::current_path() / ".surlens-state";
+    }
+    if (c.data_roots.empty()) {
+        if (auto p = FindRepoPath(exe, "data")) c.data_roots.push_back(*p);
+    }
+    if (c.web_root.empty()) {
+        if (auto p = FindRepoPath(exe, "web-client")) c.web_root = *p;
+    }
+    if (c.demo && c.demo_path.empty()) {
+        for (const auto& root : c.data_roots) {
+            std::error_code ec;
+            const fs::path p = root / "mricron" / "ch2better.nii.gz";
+            if (fs::exists(p, ec)) {
+                c.demo_path = p;
+                break;
+            }
+        }
+        if (c.demo_path.empty()) {
+            if (auto p = FindRepoPath(exe, "data/mricron/ch2better.nii.gz")) c.demo_path = *p;
+        }
+    }
+    if (c.tls_cert.empty() != c.tls_key.empty()) {
+        result.exit_code = 2;
+        result.message = "--tls-cert and --tls-key go together: give both or neither.";
+        return result;
+    }
+    if (!c.token_file.empty()) {
+        std::ifstream in(c.token_file, std::ios::binary);
+        if (!in) {
+            result.exit_code = 1;
+            result.message = "--token-file: cannot read " + c.token_file.string() + ".";
+            return result;
+        }
+        std::string token((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+        if (token.size() > 4096) {
+            result.exit_code = 1;
+            result.message = "--token-file: the token is longer than 4096 bytes.";
+            return result;
+        }
+        c.token = Trim(token);
+        if (c.token.empty()) {
+            result.exit_code = 1;
+            result.message = "--token-file: " + c.token_file.string() + " is empty.";
+            return result;
+        }
+    }
+    for (char ch : c.token) {
+        if (!std::isgraph(static_cast<unsigned char>(ch))) {
+            result.exit_code = 1;
+            result.message = "the token holds spaces or control characters; use printable ASCII.";
+            return result;
+        }
+    }
+    result.run = true;
+    return result;
+}
+
+}  // namespace surlens::server

@@ -1,0 +1,66 @@
+// The daemon's configuration: command-line flags, each also settable through an environment
+// variable SURLENS_<FLAG_IN_CAPS> (flags win), with defaults that make a bare `surlens-server`
+// serve the demo volume on localhost.
+#pragma once
+
+#include <cstdint>
+#include <filesystem>
+#include <functional>
+#include <string>
+#include <vector>
+
+#include "renderer/renderer.h"
+
+namespace surlens::server {
+
+struct Config {
+    std::string host = "127.0.0.1";
+    int grpc_port = 50051;
+    int http_port = 8080;
+    std::vector<std::filesystem::path> data_roots;  // empty after parsing: the repo's data/
+    std::filesystem::path state_dir;
+    std::filesystem::path web_root;
+    std::filesystem::path token_file;
+    std::string token;  // from the token file or SURLENS_TOKEN; empty: no authentication
+    bool demo = true;
+    std::filesystem::path demo_path;  // empty: Colin27 from the data folder
+    Backend backend = Backend::kAuto;
+    std::filesystem::path tls_cert, tls_key;
+    std::vector<std::string> allow_origins;
+    int max_sessions = 64;
+    int max_width = 4096, max_height = 4096;
+    std::uint64_t max_volume_bytes = 8ull << 30;      // voxel bytes of one volume and upload size
+    std::uint64_t max_message_bytes = 64ull << 20;    // gRPC messages (upload chunks, requests)
+    std::uint64_t max_ws_message_bytes = 1ull << 20;  // WebSocket control messages
+    double max_update_rate = 60;                      // scene updates rendered per session per s
+    int still_delay_ms = 150;
+    int render_workers = 2;
+    int job_workers = 2;
+    int http_threads = 2;
+    std::uint64_t cache_bytes = 8ull << 30;  // voxel bytes kept in memory by the volume store
+    double drain_timeout_s = 10;
+    std::filesystem::path ports_file;  // written with the bound ports once listening
+
+    bool Tls() const { return !tls_cert.empty(); }
+};
+
+// The outcome of parsing: run the daemon, or exit with `exit_code` after printing `message`
+// (the help text on stdout for --help, an error on stderr otherwise).
+struct ParseResult {
+    bool run = false;
+    int exit_code = 0;
+    std::string message;
+};
+
+using GetEnv = std::function<const char*(const char*)>;
+
+// Parses flags and environment into `config`, fills defaults that depend on the file system
+// (state dir, data root, web root, demo volume) and reads the token file. `exe` is argv[0]'s
+// resolved path, used to find the repository's web-client/ and data/ folders.
+ParseResult ParseConfig(const std::vector<std::string>& args, const GetEnv& getenv,
+                        const std::filesystem::path& exe, Config* config);
+
+// The --help text.
+std::string HelpText();
+
+}  // namespace surlens::server

@@ -1,0 +1,447 @@
+#include "server/convert.h"
+
+#include <algorithm>
+#include <cmath>
+
+#include "renderer/camera.h"
+#include "renderer/error.h"
+#include "renderer/transfer_function.h"
+
+namespace surlens::server {
+
+namespace {
+
+constexpr int kDefaultFrameSize = 512;
+constexpr int kDefaultSliceSize = 256;
+constexpr int kMaxTfPoints = 1024;
+constexpr int kMaxLabels = 65536;
+
+Vec3d FromProto(const pb::Vec3& v) { return {v.x(), v.y(), v.z()}; }
+void ToProto(const Vec3d& v, pb::Vec3* out) {
+    out->set_x(v[0]);
+    out->set_y(v[1]);
+    out->set_z(v[2]);
+}
+
+bool Finite(const Vec3d& v) {
+    return std::isfinite(v[0]) && std::isfinite(v[1]) && std::isfinite(v[2]);
+}
+
+void CheckSize(const char* what, std::int32_t width, std::int32_t height, const FrameLimits& l) {
+    const std::string w = what;
+    if (width < 0) {
+        Fail(ErrorCode::kInvalidArgument,
+             w + ".width: " + std::to_string(width) + " is negative; give 1.." +
+                 std::to_string(l.max_width) + " pixels (0 for the default).");
+    }
+    if (height < 0) {
+        Fail(ErrorCode::kInvalidArgument,
+             w + ".height: " + std::to_string(height) + " is negative; give 1.." +
+                 std::to_string(l.max_height) + " pixels (0 for the default).");
+    }
+    if (width > l.max_width) {
+        Fail(ErrorCode::kInvalidArgument,
+             w + ".width: " + std::to_string(width) + " pixels is over this daemon's limit of " +
+                 std::to_string(l.max_width) + " (--max-frame); ask for a smaller frame.");
+    }
+    if (height > l.max_height) {
+        Fail(ErrorCode::kInvalidArgument,
+             w + ".height: " + std::to_string(height) + " pixels is over this daemon's limit of " +
+                 std::to_string(l.max_height) + " (--max-frame); ask for a smaller frame.");
+    }
+}
+
+void CheckVolumeId(const char* field, const std::string& id, const VolumeStore& store) {
+    if (id.empty()) {
+        Fail(ErrorCode::kInvalidArgument,
+             std::string(field) + ": empty; give the id of a loaded volume (ListVolumes).");
+    }
+    if (!store.Find(id)) {
+        const std::string shown = id.size() > 80 ? id.substr(0, 80) + "..." : id;
+        Fail(ErrorCode::kNotFound, std::string(field) + ": volume '" + shown +
+                                       "' is not loaded; ListVolumes shows the ids, LoadVolume "
+                                       "adds one.");
+    }
+}
+
+std::shared_ptr<const Volume> Labels(const char* field, const std::string& id, const Volume& v,
+                                     VolumeStore& store, LabelColours* colours) {
+    CheckVolumeId(field, id, store);
+    auto labels = store.Get(id);
+    if (labels->dims != v.dims) {
+        auto d = [](const Dims3& x) {
+            return std::to_string(x[0]) + "x" + std::to_string(x[1]) + "x" + std::to_string(x[2]);
+        };
+        Fail(ErrorCode::kInvalidArgument, std::string(field) + ": the label volume's grid (" +
+                                              d(labels->dims) + ") differs from the volume's (" +
+                                              d(v.dims) + "); labels must share its grid.");
+    }
+    if (IsFloatType(labels->type)) {
+        Fail(ErrorCode::kInvalidArgument,
+             std::string(field) + ": a label volume must hold integers.");
+    }
+    const auto range = labels->ValueRange();
+    const double top = std::clamp(std::floor(range[1]), 0.0, static_cast<double>(kMaxLabels - 1));
+    *colours = LabelColours::Default(static_cast<int>(top) + 1);
+    return labels;
+}
+
+const char* DefaultPreset(const VolumeEntry& e) {
+    const bool ct = e.header.modality == "CT" || e.value_range[0] <= -500;
+    return ct ? "CT-Bone" : "MR-Default";
+}
+
+TransferFunction TfFromProto(const pb::TransferFunction& p, const VolumeEntry& e) {
+    if (p.colour_size() > kMaxTfPoints || p.opacity_size() > kMaxTfPoints ||
+        p.gradient_opacity_size() > kMaxTfPoints) {
+        Fail(
+            ErrorCode::kInvalidArgument,
+            "transfer_function: at most " + std::to_string(kMaxTfPoints) + " points per function.");
+    }
+    const std::string preset = p.preset().empty() ? DefaultPreset(e) : p.preset();
+    TransferFunction tf = MakePreset(preset, e.histogram);  // kNotFound lists the presets
+    if (p.colour_size() > 0) {
+        tf.name = "custom";
+        tf.colour.clear();
+        for (const auto& c : p.colour()) tf.colour.push_back({c.x(), c.r(), c.g(), c.b()});
+    }
+    if (p.opacity_size() > 0) {
+        tf.name = "custom";
+        tf.opacity.clear();
+        for (const auto& o : p.opacity()) tf.opacity.push_back({o.x(), o.a()});
+    }
+    if (p.gradient_opacity_size() > 0) {
+        tf.gradient_opacity.clear();
+        for (const auto& o : p.gradient_opacity()) tf.gradient_opacity.push_back({o.x(), o.a()});
+    }
+    if (p.has_shade()) tf.shade = p.shade();
+    // proto3 zero: keep the preset's weight.
+    if (p.ambient() != 0) tf.ambient = p.ambient();
+    if (p.diffuse() != 0) tf.diffuse = p.diffuse();
+    if (p.specular() != 0) tf.specular = p.specular();
+    if (p.specular_power() != 0) tf.specular_power = p.specular_power();
+    if (p.shift() != 0) {
+        if (!std::isfinite(p.shift())) {
+            Fail(ErrorCode::kInvalidArgument, "transfer_function.shift: must be finite.");
+        }
+        tf.Shift(p.shift());
+    }
+    return tf;
+}
+
+BlendMode FromProto(pb::BlendMode m) {
+    switch (m) {
+        case pb::BLEND_MODE_MIP:
+            return BlendMode::kMip;
+        case pb::BLEND_MODE_MINIP:
+            return BlendMode::kMinip;
+        case pb::BLEND_MODE_AVERAGE:
+            return BlendMode::kAverage;
+        case pb::BLEND_MODE_ISO:
+            return BlendMode::kIsosurface;
+        default:
+            return BlendMode::kComposite;
+    }
+}
+
+}  // namespace
+
+pb::ScalarType ToProto(ScalarType t) {
+    switch (t) {
+        case ScalarType::kU8:
+            return pb::SCALAR_TYPE_U8;
+        case ScalarType::kI8:
+            return pb::SCALAR_TYPE_I8;
+        case ScalarType::kU16:
+            return pb::SCALAR_TYPE_U16;
+        case ScalarType::kI16:
+            return pb::SCALAR_TYPE_I16;
+        case ScalarType::kU32:
+            return pb::SCALAR_TYPE_U32;
+        case ScalarType::kI32:
+            return pb::SCALAR_TYPE_I32;
+        case ScalarType::kF32:
+            return pb::SCALAR_TYPE_F32;
+        case ScalarType::kF64:
+            return pb::SCALAR_TYPE_F64;
+    }
+    return pb::SCALAR_TYPE_UNSPECIFIED;
+}
+
+void ToProto(const Histogram& h, pb::Histogram* out) {
+    out->set_lo(h.lo);
+    out->set_hi(h.hi);
+    out->set_background(h.background);
+    out->mutable_counts()->Reserve(static_cast<int>(h.counts.size()));
+    for (auto c : h.counts) out->add_counts(c);
+}
+
+void ToProto(const VolumeEntry& e, bool with_histogram, pb::VolumeInfo* out) {
+    const Volume& h = e.header;
+    out->set_id(e.id);
+    out->set_name(e.name);
+    for (int a = 0; a < 3; ++a) out->add_dims(h.dims[a]);
+    ToProto(h.spacing, out->mutable_spacing());
+    ToProto(h.origin, out->mutable_origin());
+    for (int a = 0; a < 3; ++a) ToProto(h.axes[a], out->add_axes());
+    out->set_scalar_type(ToProto(h.type));
+    out->set_frames(h.frames);
+    out->add_value_range(e.value_range[0]);
+    out->add_value_range(e.value_range[1]);
+    out->set_modality(h.modality);
+    out->set_description(h.description);
+    for (const auto& w : h.warnings) out->add_warnings(w);
+    out->set_label_map(h.is_label_map);
+    out->set_native_bytes(e.native_bytes);
+    if (with_histogram) ToProto(e.histogram, out->mutable_histogram());
+}
+
+Quality FromProto(pb::Quality q) {
+    switch (q) {
+        case pb::QUALITY_INTERACTIVE:
+            return Quality::kInteractive;
+        case pb::QUALITY_REFERENCE:
+            return Quality::kReference;
+        default:
+            return Quality::kStill;
+    }
+}
+
+pb::Quality ToProto(Quality q) {
+    switch (q) {
+        case Quality::kInteractive:
+            return pb::QUALITY_INTERACTIVE;
+        case Quality::kReference:
+            return pb::QUALITY_REFERENCE;
+        case Quality::kStill:
+            return pb::QUALITY_STILL;
+    }
+    return pb::QUALITY_STILL;
+}
+
+Encoding EncodingFor(const pb::RenderSettings& s, Quality quality) {
+    Encoding e;
+    switch (s.format()) {
+        case pb::IMAGE_FORMAT_PNG:
+            e.png = true;
+            break;
+        case pb::IMAGE_FORMAT_JPEG:
+            e.png = false;
+            break;
+        default:
+            e.png = quality != Quality::kInteractive;
+            break;
+    }
+    if (s.jpeg_quality() != 0) {
+        if (s.jpeg_quality() < 1 || s.jpeg_quality() > 100) {
+            Fail(ErrorCode::kInvalidArgument,
+                 "settings.jpeg_quality: " + std::to_string(s.jpeg_quality()) +
+                     " is outside 1..100 (0 for the default, 85).");
+        }
+        e.jpeg_quality = s.jpeg_quality();
+    }
+    return e;
+}
+
+pb::ImageFormat ToProto(const Encoding& e) {
+    return e.png ? pb::IMAGE_FORMAT_PNG : pb::IMAGE_FORMAT_JPEG;
+}
+
+void CheckScene(const pb::Scene& scene, const VolumeStore& store, const FrameLimits& limits) {
+    CheckSize("scene", scene.width(), scene.height(), limits);
+    CheckVolumeId("scene.volume_id", scene.volume_id(), store);
+    if (!scene.labels_id().empty()) CheckVolumeId("scene.labels_id", scene.labels_id(), store);
+    EncodingFor(scene.settings(), Quality::kStill);
+}
+
+Scene SceneFromProto(const pb::Scene& p, VolumeStore& store, const FrameLimits& limits,
+                     Quality quality) {
+    CheckScene(p, store, limits);
+    const auto entry = store.Info(p.volume_id());
+    Scene s;
+    s.volume = store.Get(p.volume_id());
+    s.width = p.width() == 0 ? kDefaultFrameSize : p.width();
+    s.height = p.height() == 0 ? kDefaultFrameSize : p.height();
+
+    // Camera: unset parts come from the default view of this volume.
+    const pb::Camera& pc = p.camera();
+    s.camera = DefaultCamera(*s.volume, pc.orthographic());
+    if (p.has_camera()) {
+        if (pc.has_position()) s.camera.position = FromProto(pc.position());
+        if (pc.has_focal_point()) s.camera.focal_point = FromProto(pc.focal_point());
+        if (pc.has_view_up()) s.camera.view_up = FromProto(pc.view_up());
+        if (pc.view_angle_deg() != 0) s.camera.view_angle_deg = pc.view_angle_deg();
+        if (pc.parallel_scale() != 0) s.camera.parallel_scale = pc.parallel_scale();
+    }
+
+    const pb::TransferFunction& ptf = p.transfer_function();
+    const bool tf_given =
+        p.has_transfer_function() &&
+        (!ptf.preset().empty() || ptf.colour_size() > 0 || ptf.opacity_size() > 0);
+    if (entry->header.is_label_map && !tf_given && p.labels_id().empty()) {
+        s.labels_only = true;
+        const double top =
+            std::clamp(std::floor(entry->value_range[1]), 0.0, static_cast<double>(kMaxLabels - 1));
+        s.label_colours = LabelColours::Default(static_cast<int>(top) + 1);
+    }
+    s.tf = TfFromProto(ptf, *entry);
+
+    const pb::RenderSettings& ps = p.settings();
+    RenderSettings& rs = s.settings;
+    rs.mode = FromProto(ps.mode());
+    rs.quality = quality;
+    rs.step_mm = ps.step_mm();
+    if (ps.has_iso_value()) rs.iso_value = ps.iso_value();
+    rs.gradient_opacity = ps.gradient_opacity();
+    if (ps.crop_size() != 0) {
+        if (ps.crop_size() != 6) {
+            Fail(ErrorCode::kInvalidArgument,
+                 "settings.crop: give 6 fractions {i0, j0, k0, i1, j1, k1} (or none), not " +
+                     std::to_string(ps.crop_size()) + ".");
+        }
+        for (int i = 0; i < 6; ++i) rs.crop[static_cast<std::size_t>(i)] = ps.crop(i);
+    }
+    if (ps.clip_planes_size() > 6) {
+        Fail(ErrorCode::kInvalidArgument, "settings.clip_planes: at most 6 planes.");
+    }
+    for (const auto& cp : ps.clip_planes()) {
+        rs.clip_planes.push_back({FromProto(cp.point()), FromProto(cp.normal())});
+    }
+    rs.stereo_anaglyph = ps.stereo_anaglyph();
+    if (ps.has_highlight()) {
+        const auto& h = ps.highlight();
+        rs.highlight = Highlight{h.lo(), h.hi(), h.r(), h.g(), h.b(), h.opacity()};
+    }
+    if (!p.labels_id().empty()) {
+        s.labels = Labels("scene.labels_id", p.labels_id(), *s.volume, store, &s.label_colours);
+    }
+    ValidateScene(s, RenderLimits{limits.max_width, limits.max_height});
+    return s;
+}
+
+void ToProto(const RenderStats& s, double encode_ms, double total_ms, pb::FrameStats* out) {
+    out->set_render_ms(s.render_ms);
+    out->set_encode_ms(encode_ms);
+    out->set_total_ms(total_ms);
+    out->set_quality(ToProto(s.quality));
+    out->set_backend(s.backend);
+    out->set_step_mm(s.step_mm);
+    out->set_samples(s.samples);
+    out->set_render_width(s.render_width);
+    out->set_render_height(s.render_height);
+}
+
+void CheckSlice(const pb::SliceRequest& req, const VolumeStore& store, const FrameLimits& limits) {
+    CheckSize("slice", req.width(), req.height(), limits);
+    CheckVolumeId("slice.volume_id", req.volume_id(), store);
+    if (!req.labels_id().empty()) CheckVolumeId("slice.labels_id", req.labels_id(), store);
+    if (req.pane().size() > 64) {
+        Fail(ErrorCode::kInvalidArgument, "slice.pane: a pane name has at most 64 characters.");
+    }
+    if (req.pane() == "3d") {
+        Fail(ErrorCode::kInvalidArgument,
+             "slice.pane: \"3d\" names the 3-D view; give the slice pane another name.");
+    }
+}
+
+SliceJob SliceFromProto(const pb::SliceRequest& req, VolumeStore& store,
+                        const FrameLimits& limits) {
+    CheckSlice(req, store, limits);
+    SliceJob j;
+    j.volume = store.Get(req.volume_id());
+    j.width = req.width() == 0 ? kDefaultSliceSize : req.width();
+    j.height = req.height() == 0 ? kDefaultSliceSize : req.height();
+    const Vec3d centre = FromProto(req.centre());
+    if (req.has_centre() && !Finite(centre)) {
+        Fail(ErrorCode::kInvalidArgument, "slice.centre: must be finite.");
+    }
+    const Vec3d* c = req.has_centre() ? &centre : nullptr;
+    switch (req.orientation()) {
+        case pb::SLICE_ORIENTATION_CORONAL:
+            j.plane = StandardSlicePlane(*j.volume, SliceOrientation::kCoronal, c);
+            break;
+        case pb::SLICE_ORIENTATION_SAGITTAL:
+            j.plane = StandardSlicePlane(*j.volume, SliceOrientation::kSagittal, c);
+            break;
+        case pb::SLICE_ORIENTATION_OBLIQUE: {
+            const Vec3d normal = FromProto(req.normal());
+            const Vec3d up = req.has_up() ? FromProto(req.up()) : Vec3d{0, 0, 1};
+            if (!Finite(normal) || !Finite(up)) {
+                Fail(ErrorCode::kInvalidArgument, "slice.normal and slice.up: must be finite.");
+            }
+            const Vec3d at = c ? centre : VolumeBounds(*j.volume).Centre();
+            j.plane = ObliqueSlicePlane(*j.volume, at, normal, up);
+            break;
+        }
+        default:
+            j.plane = StandardSlicePlane(*j.volume, SliceOrientation::kAxial, c);
+            break;
+    }
+    if (req.field_of_view_mm() != 0) {
+        if (!(req.field_of_view_mm() > 0) || !std::isfinite(req.field_of_view_mm())) {
+            Fail(ErrorCode::kInvalidArgument,
+                 "slice.field_of_view_mm: must be positive (0 to fit the volume).");
+        }
+        j.plane.fov_mm = req.field_of_view_mm();
+    }
+    if (!std::isfinite(req.window()) || !std::isfinite(req.level()) || req.window() < 0) {
+        Fail(ErrorCode::kInvalidArgument,
+             "slice.window and slice.level: must be finite, the window >= 0 (0: automatic).");
+    }
+    j.wl = WindowLevel{req.window(), req.level()};
+    if (!req.labels_id().empty()) {
+        j.labels = Labels("slice.labels_id", req.labels_id(), *j.volume, store, &j.colours);
+    }
+    return j;
+}
+
+MeshJob MeshFromProto(const pb::ExtractMeshRequest& req, VolumeStore& store) {
+    CheckVolumeId("volume_id", req.volume_id(), store);
+    MeshJob j;
+    j.volume = store.Get(req.volume_id());
+    if (!std::isfinite(req.iso_value())) {
+        Fail(ErrorCode::kInvalidArgument, "iso_value: must be finite.");
+    }
+    j.extract.iso_value = req.iso_value();
+    j.extract.threads = 2;
+    j.extract.max_triangles = 50'000'000;
+    if (req.crop_size() != 0) {
+        if (req.crop_size() != 6) {
+            Fail(ErrorCode::kInvalidArgument,
+                 "crop: give 6 voxel indices {i0, j0, k0, i1, j1, k1} (inclusive), or none.");
+        }
+        mesh::CropBox box;
+        for (int a = 0; a < 3; ++a) {
+            box.lo[static_cast<std::size_t>(a)] = req.crop(a);
+            box.hi[static_cast<std::size_t>(a)] = req.crop(a + 3);
+        }
+        j.extract.crop = box;
+    }
+    if (req.smooth_passes() < 0 || req.smooth_passes() > 1000) {
+        Fail(ErrorCode::kInvalidArgument, "smooth_passes: must lie in 0..1000.");
+    }
+    j.smooth_passes = req.smooth_passes();
+    if (req.decimate_to() < 0 || (req.decimate_to() > 0 && req.decimate_to() < 4)) {
+        Fail(ErrorCode::kInvalidArgument,
+             "decimate_to: give a target of at least 4 triangles (0: no decimation).");
+    }
+    j.decimate_to = static_cast<std::uint64_t>(req.decimate_to());
+    j.largest_component = req.largest_component();
+    switch (req.format()) {
+        case pb::MESH_FORMAT_PLY:
+            j.format = mesh::MeshFormat::kPly;
+            j.extension = ".ply";
+            break;
+        case pb::MESH_FORMAT_OBJ:
+            j.format = mesh::MeshFormat::kObj;
+            j.extension = ".obj";
+            break;
+        default:
+            j.format = mesh::MeshFormat::kStl;
+            j.extension = ".stl";
+            break;
+    }
+    return j;
+}
+
+}  // namespace surlens::server

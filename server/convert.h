@@ -1,0 +1,83 @@
+// Proto <-> domain translation, in one place. Proto types stop here: the renderer never sees them,
+// and every default a proto3 zero stands for is decided here (and documented next to it).
+#pragma once
+
+#include <memory>
+#include <string>
+
+#include "renderer/mesh/mesh.h"
+#include "renderer/renderer.h"
+#include "renderer/slice.h"
+#include "server/volume_store.h"
+#include "surlens/v1/surlens.pb.h"
+
+namespace surlens::server {
+
+namespace pb = ::surlens::v1;
+
+// Frame sizes the daemon accepts (--max-frame).
+struct FrameLimits {
+    int max_width = 4096;
+    int max_height = 4096;
+};
+
+// Volumes.
+pb::ScalarType ToProto(ScalarType t);
+void ToProto(const Histogram& h, pb::Histogram* out);
+// The histogram is filled only when `with_histogram` (GetVolume).
+void ToProto(const VolumeEntry& e, bool with_histogram, pb::VolumeInfo* out);
+
+// Quality: UNSPECIFIED means still.
+Quality FromProto(pb::Quality q);
+pb::Quality ToProto(Quality q);
+
+// How a frame is encoded: PNG for still/reference and JPEG (quality 85) for interactive, unless
+// the settings name a format; jpeg_quality 0 means 85.
+struct Encoding {
+    bool png = true;
+    int jpeg_quality = 85;
+};
+Encoding EncodingFor(const pb::RenderSettings& s, Quality quality);
+pb::ImageFormat ToProto(const Encoding& e);
+
+// Checks what can be checked without touching voxels (viewport size against the limits, a volume
+// id that the catalogue knows); throws surlens::Error naming the field. Cheap enough for network
+// threads.
+void CheckScene(const pb::Scene& scene, const VolumeStore& store, const FrameLimits& limits);
+
+// The domain scene for a proto scene at `quality`. Defaults: width/height 0 -> 512; camera unset
+// (or its position and focal point unset) -> DefaultCamera of the volume, view_angle_deg 0 -> 30,
+// parallel_scale 0 -> the default camera's; transfer function: the named preset (none: MR-Default,
+// or CT-Bone for CT data) with any given colour/opacity/gradient points replacing the preset's,
+// shading weights 0 -> the preset's; a label-map volume without a transfer function renders as
+// labels. Throws surlens::Error naming the field (NOT_FOUND for unknown volume ids).
+Scene SceneFromProto(const pb::Scene& scene, VolumeStore& store, const FrameLimits& limits,
+                     Quality quality);
+
+void ToProto(const RenderStats& s, double encode_ms, double total_ms, pb::FrameStats* out);
+
+// Slice panes. Defaults: width/height 0 -> 256, orientation unset -> axial, centre unset -> the
+// volume's centre, field_of_view_mm 0 -> fits the volume, window 0 -> the 1st..99th percentile.
+struct SliceJob {
+    std::shared_ptr<const Volume> volume, labels;
+    LabelColours colours;
+    SlicePlane plane;
+    WindowLevel wl;
+    int width = 256, height = 256;
+};
+void CheckSlice(const pb::SliceRequest& req, const VolumeStore& store, const FrameLimits& limits);
+SliceJob SliceFromProto(const pb::SliceRequest& req, VolumeStore& store, const FrameLimits& limits);
+
+// Meshes. crop is an inclusive voxel-index box {i0, j0, k0, i1, j1, k1}.
+struct MeshJob {
+    std::shared_ptr<const Volume> volume;
+    mesh::ExtractOptions extract;
+    int smooth_passes = 0;
+    std::uint64_t decimate_to = 0;
+    bool largest_component = false;
+    mesh::MeshFormat format = mesh::MeshFormat::kStl;
+    const char* extension = ".stl";
+};
+MeshJob MeshFromProto(const pb::ExtractMeshRequest& req, VolumeStore& store);
+
+}  // namespace surlens::server

@@ -1,0 +1,108 @@
+#include "server/core.h"
+
+#include <openssl/crypto.h>
+
+namespace surlens::server {
+
+namespace {
+
+ReadLimits LimitsFor(const Config& c) {
+    ReadLimits l;
+    l.max_bytes = c.max_volume_bytes;
+    return l;
+}
+
+std::unique_ptr<Renderer> MakeRenderer(Backend b, std::string* why) {
+    return CreateRenderer(b, why);
+}
+
+}  // namespace
+
+Core::Core(Config c)
+    : config(std::move(c)),
+      limits{config.max_width, config.max_height},
+      roots(config.data_roots, &root_problems),
+      store(config.state_dir, config.cache_bytes, LimitsFor(config)),
+      renderer(MakeRenderer(config.backend, &backend_line)),
+      render_pool("render", config.render_workers,
+                  static_cast<std::size_t>(config.max_sessions) * 4 + 64),
+      job_pool("job", config.job_workers, 256) {}
+
+bool Core::BareTokenOk(std::string_view token) const {
+    if (config.token.empty()) return true;
+    if (token.size() != config.token.size()) return false;
+    return CRYPTO_memcmp(token.data(), config.token.data(), token.size()) == 0;
+}
+
+bool Core::TokenOk(std::string_view authorization) const {
+    if (config.token.empty()) return true;
+    constexpr std::string_view kBearer = "Bearer ";
+    if (authorization.size() < kBearer.size()) return false;
+    // The scheme is case-insensitive (RFC 7235).
+    for (std::size_t i = 0; i < kBearer.size(); ++i) {
+        const char a = static_cast<char>(authorization[i] | 0x20),
+                   b = static_cast<char>(kBearer[i] | 0x20);
+        if (a != b) return false;
+    }
+    std::string_view token = authorization.substr(kBearer.size());
+    while (!token.empty() && token.front() == ' ') token.remove_prefix(1);
+    while (!token.empty() && token.back() == ' ') token.remove_suffix(1);
+    return BareTokenOk(token);
+}
+
+ApiStatus Core::Admit(std::string_view authorization) const {
+    if (draining) {
+        return {grpc::StatusCode::UNAVAILABLE,
+                "the daemon is shutting down; retry once it has restarted."};
+    }
+    if (!TokenOk(authorization)) {
+        return {grpc::StatusCode::UNAUTHENTICATED,
+                authorization.empty()
+                    ? "this daemon requires a token: send the metadata 'authorization: Bearer "
+                      "<token>'."
+                    : "the bearer token is not the daemon's; check the token you were given."};
+    }
+    return {};
+}
+
+ApiStatus Core::Count(ApiStatus s) {
+    if (!s.ok()) metrics.Error(StatusCodeName(s.code));
+    return s;
+}
+
+Core::SessionSlot& Core::SessionSlot::operator=(SessionSlot&& o) noexcept {
+    if (this != &o) {
+        Release();
+        core_ = o.core_;
+        o.core_ = nullptr;
+    }
+    return *this;
+}
+
+void Core::SessionSlot::Release() {
+    if (core_) {
+        core_->sessions_--;
+        core_->metrics.SessionClosed();
+        core_ = nullptr;
+    }
+}
+
+Core::SessionSlot Core::AcquireSession() {
+    if (draining) {
+        Refuse(grpc::StatusCode::UNAVAILABLE,
+               "the daemon is shutting down; retry once it has restarted.");
+    }
+    int n = sessions_.load();
+    for (;;) {
+        if (n >= config.max_sessions) {
+            Refuse(grpc::StatusCode::RESOURCE_EXHAUSTED,
+                   "the daemon already serves " + std::to_string(config.max_sessions) +
+                       " interactive sessions (--max-sessions); close one or retry later.");
+        }
+        if (sessions_.compare_exchange_weak(n, n + 1)) break;
+    }
+    metrics.SessionOpened();
+    return SessionSlot(this);
+}
+
+}  // namespace surlens::server

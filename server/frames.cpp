@@ -1,0 +1,89 @@
+#include "server/frames.h"
+
+#include "renderer/image.h"
+#include "renderer/slice.h"
+
+namespace surlens::server {
+
+namespace {
+
+double MsSince(Clock::time_point t) {
+    return std::chrono::duration<double, std::milli>(Clock::now() - t).count();
+}
+
+}  // namespace
+
+Quality FinalQuality(const pb::Scene& scene) {
+    return scene.settings().quality() == pb::QUALITY_REFERENCE ? Quality::kReference
+                                                               : Quality::kStill;
+}
+
+pb::Frame RenderSceneFrame(Core& core, const pb::Scene& scene, Quality quality,
+                           std::uint64_t update_id, Clock::time_point since) {
+    const Scene s = SceneFromProto(scene, core.store, core.limits, quality);
+    const Encoding enc = EncodingFor(scene.settings(), quality);
+    RenderStats stats;
+    const Image img = core.renderer->Render(s, &stats);
+    const auto t0 = Clock::now();
+    std::vector<std::uint8_t> bytes = enc.png ? EncodePng(img) : EncodeJpeg(img, enc.jpeg_quality);
+    const double encode_ms = MsSince(t0);
+
+    pb::Frame f;
+    f.set_update_id(update_id);
+    f.set_width(img.width);
+    f.set_height(img.height);
+    f.set_format(ToProto(enc));
+    f.set_image(bytes.data(), bytes.size());
+    f.set_pane("3d");
+    stats.quality = quality;
+    if (stats.backend.empty()) stats.backend = core.renderer->Name();
+    ToProto(stats, encode_ms, MsSince(since), f.mutable_stats());
+    core.metrics.FrameDone(quality, stats.render_ms);
+    return f;
+}
+
+std::string SlicePaneName(const pb::SliceRequest& slice) {
+    if (!slice.pane().empty()) return slice.pane();
+    switch (slice.orientation()) {
+        case pb::SLICE_ORIENTATION_CORONAL:
+            return "coronal";
+        case pb::SLICE_ORIENTATION_SAGITTAL:
+            return "sagittal";
+        case pb::SLICE_ORIENTATION_OBLIQUE:
+            return "oblique";
+        default:
+            return "axial";
+    }
+}
+
+pb::Frame RenderSliceFrame(Core& core, const pb::SliceRequest& req, std::uint64_t update_id,
+                           Clock::time_point since) {
+    const SliceJob job = SliceFromProto(req, core.store, core.limits);
+    const auto t0 = Clock::now();
+    const Image img = RenderSlice(*job.volume, job.plane, job.wl, job.width, job.height,
+                                  job.labels.get(), job.labels ? &job.colours : nullptr);
+    const double render_ms = MsSince(t0);
+    const auto t1 = Clock::now();
+    std::vector<std::uint8_t> bytes = EncodePng(img);
+    const double encode_ms = MsSince(t1);
+
+    pb::Frame f;
+    f.set_update_id(update_id);
+    f.set_width(img.width);
+    f.set_height(img.height);
+    f.set_format(pb::IMAGE_FORMAT_PNG);
+    f.set_image(bytes.data(), bytes.size());
+    f.set_pane(SlicePaneName(req));
+    RenderStats stats;
+    stats.render_ms = render_ms;
+    stats.quality = Quality::kStill;
+    stats.backend = "cpu slice";
+    stats.render_width = img.width;
+    stats.render_height = img.height;
+    stats.samples = img.PixelCount();
+    ToProto(stats, encode_ms, MsSince(since), f.mutable_stats());
+    core.metrics.FrameDone(Quality::kStill, render_ms);
+    return f;
+}
+
+}  // namespace surlens::server

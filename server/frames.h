@@ -1,0 +1,29 @@
+// One frame from a request: proto scene (or slice) -> domain -> render -> encode -> Frame with
+// FrameStats. Runs on a render worker; throws surlens::Error / ApiError like any request.
+#pragma once
+
+#include <cstdint>
+#include <string>
+
+#include "server/core.h"
+
+namespace surlens::server {
+
+// `since`: when the request (or the update it answers) arrived; FrameStats.total_ms counts from
+// there to the encoded frame.
+pb::Frame RenderSceneFrame(Core& core, const pb::Scene& scene, Quality quality,
+                           std::uint64_t update_id, Clock::time_point since);
+
+// Slices are always lossless PNG. The frame's pane is the request's pane, or the orientation's
+// name ("axial", "coronal", "sagittal", "oblique") when empty.
+pb::Frame RenderSliceFrame(Core& core, const pb::SliceRequest& slice, std::uint64_t update_id,
+                           Clock::time_point since);
+
+// The pane name a slice request's frames carry.
+std::string SlicePaneName(const pb::SliceRequest& slice);
+
+// The quality of the frame that ends a burst of updates: the scene's own (reference when asked),
+// otherwise still.
+Quality FinalQuality(const pb::Scene& scene);
+
+}  // namespace surlens::server

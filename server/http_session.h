@@ -1,0 +1,40 @@
+// One HTTP connection (plain or TLS): keep-alive GET/HEAD of the static web client, /healthz and
+// /metrics; an upgrade on /ws becomes a WebSocketSession after the Origin check.
+#pragma once
+
+#include <boost/beast/http.hpp>
+#include <memory>
+#include <optional>
+
+#include "server/listener.h"
+
+namespace surlens::server {
+
+namespace http = beast::http;
+
+template <class Stream>
+class HttpSession : public std::enable_shared_from_this<HttpSession<Stream>> {
+  public:
+    HttpSession(Stream&& stream, std::shared_ptr<SharedState> state);
+    void Run();
+
+  private:
+    void DoRead();
+    void OnRead(beast::error_code ec, std::size_t bytes);
+    template <class Body>
+    void Send(http::response<Body>&& res);
+    void OnWrite(bool keep_alive, beast::error_code ec, std::size_t bytes);
+    void DoClose();
+    void Upgrade();
+
+    Stream stream_;
+    beast::flat_buffer buffer_;
+    std::shared_ptr<SharedState> state_;
+    std::optional<http::request_parser<http::string_body>> parser_;
+    std::shared_ptr<void> res_;  // the response being written
+};
+
+extern template class HttpSession<PlainStream>;
+extern template class HttpSession<TlsStream>;
+
+}  // namespace surlens::server

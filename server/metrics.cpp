@@ -1,0 +1,106 @@
+#include "server/metrics.h"
+
+#include <sstream>
+
+namespace surlens::server {
+
+void Metrics::FrameDone(Quality quality, double render_ms) {
+    ++frames_[static_cast<std::size_t>(quality)];
+    std::lock_guard<std::mutex> lock(mutex_);
+    std::size_t b = 0;
+    while (b < kBuckets.size() && render_ms > kBuckets[b]) ++b;
+    ++render_buckets_[b];
+    render_sum_ += render_ms;
+    ++render_count_;
+}
+
+void Metrics::Error(const std::string& code) {
+    std::lock_guard<std::mutex> lock(mutex_);
+    ++errors_[code];
+}
+
+namespace {
+std::string Escape(const std::string& s) {
+    std::string out;
+    for (char c : s) {
+        if (c == '\\' || c == '"') out += '\\';
+        if (c == '\n') {
+            out += "\\n";
+            continue;
+        }
+        out += c;
+    }
+    return out;
+}
+}  // namespace
+
+std::string Metrics::Render(const Gauges& g) const {
+    std::ostringstream o;
+    o.precision(17);
+    o << "# HELP surlens_info The daemon's renderer backend.\n"
+         "# TYPE surlens_info gauge\n"
+         "surlens_info{backend=\""
+      << Escape(g.backend) << "\"} 1\n";
+    o << "# HELP surlens_frames_total Frames sent, by quality.\n"
+         "# TYPE surlens_frames_total counter\n";
+    for (int q = 0; q < 3; ++q) {
+        o << "surlens_frames_total{quality=\"" << QualityName(static_cast<Quality>(q)) << "\"} "
+          << frames_[static_cast<std::size_t>(q)].load() << "\n";
+    }
+    {
+        std::lock_guard<std::mutex> lock(mutex_);
+        o << "# HELP surlens_frame_render_ms Time spent rendering one frame, in milliseconds.\n"
+             "# TYPE surlens_frame_render_ms histogram\n";
+        std::uint64_t cum = 0;
+        for (std::size_t b = 0; b < kBuckets.size(); ++b) {
+            cum += render_buckets_[b];
+            o << "surlens_frame_render_ms_bucket{le=\"" << kBuckets[b] << "\"} " << cum << "\n";
+        }
+        cum += render_buckets_.back();
+        o << "surlens_frame_render_ms_bucket{le=\"+Inf\"} " << cum << "\n";
+        o << "surlens_frame_render_ms_sum " << render_sum_ << "\n";
+        o << "surlens_frame_render_ms_count " << render_count_ << "\n";
+        o << "# HELP surlens_errors_total Requests answered with an error, by status code.\n"
+             "# TYPE surlens_errors_total counter\n";
+        if (errors_.empty()) o << "surlens_errors_total{code=\"INTERNAL\"} 0\n";
+        for (const auto& [code, n] : errors_) {
+            o << "surlens_errors_total{code=\"" << Escape(code) << "\"} " << n << "\n";
+        }
+    }
+    o << "# HELP surlens_bytes_sent_total Frame and message bytes sent to clients.\n"
+         "# TYPE surlens_bytes_sent_total counter\n"
+         "surlens_bytes_sent_total "
+      << bytes_sent_.load() << "\n";
+    o << "# HELP surlens_scene_updates_total Scene updates received.\n"
+         "# TYPE surlens_scene_updates_total counter\n"
+         "surlens_scene_updates_total "
+      << updates_.load() << "\n";
+    o << "# HELP surlens_scene_updates_coalesced_total Updates replaced by a newer one before they "
+         "were rendered.\n"
+         "# TYPE surlens_scene_updates_coalesced_total counter\n"
+         "surlens_scene_updates_coalesced_total "
+      << coalesced_.load() << "\n";
+    o << "# HELP surlens_sessions_active Interactive sessions (gRPC streams and WebSockets).\n"
+         "# TYPE surlens_sessions_active gauge\n"
+         "surlens_sessions_active "
+      << sessions_.load() << "\n";
+    o << "# HELP surlens_volumes_loaded Volumes in the store.\n"
+         "# TYPE surlens_volumes_loaded gauge\n"
+         "surlens_volumes_loaded "
+      << g.volumes << "\n";
+    o << "# HELP surlens_volume_cache_bytes Voxel bytes held in memory.\n"
+         "# TYPE surlens_volume_cache_bytes gauge\n"
+         "surlens_volume_cache_bytes "
+      << g.cached_volume_bytes << "\n";
+    o << "# HELP surlens_render_queue_jobs Render jobs waiting or running.\n"
+         "# TYPE surlens_render_queue_jobs gauge\n"
+         "surlens_render_queue_jobs "
+      << g.render_queue << "\n";
+    o << "# HELP surlens_gpu_memory_bytes GPU memory used by the renderer (0 on the CPU backend).\n"
+         "# TYPE surlens_gpu_memory_bytes gauge\n"
+         "surlens_gpu_memory_bytes "
+      << g.gpu_memory_bytes << "\n";
+    return o.str();
+}
+
+}  // namespace surlens::server

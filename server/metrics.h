@@ -1,0 +1,57 @@
+// Counters and gauges the daemon exposes at /metrics in the Prometheus text format (0.0.4).
+#pragma once
+
+#include <array>
+#include <atomic>
+#include <cstdint>
+#include <functional>
+#include <map>
+#include <mutex>
+#include <string>
+
+#include "renderer/scene.h"
+
+namespace surlens::server {
+
+class Metrics {
+  public:
+    void FrameDone(Quality quality, double render_ms);
+    void BytesSent(std::uint64_t bytes) { bytes_sent_ += bytes; }
+    void Error(const std::string& code);
+    void SessionOpened() { ++sessions_; }
+    void SessionClosed() { --sessions_; }
+    void UpdateReceived() { ++updates_; }
+    void UpdateCoalesced() { ++coalesced_; }
+
+    std::int64_t Sessions() const { return sessions_; }
+    std::uint64_t Frames(Quality q) const { return frames_[static_cast<int>(q)]; }
+    std::uint64_t Updates() const { return updates_; }
+    std::uint64_t Coalesced() const { return coalesced_; }
+
+    struct Gauges {
+        std::size_t volumes = 0;
+        std::uint64_t cached_volume_bytes = 0;
+        std::uint64_t gpu_memory_bytes = 0;
+        std::size_t render_queue = 0;
+        std::string backend;
+    };
+    // The exposition text; gauges are sampled by the caller.
+    std::string Render(const Gauges& g) const;
+
+  private:
+    static constexpr std::array<double, 12> kBuckets = {1,   2,   5,   10,   20,   50,
+                                                        100, 200, 500, 1000, 2000, 5000};
+    std::array<std::atomic<std::uint64_t>, 3> frames_{};
+    std::atomic<std::uint64_t> bytes_sent_{0};
+    std::atomic<std::int64_t> sessions_{0};
+    std::atomic<std::uint64_t> updates_{0};
+    std::atomic<std::uint64_t> coalesced_{0};
+
+    mutable std::mutex mutex_;                                         // histogram and error map
+    std::array<std::uint64_t, kBuckets.size() + 1> render_buckets_{};  // last: +Inf
+    double render_sum_ = 0;
+    std::uint64_t render_count_ = 0;
+    std::map<std::string, std::uint64_t> errors_;
+};
+
+}  // namespace surlens::server

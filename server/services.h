@@ -1,0 +1,62 @@
+// The gRPC services, on the callback API: unary methods through DefaultReactor, streams through
+// reactors that own themselves. Slow work (reading files, rendering, meshing) runs on the core's
+// pools, never on gRPC threads.
+#pragma once
+
+#include <grpcpp/grpcpp.h>
+
+#include "server/core.h"
+#include "surlens/v1/surlens.grpc.pb.h"
+
+namespace surlens::server {
+
+class VolumeServiceImpl final : public pb::VolumeService::CallbackService {
+  public:
+    explicit VolumeServiceImpl(Core& core) : core_(core) {}
+
+    grpc::ServerUnaryReactor* LoadVolume(grpc::CallbackServerContext* ctx,
+                                         const pb::LoadVolumeRequest* req,
+                                         pb::VolumeInfo* resp) override;
+    grpc::ServerWriteReactor<pb::LoadProgress>* LoadVolumeWithProgress(
+        grpc::CallbackServerContext* ctx, const pb::LoadVolumeRequest* req) override;
+    grpc::ServerReadReactor<pb::UploadVolumeChunk>* UploadVolume(grpc::CallbackServerContext* ctx,
+                                                                 pb::VolumeInfo* resp) override;
+    grpc::ServerUnaryReactor* ListVolumes(grpc::CallbackServerContext* ctx,
+                                          const pb::ListVolumesRequest* req,
+                                          pb::ListVolumesResponse* resp) override;
+    grpc::ServerUnaryReactor* GetVolume(grpc::CallbackServerContext* ctx,
+                                        const pb::GetVolumeRequest* req,
+                                        pb::VolumeInfo* resp) override;
+    grpc::ServerUnaryReactor* DeleteVolume(grpc::CallbackServerContext* ctx,
+                                           const pb::DeleteVolumeRequest* req,
+                                           pb::DeleteVolumeResponse* resp) override;
+
+  private:
+    Core& core_;
+};
+
+class RenderServiceImpl final : public pb::RenderService::CallbackService {
+  public:
+    explicit RenderServiceImpl(Core& core) : core_(core) {}
+
+    grpc::ServerUnaryReactor* Render(grpc::CallbackServerContext* ctx, const pb::RenderRequest* req,
+                                     pb::Frame* resp) override;
+    grpc::ServerBidiReactor<pb::SceneUpdate, pb::Frame>* Stream(
+        grpc::CallbackServerContext* ctx) override;
+
+  private:
+    Core& core_;
+};
+
+class MeshServiceImpl final : public pb::MeshService::CallbackService {
+  public:
+    explicit MeshServiceImpl(Core& core) : core_(core) {}
+
+    grpc::ServerWriteReactor<pb::MeshChunk>* ExtractMesh(
+        grpc::CallbackServerContext* ctx, const pb::ExtractMeshRequest* req) override;
+
+  private:
+    Core& core_;
+};
+
+}  // namespace surlens::server

@@ -1,0 +1,50 @@
+// A bounded pool of worker threads for the daemon's slow work (renders; loads, uploads, meshes),
+// so that gRPC and Asio threads never block on it. FIFO across callers; every interactive view has
+// at most one job queued or running, so one busy client cannot push the others back by more than
+// one frame.
+#pragma once
+
+#include <chrono>
+#include <condition_variable>
+#include <cstddef>
+#include <deque>
+#include <functional>
+#include <mutex>
+#include <string>
+#include <thread>
+#include <vector>
+
+namespace surlens::server {
+
+class TaskPool {
+  public:
+    TaskPool(std::string name, int workers, std::size_t max_queued);
+    ~TaskPool();  // Stop(0) then join
+    TaskPool(const TaskPool&) = delete;
+    TaskPool& operator=(const TaskPool&) = delete;
+
+    // False (and the job dropped) when the queue is full or the pool is stopping. Jobs must not
+    // throw; exceptions escaping them are logged and swallowed.
+    bool Submit(std::function<void()> job);
+
+    // Stops accepting jobs and waits until the queued and running ones are done, at most `wait`.
+    // Returns true when the pool drained in time.
+    bool Drain(std::chrono::milliseconds wait);
+
+    std::size_t Pending() const;  // queued + running
+
+  private:
+    void Loop();
+
+    std::string name_;
+    std::size_t max_queued_;
+    mutable std::mutex mutex_;
+    std::condition_variable wake_, idle_;
+    std::deque<std::function<void()>> queue_;
+    std::size_t running_ = 0;
+    bool accepting_ = true;
+    bool stop_ = false;
+    std::vector<std::thread> threads_;
+};
+
+}  // namespace surlens::server

@@ -1,0 +1,201 @@
+#include "server/view_scheduler.h"
+
+#include "server/frames.h"
+
+namespace surlens::server {
+
+namespace {
+// Set while this thread runs one of a scheduler's hooks, so that a hook closing its own scheduler
+// does not wait for itself.
+thread_local int tl_in_hook = 0;
+}  // namespace
+
+ViewScheduler::ViewScheduler(Core& core, Options options, Hooks hooks)
+    : core_(core), options_(options), hooks_(std::move(hooks)), timer_(core.io) {}
+
+std::shared_ptr<ViewScheduler> ViewScheduler::Create(Core& core, Options options, Hooks hooks) {
+    return std::make_shared<ViewScheduler>(core, options, std::move(hooks));
+}
+
+ViewScheduler::Options ViewScheduler::OptionsFor(const Config& c, bool still_frames) {
+    Options o;
+    o.still_frames = still_frames;
+    o.still_delay = std::chrono::milliseconds(c.still_delay_ms);
+    o.min_interval = std::chrono::duration_cast<Clock::duration>(
+        std::chrono::duration<double>(1.0 / c.max_update_rate));
+    return o;
+}
+
+void ViewScheduler::Update(ViewRequest request) {
+    Action a;
+    {
+        std::unique_lock<std::mutex> lock(mutex_);
+        if (closed_ || input_ended_) return;
+        core_.metrics.UpdateReceived();
+        if (pending_) core_.metrics.UpdateCoalesced();
+        pending_ = std::move(request);
+        last_update_ = Clock::now();
+        a = PumpLocked();
+    }
+    Run(std::move(a));
+}
+
+void ViewScheduler::EndInput() {
+    Action a;
+    {
+        std::unique_lock<std::mutex> lock(mutex_);
+        if (closed_) return;
+        input_ended_ = true;
+        a = PumpLocked();
+    }
+    Run(std::move(a));
+}
+
+void ViewScheduler::WriteDone() {
+    Action a;
+    {
+        std::unique_lock<std::mutex> lock(mutex_);
+        busy_ = false;
+        a = PumpLocked();
+    }
+    Run(std::move(a));
+}
+
+void ViewScheduler::Close() {
+    std::unique_lock<std::mutex> lock(mutex_);
+    closed_ = true;
+    timer_.cancel();
+    timer_at_.reset();
+    if (tl_in_hook == 0) hooks_done_.wait(lock, [this] { return hooks_running_ == 0; });
+}
+
+ViewScheduler::Action ViewScheduler::PumpLocked() {
+    Action a;
+    if (closed_ || busy_) return a;
+    const auto now = Clock::now();
+    if (pending_) {
+        if (!input_ended_ && now < next_start_) {
+            ArmLocked(next_start_);  // over the update rate: coalesce until the slot opens
+            return a;
+        }
+        const bool final = !options_.still_frames || input_ended_;
+        a.kind = Action::kRender;
+        a.request = std::move(*pending_);
+        pending_.reset();
+        a.quality = !final            ? Quality::kInteractive
+                    : a.request.scene ? FinalQuality(*a.request.scene)
+                                      : Quality::kStill;
+        next_start_ = now + options_.min_interval;
+        busy_ = true;
+        if (options_.still_frames) {
+            last_ = a.request;
+            still_sent_ = final;
+        }
+        return a;
+    }
+    if (options_.still_frames && last_ && !still_sent_) {
+        const auto due = last_update_ + options_.still_delay;
+        if (input_ended_ || now >= due) {
+            a.kind = Action::kRender;
+            a.request = *last_;
+            a.request.received = now;
+            a.quality = a.request.scene ? FinalQuality(*a.request.scene) : Quality::kStill;
+            busy_ = true;
+            still_sent_ = true;
+            return a;
+        }
+        ArmLocked(due);
+        return a;
+    }
+    if (input_ended_ && !idle_called_) {
+        idle_called_ = true;
+        a.kind = Action::kIdle;
+    }
+    return a;
+}
+
+void ViewScheduler::ArmLocked(Clock::time_point at) {
+    if (timer_at_ && *timer_at_ == at) return;
+    timer_at_ = at;
+    timer_.expires_at(at);
+    std::weak_ptr<ViewScheduler> weak = weak_from_this();
+    timer_.async_wait([weak](const boost::system::error_code& ec) {
+        if (ec) return;  // cancelled or re-armed
+        auto self = weak.lock();
+        if (!self) return;
+        Action next;
+        {
+            std::unique_lock<std::mutex> lock(self->mutex_);
+            self->timer_at_.reset();
+            next = self->PumpLocked();
+        }
+        self->Run(std::move(next));
+    });
+}
+
+template <typename F>
+void ViewScheduler::CallHook(std::unique_lock<std::mutex>& lock, F&& f) {
+    if (closed_) return;
+    ++hooks_running_;
+    lock.unlock();
+    ++tl_in_hook;
+    try {
+        f();
+    } catch (...) {
+        --tl_in_hook;
+        lock.lock();
+        --hooks_running_;
+        hooks_done_.notify_all();
+        throw;
+    }
+    --tl_in_hook;
+    lock.lock();
+    --hooks_running_;
+    hooks_done_.notify_all();
+}
+
+void ViewScheduler::Run(Action a) {
+    if (a.kind == Action::kNone) return;
+    if (a.kind == Action::kIdle) {
+        std::unique_lock<std::mutex> lock(mutex_);
+        if (hooks_.idle) CallHook(lock, [this] { hooks_.idle(); });
+        return;
+    }
+    auto self = shared_from_this();
+    const Quality q = a.quality;
+    auto job = [self, request = a.request, q]() mutable { self->Render(std::move(request), q); };
+    if (!core_.render_pool.Submit(std::move(job))) {
+        const ApiStatus s = core_.Count(
+            core_.draining ? ApiStatus{grpc::StatusCode::UNAVAILABLE,
+                                       "the daemon is shutting down; no new frames."}
+                           : ApiStatus{grpc::StatusCode::RESOURCE_EXHAUSTED,
+                                       "the daemon's render queue is full; retry shortly."});
+        std::unique_lock<std::mutex> lock(mutex_);
+        CallHook(lock, [&] { hooks_.failed(s, a.request.update_id); });
+    }
+}
+
+void ViewScheduler::Render(ViewRequest request, Quality quality) {
+    pb::Frame frame;
+    ApiStatus error;
+    try {
+        frame = request.scene
+                    ? RenderSceneFrame(core_, *request.scene, quality, request.update_id,
+                                       request.received)
+                    : RenderSliceFrame(core_, *request.slice, request.update_id, request.received);
+    } catch (...) {
+        error = core_.Count(StatusOf(std::current_exception()));
+    }
+    std::unique_lock<std::mutex> lock(mutex_);
+    if (!error.ok()) {
+        // No still frame of a scene that cannot be rendered.
+        if (last_ && last_->scene == request.scene && last_->slice == request.slice) {
+            still_sent_ = true;
+        }
+        CallHook(lock, [&] { hooks_.failed(error, request.update_id); });
+        return;
+    }
+    CallHook(lock, [&] { hooks_.deliver(std::move(frame)); });
+}
+
+}  // namespace surlens::server

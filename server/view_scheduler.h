@@ -1,0 +1,92 @@
+// Latest-wins scheduling of one interactive view (a gRPC Stream, the WebSocket's 3-D view, or one
+// slice pane), shared by both transports:
+//   - an update replaces the one still waiting (never a queue);
+//   - at most one frame is in flight: from the start of its render until its owner says it was
+//     written (WriteDone), so a stopped or slow client never makes frames pile up;
+//   - renders start at most max-update-rate times per second (excess updates coalesce);
+//   - 3-D views: when no update came for still_delay, one still-quality frame of the last scene
+//     ends the burst; when the client ends its input, the pending scene is rendered straight at
+//     still quality and then Idle() is called.
+// Renders run on the core's render pool; timers on its io_context.
+#pragma once
+
+#include <boost/asio/steady_timer.hpp>
+#include <condition_variable>
+#include <cstdint>
+#include <functional>
+#include <memory>
+#include <mutex>
+#include <optional>
+
+#include "server/core.h"
+
+namespace surlens::server {
+
+struct ViewRequest {
+    std::uint64_t update_id = 0;
+    std::shared_ptr<const pb::Scene> scene;         // a 3-D view
+    std::shared_ptr<const pb::SliceRequest> slice;  // or a slice pane
+    Clock::time_point received = Clock::now();
+};
+
+class ViewScheduler : public std::enable_shared_from_this<ViewScheduler> {
+  public:
+    struct Hooks {
+        // A frame to write; the owner calls WriteDone() once it is written (or dropped).
+        std::function<void(pb::Frame&&)> deliver;
+        // A request failed; the owner reports it and calls WriteDone() afterwards.
+        std::function<void(const ApiStatus&, std::uint64_t update_id)> failed;
+        // EndInput() was called and every frame is written (optional).
+        std::function<void()> idle;
+    };
+    struct Options {
+        bool still_frames = true;  // false for slice panes: every request is final
+        Clock::duration still_delay = std::chrono::milliseconds(150);
+        Clock::duration min_interval = std::chrono::milliseconds(16);
+    };
+
+    static std::shared_ptr<ViewScheduler> Create(Core& core, Options options, Hooks hooks);
+    static Options OptionsFor(const Config& c, bool still_frames);
+
+    void Update(ViewRequest request);
+    void EndInput();
+    void WriteDone();
+    // After Close returns no hook runs any more (hooks running on other threads are waited for).
+    void Close();
+
+    ViewScheduler(Core& core, Options options, Hooks hooks);
+
+  private:
+    struct Action {
+        enum Kind { kNone, kRender, kIdle } kind = kNone;
+        ViewRequest request;
+        Quality quality = Quality::kStill;
+    };
+    Action PumpLocked();
+    void Run(Action a);
+    void ArmLocked(Clock::time_point at);
+    void Render(ViewRequest request, Quality quality);
+    template <typename F>
+    void CallHook(std::unique_lock<std::mutex>& lock, F&& f);
+
+    Core& core_;
+    const Options options_;
+    Hooks hooks_;
+    boost::asio::steady_timer timer_;
+
+    std::mutex mutex_;
+    std::condition_variable hooks_done_;
+    int hooks_running_ = 0;
+    bool closed_ = false;
+    bool busy_ = false;
+    bool input_ended_ = false;
+    bool idle_called_ = false;
+    std::optional<ViewRequest> pending_;
+    std::optional<ViewRequest> last_;  // the last scene rendered (for the still frame)
+    bool still_sent_ = true;
+    Clock::time_point last_update_{};
+    Clock::time_point next_start_{};
+    std::optional<Clock::time_point> timer_at_;
+};
+
+}  // namespace surlens::server

@@ -1,0 +1,248 @@
+// VolumeService: load (from a data root, with or without progress), upload, list, get, delete.
+#include <fstream>
+#include <random>
+#include <sstream>
+
+#include "server/grpc_util.h"
+#include "server/services.h"
+#include "server/volume_ops.h"
+
+namespace surlens::server {
+
+namespace fs = std::filesystem;
+
+namespace {
+
+std::string UniquePrefix() {
+    static std::mutex m;
+    static std::mt19937_64 rng(std::random_device{}());
+    std::lock_guard<std::mutex> lock(m);
+    std::ostringstream s;
+    s << std::hex << rng();
+    return s.str();
+}
+
+const ApiStatus kBusy{grpc::StatusCode::RESOURCE_EXHAUSTED,
+                      "the daemon's job queue is full (loads, uploads, meshes); retry shortly."};
+
+// Client stream of file chunks -> a temporary file in the state folder -> the readers -> store.
+class UploadReactor final : public grpc::ServerReadReactor<pb::UploadVolumeChunk> {
+  public:
+    UploadReactor(Core& core, grpc::CallbackServerContext* ctx, pb::VolumeInfo* resp)
+        : core_(core), resp_(resp) {
+        const ApiStatus s = AdmitCall(core_, ctx);
+        if (!s.ok()) {
+            Finish(s.ToGrpc());
+            return;
+        }
+        StartRead(&chunk_);
+    }
+
+    void OnReadDone(bool ok) override {
+        if (!ok) {
+            EndOfUpload();
+            return;
+        }
+        if (name_.empty()) {
+            if (chunk_.file_name().empty()) {
+                Fail({grpc::StatusCode::INVALID_ARGUMENT,
+                      "upload: the first chunk must carry file_name (its extension picks the "
+                      "reader, e.g. scan.nii.gz)."});
+                return;
+            }
+            name_ = chunk_.file_name().substr(0, 255);
+            path_ = core_.store.TempDir() / (UniquePrefix() + "-" + SafeFileName(name_));
+            out_.open(path_, std::ios::binary | std::ios::trunc);
+            if (!out_) {
+                Fail({grpc::StatusCode::UNAVAILABLE,
+                      "upload: the daemon cannot write to its state folder; tell its operator."});
+                return;
+            }
+        }
+        const std::string& data = chunk_.data();
+        total_ += data.size();
+        if (total_ > core_.config.max_volume_bytes) {
+            Fail({grpc::StatusCode::RESOURCE_EXHAUSTED,
+                  "upload: the file is larger than this daemon's limit of " +
+                      std::to_string(core_.config.max_volume_bytes) +
+                      " bytes (--max-volume-bytes); upload a smaller volume."});
+            return;
+        }
+        out_.write(data.data(), static_cast<std::streamsize>(data.size()));
+        if (!out_) {
+            Fail({grpc::StatusCode::RESOURCE_EXHAUSTED,
+                  "upload: writing the file failed on the daemon (disk full?)."});
+            return;
+        }
+        StartRead(&chunk_);
+    }
+
+    void OnDone() override {
+        Cleanup();
+        delete this;
+    }
+
+  private:
+    void EndOfUpload() {
+        if (name_.empty()) {
+            Fail({grpc::StatusCode::INVALID_ARGUMENT,
+                  "upload: no chunks arrived; send file_name and the file's bytes."});
+            return;
+        }
+        out_.close();
+        if (!out_) {
+            Fail({grpc::StatusCode::RESOURCE_EXHAUSTED,
+                  "upload: writing the file failed on the daemon (disk full?)."});
+            return;
+        }
+        const bool queued = core_.job_pool.Submit([this] {
+            ApiStatus s;
+            try {
+                auto entry = LoadUploadedFile(core_, path_, name_);
+                ToProto(*entry, false, resp_);
+            } catch (...) {
+                s = core_.Count(StatusOf(std::current_exception()));
+            }
+            Cleanup();
+            Finish(s.ToGrpc());
+        });
+        if (!queued) Fail(kBusy);
+    }
+
+    void Fail(const ApiStatus& s) {
+        Cleanup();
+        Finish(core_.Count(s).ToGrpc());
+    }
+
+    void Cleanup() {
+        if (out_.is_open()) out_.close();
+        if (!path_.empty()) {
+            std::error_code ec;
+            fs::remove(path_, ec);
+            path_.clear();
+        }
+    }
+
+    Core& core_;
+    pb::VolumeInfo* resp_;
+    pb::UploadVolumeChunk chunk_;
+    std::string name_;
+    fs::path path_;
+    std::ofstream out_;
+    std::uint64_t total_ = 0;
+};
+
+}  // namespace
+
+grpc::ServerUnaryReactor* VolumeServiceImpl::LoadVolume(grpc::CallbackServerContext* ctx,
+                                                        const pb::LoadVolumeRequest* req,
+                                                        pb::VolumeInfo* resp) {
+    auto* reactor = ctx->DefaultReactor();
+    const ApiStatus s = AdmitCall(core_, ctx);
+    if (!s.ok()) {
+        reactor->Finish(s.ToGrpc());
+        return reactor;
+    }
+    const bool queued = core_.job_pool.Submit([this, reactor, req, resp] {
+        try {
+            auto entry = LoadFromDataRoot(core_, *req);
+            ToProto(*entry, false, resp);
+            reactor->Finish(grpc::Status::OK);
+        } catch (...) {
+            FinishWithCurrentException(core_, reactor);
+        }
+    });
+    if (!queued) reactor->Finish(core_.Count(kBusy).ToGrpc());
+    return reactor;
+}
+
+grpc::ServerWriteReactor<pb::LoadProgress>* VolumeServiceImpl::LoadVolumeWithProgress(
+    grpc::CallbackServerContext* ctx, const pb::LoadVolumeRequest* req) {
+    auto* writer = new QueuedWriter<pb::LoadProgress>(core_);
+    const ApiStatus s = AdmitCall(core_, ctx);
+    if (!s.ok()) {
+        writer->Close(s);
+        return writer;
+    }
+    const bool queued = core_.job_pool.Submit([this, writer, req] {
+        ApiStatus status;
+        try {
+            auto entry = LoadFromDataRoot(core_, *req, [writer](double f, const char* stage) {
+                if (std::string(stage) == "done") return;  // sent below, with the volume
+                pb::LoadProgress p;
+                p.set_fraction(f);
+                p.set_stage(stage);
+                writer->Push(std::move(p));
+            });
+            pb::LoadProgress last;
+            last.set_fraction(1.0);
+            last.set_stage("done");
+            ToProto(*entry, false, last.mutable_volume());
+            writer->Push(std::move(last));
+        } catch (...) {
+            status = StatusOf(std::current_exception());
+        }
+        writer->Close(status);
+    });
+    if (!queued) writer->Close(kBusy);
+    return writer;
+}
+
+grpc::ServerReadReactor<pb::UploadVolumeChunk>* VolumeServiceImpl::UploadVolume(
+    grpc::CallbackServerContext* ctx, pb::VolumeInfo* resp) {
+    return new UploadReactor(core_, ctx, resp);
+}
+
+grpc::ServerUnaryReactor* VolumeServiceImpl::ListVolumes(grpc::CallbackServerContext* ctx,
+                                                         const pb::ListVolumesRequest*,
+                                                         pb::ListVolumesResponse* resp) {
+    auto* reactor = ctx->DefaultReactor();
+    const ApiStatus s = AdmitCall(core_, ctx);
+    if (!s.ok()) {
+        reactor->Finish(s.ToGrpc());
+        return reactor;
+    }
+    for (const auto& e : core_.store.List()) ToProto(*e, false, resp->add_volumes());
+    reactor->Finish(grpc::Status::OK);
+    return reactor;
+}
+
+grpc::ServerUnaryReactor* VolumeServiceImpl::GetVolume(grpc::CallbackServerContext* ctx,
+                                                       const pb::GetVolumeRequest* req,
+                                                       pb::VolumeInfo* resp) {
+    auto* reactor = ctx->DefaultReactor();
+    const ApiStatus s = AdmitCall(core_, ctx);
+    if (!s.ok()) {
+        reactor->Finish(s.ToGrpc());
+        return reactor;
+    }
+    try {
+        ToProto(*core_.store.Info(req->id()), true, resp);
+        reactor->Finish(grpc::Status::OK);
+    } catch (...) {
+        FinishWithCurrentException(core_, reactor);
+    }
+    return reactor;
+}
+
+grpc::ServerUnaryReactor* VolumeServiceImpl::DeleteVolume(grpc::CallbackServerContext* ctx,
+                                                          const pb::DeleteVolumeRequest* req,
+                                                          pb::DeleteVolumeResponse*) {
+    auto* reactor = ctx->DefaultReactor();
+    const ApiStatus s = AdmitCall(core_, ctx);
+    if (!s.ok()) {
+        reactor->Finish(s.ToGrpc());
+        return reactor;
+    }
+    try {
+        core_.store.Info(req->id());  // NOT_FOUND naming the id
+        core_.store.Remove(req->id());
+        std::cerr << "surlens-server: volume " << req->id() << " deleted\n";
+        reactor->Finish(grpc::Status::OK);
+    } catch (...) {
+        FinishWithCurrentException(core_, reactor);
+    }
+    return reactor;
+}
+
+}  // namespace surlens::server

@@ -1,0 +1,101 @@
+// The daemon's volumes: content-addressed, persisted under the state folder, reloaded on start-up.
+//
+// Id: the SHA-256 (64 lower-case hex digits) of the volume's geometry, scalar type, rescale and
+// voxel bytes (see ContentId), so the same data loaded twice, from a path or an upload, is one
+// volume stored once. Layout on disk:
+//     <state>/volumes/<id>/meta.json    what the catalogue needs (written last, atomically)
+//     <state>/volumes/<id>/voxels.raw   the voxel bytes, little endian, i fastest
+// Catalogue entries are read at start-up; voxels are read on first use, validated (sizes and the
+// content id) like any file, and kept in memory within a byte budget (least recently used first
+// out). Every method is thread-safe; renders hold shared_ptr<const Volume>, so deleting or evicting
+// a volume never pulls it from under a frame.
+#pragma once
+
+#include <array>
+#include <cstdint>
+#include <filesystem>
+#include <list>
+#include <map>
+#include <memory>
+#include <mutex>
+#include <string>
+#include <vector>
+
+#include "renderer/histogram.h"
+#include "renderer/volume.h"
+
+namespace surlens::server {
+
+// What the catalogue knows about a volume without its voxels.
+struct VolumeEntry {
+    std::string id;
+    std::string name;     // file or folder name
+    Volume header;        // every field of the volume but `data`
+    Histogram histogram;  // 256 bins over value_range
+    std::array<double, 2> value_range{0, 0};
+    std::uint64_t native_bytes = 0;
+    std::int64_t created_unix = 0;
+};
+
+// SHA-256 over a versioned tag, dims, spacing, origin, axes, type, slope, intercept, label-map flag
+// and the voxel bytes.
+std::string ContentId(const Volume& v);
+// True for 64 lower-case hex digits.
+bool LooksLikeId(const std::string& id);
+
+class VolumeStore {
+  public:
+    VolumeStore(std::filesystem::path state_dir, std::uint64_t cache_bytes, ReadLimits limits);
+    VolumeStore(const VolumeStore&) = delete;
+    VolumeStore& operator=(const VolumeStore&) = delete;
+
+    // Creates the folders and reads the catalogue. Broken or half-written entries are removed and
+    // reported in `problems` (one sentence each, ids only). Throws kUnavailable when the state
+    // folder cannot be created or written.
+    std::size_t Open(std::vector<std::string>* problems);
+
+    struct PutResult {
+        std::shared_ptr<const VolumeEntry> entry;
+        bool created = false;  // false: the same content was already stored
+    };
+    // Stores a volume read from a file (validated by its reader) under its content id.
+    PutResult Put(Volume&& volume, const std::string& name);
+
+    std::vector<std::shared_ptr<const VolumeEntry>> List() const;          // oldest first
+    std::shared_ptr<const VolumeEntry> Find(const std::string& id) const;  // null when absent
+    std::shared_ptr<const VolumeEntry> Info(const std::string& id) const;  // throws kNotFound
+    // The voxels, loading them from disk when not in memory. Throws kNotFound naming the id.
+    std::shared_ptr<const Volume> Get(const std::string& id);
+    // False when there was no such volume.
+    bool Remove(const std::string& id);
+    std::size_t Count() const;
+    std::uint64_t CachedBytes() const;
+
+    // A folder for temporary files (uploads, meshes) on the same file system as the store.
+    const std::filesystem::path& TempDir() const { return tmp_dir_; }
+
+  private:
+    std::shared_ptr<const VolumeEntry> ReadEntry(const std::filesystem::path& dir) const;
+    std::shared_ptr<const Volume> ReadVoxels(const VolumeEntry& entry) const;
+    void WriteEntry(const VolumeEntry& entry, const Volume& v) const;
+    void CacheLocked(const std::string& id, std::shared_ptr<const Volume> v);
+
+    std::filesystem::path volumes_dir_, tmp_dir_;
+    std::uint64_t cache_budget_;
+    ReadLimits limits_;
+
+    mutable std::mutex mutex_;  // catalogue and cache
+    std::map<std::string, std::shared_ptr<const VolumeEntry>> entries_;
+    struct Cached {
+        std::shared_ptr<const Volume> volume;
+        std::list<std::string>::iterator lru;
+    };
+    std::map<std::string, Cached> cache_;
+    std::list<std::string> lru_;  // front: most recently used
+    std::uint64_t cached_bytes_ = 0;
+
+    std::mutex write_mutex_;  // one writer (Put/Remove on disk) at a time
+    std::mutex load_mutex_;   // one voxel load from disk at a time
+};
+
+}  // namespace surlens::server

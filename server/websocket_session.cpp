@@ -1,0 +1,435 @@
+#include "server/websocket_session.h"
+
+#include <google/protobuf/util/json_util.h>
+
+#include <boost/asio/post.hpp>
+#include <cstring>
+
+#include "renderer/transfer_function.h"
+#include "server/frames.h"
+#include "server/volume_ops.h"
+
+namespace surlens::server {
+
+namespace websocket = beast::websocket;
+namespace http = beast::http;
+
+namespace {
+
+constexpr std::size_t kMaxQueued = 512;  // messages waiting for a client that stopped reading
+constexpr std::size_t kMaxPanes = 16;
+constexpr int kMaxLoadsPerSession = 2;
+
+std::string ToJson(const google::protobuf::Message& m) {
+    google::protobuf::util::JsonPrintOptions o;
+    o.always_print_primitive_fields = true;
+    std::string out;
+    const auto st = google::protobuf::util::MessageToJsonString(m, &out, o);
+    if (!st.ok()) Fail(ErrorCode::kInternal, "JSON encoding failed: " + std::string(st.message()));
+    return out;
+}
+
+}  // namespace
+
+std::string EncodeFrameMessage(pb::Frame frame) {
+    std::string image = std::move(*frame.mutable_image());
+    frame.clear_image();
+    const std::string header = ToJson(frame);
+    const auto h = static_cast<std::uint32_t>(header.size());
+    std::string out;
+    out.reserve(8 + header.size() + image.size());
+    out += "SLF1";
+    for (int b = 0; b < 4; ++b) out += static_cast<char>((h >> (8 * b)) & 0xff);
+    out += header;
+    out += image;
+    return out;
+}
+
+std::string ServerMessageJson(const pb::ServerMessage& m) { return ToJson(m); }
+
+template <class Stream>
+WebSocketSession<Stream>::WebSocketSession(Stream&& stream, std::shared_ptr<SharedState> state)
+    : ws_(std::move(stream)), state_(std::move(state)), core_(state_->core()) {}
+
+template <class Stream>
+WebSocketSession<Stream>::~WebSocketSession() {
+    End();
+}
+
+template <class Stream>
+std::shared_ptr<WebSocketSession<Stream>> WebSocketSession<Stream>::Self() {
+    return std::static_pointer_cast<WebSocketSession>(shared_from_this());
+}
+
+template <class Stream>
+void WebSocketSession<Stream>::Run(http::request<http::string_body> req, bool authed) {
+    authed_ = authed;
+    state_->Join(this);
+    auto timeouts = websocket::stream_base::timeout::suggested(beast::role_type::server);
+    timeouts.idle_timeout = std::chrono::seconds(120);  // pings keep a quiet browser alive
+    timeouts.keep_alive_pings = true;
+    ws_.set_option(timeouts);
+    ws_.set_option(websocket::stream_base::decorator(
+        [](websocket::response_type& res) { res.set(http::field::server, "surlens-server"); }));
+    ws_.read_message_max(core_.config.max_ws_message_bytes);
+    ws_.async_accept(req, beast::bind_front_handler(&WebSocketSession::OnAccept, Self()));
+}
+
+template <class Stream>
+void WebSocketSession<Stream>::OnAccept(beast::error_code ec) {
+    if (ec) return End();
+    try {
+        slot_ = core_.AcquireSession();
+    } catch (...) {
+        // Browsers cannot read an HTTP refusal of a WebSocket: say why, then close.
+        SendError(core_.Count(StatusOf(std::current_exception())));
+        CloseWith(core_.draining ? websocket::close_code::going_away
+                                 : websocket::close_code::try_again_later,
+                  "too many sessions");
+        return;
+    }
+    SendHello();
+    DoRead();
+}
+
+template <class Stream>
+void WebSocketSession<Stream>::DoRead() {
+    ws_.async_read(buffer_, beast::bind_front_handler(&WebSocketSession::OnRead, Self()));
+}
+
+template <class Stream>
+void WebSocketSession<Stream>::OnRead(beast::error_code ec, std::size_t) {
+    if (ec) {
+        if (ec == websocket::error::message_too_big) core_.metrics.Error("RESOURCE_EXHAUSTED");
+        return End();  // closed, timed out, or over read_message_max (Beast sends 1009)
+    }
+    if (!ws_.got_text()) {
+        SendError(core_.Count({grpc::StatusCode::INVALID_ARGUMENT,
+                               "binary messages are not accepted; send ClientMessage JSON text."}));
+    } else {
+        Handle(beast::buffers_to_string(buffer_.data()));
+    }
+    buffer_.consume(buffer_.size());
+    if (!closing_ && !ended_) DoRead();
+}
+
+template <class Stream>
+void WebSocketSession<Stream>::Handle(const std::string& text) {
+    pb::ClientMessage m;
+    google::protobuf::util::JsonParseOptions opts;
+    opts.ignore_unknown_fields = true;  // newer clients may send fields this daemon ignores
+    const auto st = google::protobuf::util::JsonStringToMessage(text, &m, opts);
+    if (!st.ok()) {
+        std::string why(st.message());
+        if (why.size() > 200) why = why.substr(0, 200) + "...";
+        SendError(core_.Count({grpc::StatusCode::INVALID_ARGUMENT,
+                               "message: not a ClientMessage in proto3 JSON (" + why + ")."}));
+        return;
+    }
+    if (m.kind_case() == pb::ClientMessage::kHello) {
+        if (core_.BareTokenOk(m.hello().token())) {
+            authed_ = true;
+            SendHello();
+        } else {
+            SendError(core_.Count({grpc::StatusCode::UNAUTHENTICATED,
+                                   "hello: the token is not the daemon's; check the token you "
+                                   "were given."}));
+            CloseWith(websocket::close_code::policy_error, "bad token");
+        }
+        return;
+    }
+    if (!authed_) {
+        const std::uint64_t id =
+            m.kind_case() == pb::ClientMessage::kUpdate  ? m.update().update_id()
+            : m.kind_case() == pb::ClientMessage::kSlice ? m.slice().update_id()
+                                                         : 0;
+        SendError(core_.Count({grpc::StatusCode::UNAUTHENTICATED,
+                               "this daemon requires a token: send {\"hello\": {\"token\": "
+                               "\"...\"}} first."}),
+                  id);
+        return;
+    }
+    switch (m.kind_case()) {
+        case pb::ClientMessage::kUpdate: {
+            const std::uint64_t id = m.update().update_id();
+            try {
+                CheckScene(m.update().scene(), core_.store, core_.limits);
+            } catch (...) {
+                SendError(core_.Count(StatusOf(std::current_exception())), id);
+                return;
+            }
+            ViewRequest r;
+            r.update_id = id;
+            r.scene =
+                std::make_shared<const pb::Scene>(std::move(*m.mutable_update()->mutable_scene()));
+            SchedulerFor("3d", true)->Update(std::move(r));
+            return;
+        }
+        case pb::ClientMessage::kSlice: {
+            const std::uint64_t id = m.slice().update_id();
+            std::shared_ptr<ViewScheduler> view;
+            try {
+                CheckSlice(m.slice(), core_.store, core_.limits);
+                view = SchedulerFor(SlicePaneName(m.slice()), true);
+            } catch (...) {
+                SendError(core_.Count(StatusOf(std::current_exception())), id);
+                return;
+            }
+            ViewRequest r;
+            r.update_id = id;
+            r.slice = std::make_shared<const pb::SliceRequest>(std::move(*m.mutable_slice()));
+            view->Update(std::move(r));
+            return;
+        }
+        case pb::ClientMessage::kListVolumes: {
+            pb::ServerMessage out;
+            for (const auto& e : core_.store.List()) {
+                ToProto(*e, false, out.mutable_volumes()->add_volumes());
+            }
+            SendMessage(out);
+            return;
+        }
+        case pb::ClientMessage::kGetVolume: {
+            try {
+                pb::ServerMessage out;
+                ToProto(*core_.store.Info(m.get_volume().id()), true, out.mutable_volume());
+                SendMessage(out);
+            } catch (...) {
+                SendError(core_.Count(StatusOf(std::current_exception())));
+            }
+            return;
+        }
+        case pb::ClientMessage::kLoadVolume:
+            StartLoad(m.load_volume());
+            return;
+        default:
+            SendError(core_.Count({grpc::StatusCode::INVALID_ARGUMENT,
+                                   "message: empty; send one of hello, update, slice, "
+                                   "listVolumes, getVolume, loadVolume."}));
+            return;
+    }
+}
+
+template <class Stream>
+std::shared_ptr<ViewScheduler> WebSocketSession<Stream>::SchedulerFor(const std::string& pane,
+                                                                      bool create) {
+    auto it = views_.find(pane);
+    if (it != views_.end()) return it->second;
+    if (!create) return nullptr;
+    if (views_.size() >= kMaxPanes) {
+        Refuse(grpc::StatusCode::RESOURCE_EXHAUSTED,
+               "slice.pane: at most " + std::to_string(kMaxPanes) + " panes per session.");
+    }
+    std::weak_ptr<WsSessionBase> weak = weak_from_this();
+    auto executor = ws_.get_executor();
+    ViewScheduler::Hooks hooks;
+    hooks.deliver = [weak, executor, pane](pb::Frame&& f) {
+        auto base = weak.lock();
+        if (!base) return;
+        auto self = std::static_pointer_cast<WebSocketSession>(base);
+        f.set_sequence(++self->sequence_);
+        Out out;
+        out.data = EncodeFrameMessage(std::move(f));  // on the render worker, not the strand
+        out.binary = true;
+        out.pane = pane;
+        out.done_hook = true;
+        net::post(executor,
+                  [self, out = std::move(out)]() mutable { self->Enqueue(std::move(out)); });
+    };
+    hooks.failed = [weak, executor, pane](const ApiStatus& s, std::uint64_t update_id) {
+        auto base = weak.lock();
+        if (!base) return;
+        auto self = std::static_pointer_cast<WebSocketSession>(base);
+        pb::ServerMessage m;
+        m.mutable_error()->set_code(StatusCodeName(s.code));
+        m.mutable_error()->set_message(s.message);
+        m.mutable_error()->set_update_id(update_id);
+        Out out;
+        out.data = ServerMessageJson(m);
+        out.pane = pane;
+        out.done_hook = true;
+        net::post(executor,
+                  [self, out = std::move(out)]() mutable { self->Enqueue(std::move(out)); });
+    };
+    const bool still = pane == "3d";
+    auto view = ViewScheduler::Create(core_, ViewScheduler::OptionsFor(core_.config, still),
+                                      std::move(hooks));
+    views_[pane] = view;
+    return view;
+}
+
+template <class Stream>
+void WebSocketSession<Stream>::StartLoad(const pb::LoadVolumeRequest& req) {
+    if (loads_running_ >= kMaxLoadsPerSession) {
+        SendError(core_.Count(
+            {grpc::StatusCode::RESOURCE_EXHAUSTED, "loadVolume: this session already loads " +
+                                                       std::to_string(kMaxLoadsPerSession) +
+                                                       " volumes; wait for one to finish."}));
+        return;
+    }
+    std::weak_ptr<WsSessionBase> weak = weak_from_this();
+    auto executor = ws_.get_executor();
+    auto post = [weak, executor](pb::ServerMessage m, bool finished) {
+        net::post(executor, [weak, m = std::move(m), finished] {
+            auto base = weak.lock();
+            if (!base) return;
+            auto self = std::static_pointer_cast<WebSocketSession>(base);
+            if (finished) self->loads_running_--;
+            if (m.kind_case() == pb::ServerMessage::kError) {
+                self->Enqueue(Out{ServerMessageJson(m), false, "", false});
+            } else {
+                self->SendMessage(m);
+            }
+        });
+    };
+    Core* core = &core_;
+    const bool queued = core_.job_pool.Submit([core, req, post] {
+        try {
+            auto entry = LoadFromDataRoot(*core, req, [&post](double f, const char* stage) {
+                if (std::string(stage) == "done") return;
+                pb::ServerMessage m;
+                m.mutable_progress()->set_fraction(f);
+                m.mutable_progress()->set_stage(stage);
+                post(std::move(m), false);
+            });
+            pb::ServerMessage done;
+            done.mutable_progress()->set_fraction(1.0);
+            done.mutable_progress()->set_stage("done");
+            ToProto(*entry, false, done.mutable_progress()->mutable_volume());
+            post(std::move(done), false);
+            pb::ServerMessage info;
+            ToProto(*entry, true, info.mutable_volume());
+            post(std::move(info), true);
+        } catch (...) {
+            const ApiStatus s = core->Count(StatusOf(std::current_exception()));
+            pb::ServerMessage m;
+            m.mutable_error()->set_code(StatusCodeName(s.code));
+            m.mutable_error()->set_message(s.message);
+            post(std::move(m), true);
+        }
+    });
+    if (!queued) {
+        SendError(core_.Count({grpc::StatusCode::RESOURCE_EXHAUSTED,
+                               "the daemon's job queue is full; retry shortly."}));
+        return;
+    }
+    loads_running_++;
+}
+
+template <class Stream>
+void WebSocketSession<Stream>::SendMessage(const pb::ServerMessage& m) {
+    Enqueue(Out{ServerMessageJson(m), false, "", false});
+}
+
+template <class Stream>
+void WebSocketSession<Stream>::SendError(const ApiStatus& s, std::uint64_t update_id) {
+    pb::ServerMessage m;
+    m.mutable_error()->set_code(StatusCodeName(s.code));
+    m.mutable_error()->set_message(s.message);
+    m.mutable_error()->set_update_id(update_id);
+    SendMessage(m);
+}
+
+template <class Stream>
+void WebSocketSession<Stream>::SendHello() {
+    pb::ServerMessage m;
+    pb::ServerHello* h = m.mutable_hello();
+    h->set_backend(core_.BackendName());
+    h->set_version(SURLENS_VERSION);
+    for (const auto& p : PresetNames()) h->add_presets(p);
+    h->set_max_width(core_.limits.max_width);
+    h->set_max_height(core_.limits.max_height);
+    h->set_token_required(core_.TokenRequired());
+    h->set_authenticated(authed_);
+    h->set_still_delay_ms(core_.config.still_delay_ms);
+    SendMessage(m);
+}
+
+template <class Stream>
+void WebSocketSession<Stream>::Enqueue(Out out) {
+    if (ended_ || closing_) return;
+    if (out.binary) {
+        // Newest frame per pane: replace one still waiting (never the one being written).
+        for (std::size_t i = writing_ ? 1 : 0; i < queue_.size(); ++i) {
+            if (queue_[i].binary && queue_[i].pane == out.pane) {
+                queue_[i].data = std::move(out.data);
+                return;
+            }
+        }
+    }
+    if (queue_.size() >= kMaxQueued) {
+        core_.metrics.Error("RESOURCE_EXHAUSTED");
+        closing_ = true;
+        close_code_ = websocket::close_code::policy_error;
+        close_reason_ = "client not reading";
+        queue_.resize(writing_ ? 1 : 0);  // keep only the message being written
+        if (!writing_) DoClose();
+        return;
+    }
+    queue_.push_back(std::move(out));
+    if (!writing_) DoWrite();
+}
+
+template <class Stream>
+void WebSocketSession<Stream>::DoWrite() {
+    writing_ = true;
+    const Out& front = queue_.front();
+    ws_.binary(front.binary);
+    ws_.async_write(net::buffer(front.data),
+                    beast::bind_front_handler(&WebSocketSession::OnWrite, Self()));
+}
+
+template <class Stream>
+void WebSocketSession<Stream>::OnWrite(beast::error_code ec, std::size_t bytes) {
+    writing_ = false;
+    if (ec) return End();
+    core_.metrics.BytesSent(bytes);
+    Out done = std::move(queue_.front());
+    queue_.pop_front();
+    if (done.done_hook) {
+        if (auto view = SchedulerFor(done.pane, false)) view->WriteDone();
+    }
+    if (ended_) return;
+    if (!queue_.empty()) {
+        DoWrite();
+    } else if (closing_) {
+        DoClose();
+    }
+}
+
+template <class Stream>
+void WebSocketSession<Stream>::CloseWith(websocket::close_code code, const std::string& reason) {
+    if (closing_ || ended_) return;
+    closing_ = true;
+    close_code_ = code;
+    close_reason_ = reason;
+    if (!writing_ && queue_.empty()) DoClose();
+}
+
+template <class Stream>
+void WebSocketSession<Stream>::DoClose() {
+    for (auto& [pane, view] : views_) view->Close();
+    ws_.async_close(websocket::close_reason(close_code_, close_reason_),
+                    [self = Self()](beast::error_code) { self->End(); });
+}
+
+template <class Stream>
+void WebSocketSession<Stream>::CloseForShutdown() {
+    net::post(ws_.get_executor(), [self = Self()] {
+        self->CloseWith(websocket::close_code::going_away, "the daemon is shutting down");
+    });
+}
+
+template <class Stream>
+void WebSocketSession<Stream>::End() {
+    if (ended_) return;
+    ended_ = true;
+    for (auto& [pane, view] : views_) view->Close();
+    slot_.Release();
+    state_->Leave(this);
+}
+
+template class WebSocketSession<PlainStream>;
+template class WebSocketSession<TlsStream>;
+
+}  // namespace surlens::server

@@ -1,0 +1,81 @@
+// One interactive browser session on /ws (docs/PROTOCOL.md): ClientMessage JSON in, ServerMessage
+// JSON and "SLF1" binary frames out. The 3-D view and every slice pane have their own
+// ViewScheduler (latest wins, one frame in flight each); the write queue holds text replies in
+// order and at most one frame per pane, and a client that stops reading is disconnected rather
+// than buffered for.
+#pragma once
+
+#include <atomic>
+#include <boost/beast/http.hpp>
+#include <boost/beast/websocket.hpp>
+#include <deque>
+#include <map>
+#include <memory>
+#include <string>
+
+#include "server/listener.h"
+#include "server/view_scheduler.h"
+
+namespace surlens::server {
+
+// The binary frame message: "SLF1", header length (u32 LE), Frame JSON without image, image.
+std::string EncodeFrameMessage(pb::Frame frame);
+// ServerMessage -> JSON text.
+std::string ServerMessageJson(const pb::ServerMessage& m);
+
+template <class Stream>
+class WebSocketSession final : public WsSessionBase {
+  public:
+    WebSocketSession(Stream&& stream, std::shared_ptr<SharedState> state);
+    ~WebSocketSession() override;
+
+    // Accepts the upgrade. `authed`: the handshake carried the daemon's bearer token.
+    void Run(beast::http::request<beast::http::string_body> req, bool authed);
+    void CloseForShutdown() override;
+
+  private:
+    struct Out {
+        std::string data;
+        bool binary = false;
+        std::string pane;        // frames: the pane whose scheduler waits for this write
+        bool done_hook = false;  // call that scheduler's WriteDone after writing
+    };
+
+    std::shared_ptr<WebSocketSession> Self();
+    void OnAccept(beast::error_code ec);
+    void DoRead();
+    void OnRead(beast::error_code ec, std::size_t bytes);
+    void Handle(const std::string& text);
+    void Enqueue(Out out);
+    void DoWrite();
+    void OnWrite(beast::error_code ec, std::size_t bytes);
+    void SendMessage(const pb::ServerMessage& m);
+    void SendError(const ApiStatus& s, std::uint64_t update_id = 0);
+    void SendHello();
+    void CloseWith(beast::websocket::close_code code, const std::string& reason);
+    void DoClose();
+    void End();  // stop schedulers, release the session slot
+    std::shared_ptr<ViewScheduler> SchedulerFor(const std::string& pane, bool create);
+    void StartLoad(const pb::LoadVolumeRequest& req);
+
+    beast::websocket::stream<Stream> ws_;
+    beast::flat_buffer buffer_;
+    std::shared_ptr<SharedState> state_;
+    Core& core_;
+    Core::SessionSlot slot_;
+    bool authed_ = false;
+    bool ended_ = false;
+    bool closing_ = false;
+    std::map<std::string, std::shared_ptr<ViewScheduler>> views_;  // "3d" and slice panes
+    std::deque<Out> queue_;
+    bool writing_ = false;
+    std::atomic<std::uint64_t> sequence_{0};  // set on render workers
+    int loads_running_ = 0;
+    beast::websocket::close_code close_code_ = beast::websocket::close_code::normal;
+    std::string close_reason_;
+};
+
+extern template class WebSocketSession<PlainStream>;
+extern template class WebSocketSession<TlsStream>;
+
+}  // namespace surlens::server
