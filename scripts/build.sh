@@ -3,5 +3,5 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 jobs=${SURLENS_JOBS:-$(nproc)}
-cmake -S . -B build -G Ninja -DCMAKE_BUILD_TYPE=Release "$@" >/dev/null
+cmake -S . -B build -G Ninja -DCMAKE_BUILD_TYPE=Release -DSURLENS_BUILD_SERVER=ON -DSURLENS_BUILD_TESTS=ON "$@" >/dev/null
 cmake --build build -j "$jobs"
