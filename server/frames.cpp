@@ -1,5 +1,6 @@
 #include "server/frames.h"
 
+#include "renderer/calibration.h"
 #include "renderer/image.h"
 #include "renderer/slice.h"
 
@@ -38,6 +39,12 @@ pb::Frame RenderSceneFrame(Core& core, const pb::Scene& scene, Quality quality,
     stats.quality = quality;
     if (stats.backend.empty()) stats.backend = core.renderer->Name();
     ToProto(stats, encode_ms, MsSince(since), f.mutable_stats());
+    // The error this quality level is expected to show (renderer/calibration.h: 99 % of pixels
+    // within this many 8-bit levels of the converged image), from the catalogue's value range.
+    if (const auto entry = core.store.Find(scene.volume_id())) {
+        f.mutable_stats()->set_estimated_error(
+            EstimateError(quality, s.settings.mode, s.tf, entry->value_range).p99_error);
+    }
     core.metrics.FrameDone(quality, stats.render_ms);
     return f;
 }
