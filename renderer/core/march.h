@@ -136,7 +136,8 @@ SURLENS_HD SURLENS_INLINE T CorrectOpacity(T a, T ratio) {
 template <class S, class P, class = void>
 struct HasIndexGradient : std::false_type {};
 template <class S, class P>
-struct HasIndexGradient<S, P, std::void_t<decltype(std::declval<const S&>().IndexGradient(std::declval<P>()))>>
+struct HasIndexGradient<
+    S, P, std::void_t<decltype(std::declval<const S&>().IndexGradient(std::declval<P>()))>>
     : std::true_type {};
 
 template <typename T, class S>
@@ -217,6 +218,24 @@ SURLENS_HD SURLENS_INLINE T BlockExit(const SkipGridView& g, V3<T> o, V3<T> d, i
     return t;
 }
 
+// If the skip-grid block holding p is one `skip_block(b)` rejects, moves *k to the last sample
+// before the first one past that block (the loop's ++k lands there), counts the skipped samples
+// and returns true.
+template <typename T, class Pred>
+SURLENS_HD SURLENS_INLINE bool SkipBlockAhead(const SkipGridView& g, V3<T> o, V3<T> d, V3<T> p,
+                                              T t0, T step, T jitter, int count, Pred skip_block,
+                                              int* k, std::uint32_t* skipped) {
+    int bx, by, bz;
+    const int b = SkipBlock(g, p, &bx, &by, &bz);
+    if (!skip_block(b)) return false;
+    const T te = BlockExit(g, o, d, bx, by, bz);
+    const int next = static_cast<int>(Ceil((te - t0) / step - jitter));
+    const int nk = next > *k + 1 ? next : *k + 1;
+    *skipped += static_cast<std::uint32_t>(Min(nk, count) - *k);
+    *k = nk - 1;
+    return true;
+}
+
 // Marches one ray. `vol` samples the intensity (or label) volume, `labels` the overlay labels.
 template <typename T, class S, class L>
 SURLENS_HD RayResult<T> MarchRay(const FrameParams<T>& P, const S& vol, const L& labels, V3<T> ro,
@@ -234,6 +253,7 @@ SURLENS_HD RayResult<T> MarchRay(const FrameParams<T>& P, const S& vol, const L&
     const bool skipping = P.skip.visible != nullptr;
     const V3<T> to_eye = -rd;
     const V3<T> to_light = -P.camera.forward;  // headlight
+    const auto invisible = [&P](int b) { return !P.skip.visible[b]; };
 
     if (P.blend == kBlendComposite) {
         V3<T> acc{T(0), T(0), T(0)};
@@ -241,17 +261,9 @@ SURLENS_HD RayResult<T> MarchRay(const FrameParams<T>& P, const S& vol, const L&
         for (int k = 0; k < count; ++k) {
             const T t = t0 + (static_cast<T>(k) + jitter) * step;
             const V3<T> p = o + d * t;
-            if (skipping) {
-                int bx, by, bz;
-                const int b = SkipBlock(P.skip, p, &bx, &by, &bz);
-                if (!P.skip.visible[b]) {
-                    const T te = BlockExit(P.skip, o, d, bx, by, bz);
-                    const int next = static_cast<int>(Ceil((te - t0) / step - jitter));
-                    const int nk = next > k + 1 ? next : k + 1;
-                    out.skipped += static_cast<std::uint32_t>(Min(nk, count) - k);
-                    k = nk - 1;
-                    continue;
-                }
+            if (skipping && SkipBlockAhead(P.skip, o, d, p, t0, step, jitter, count, invisible, &k,
+                                           &out.skipped)) {
+                continue;
             }
             const T s = vol.Sample(p);
             ++out.samples;
@@ -309,18 +321,10 @@ SURLENS_HD RayResult<T> MarchRay(const FrameParams<T>& P, const S& vol, const L&
         for (int k = 0; k < count; ++k) {
             const T t = t0 + (static_cast<T>(k) + jitter) * step;
             const V3<T> p = o + d * t;
-            if (skipping) {
-                int bx, by, bz;
-                const int b = SkipBlock(P.skip, p, &bx, &by, &bz);
-                if (!P.skip.visible[b]) {
-                    const T te = BlockExit(P.skip, o, d, bx, by, bz);
-                    const int next = static_cast<int>(Ceil((te - t0) / step - jitter));
-                    const int nk = next > k + 1 ? next : k + 1;
-                    out.skipped += static_cast<std::uint32_t>(Min(nk, count) - k);
-                    k = nk - 1;
-                    have_prev = false;
-                    continue;
-                }
+            if (skipping && SkipBlockAhead(P.skip, o, d, p, t0, step, jitter, count, invisible, &k,
+                                           &out.skipped)) {
+                have_prev = false;
+                continue;
             }
             T s = vol.Sample(p);
             ++out.samples;
@@ -377,19 +381,14 @@ SURLENS_HD RayResult<T> MarchRay(const FrameParams<T>& P, const S& vol, const L&
     for (int k = 0; k < count; ++k) {
         const T t = t0 + (static_cast<T>(k) + jitter) * step;
         const V3<T> p = o + d * t;
-        if (P.skip.minmax && (is_max || is_min) && n > 0) {
-            int bx, by, bz;
-            const int b = SkipBlock(P.skip, p, &bx, &by, &bz);
-            const T bmin = static_cast<T>(P.skip.minmax[2 * b]);
-            const T bmax = static_cast<T>(P.skip.minmax[2 * b + 1]);
-            if ((is_max && bmax <= best) || (is_min && bmin >= best)) {
-                const T te = BlockExit(P.skip, o, d, bx, by, bz);
-                const int next = static_cast<int>(Ceil((te - t0) / step - jitter));
-                const int nk = next > k + 1 ? next : k + 1;
-                out.skipped += static_cast<std::uint32_t>(Min(nk, count) - k);
-                k = nk - 1;
-                continue;
-            }
+        // A block that cannot beat the current extreme is skipped.
+        const auto no_better = [&](int b) {
+            return (is_max && static_cast<T>(P.skip.minmax[2 * b + 1]) <= best) ||
+                   (is_min && static_cast<T>(P.skip.minmax[2 * b]) >= best);
+        };
+        if (P.skip.minmax && (is_max || is_min) && n > 0 &&
+            SkipBlockAhead(P.skip, o, d, p, t0, step, jitter, count, no_better, &k, &out.skipped)) {
+            continue;
         }
         const T s = vol.Sample(p);
         ++out.samples;
