@@ -276,7 +276,9 @@ TEST(Grpc, RenderReturnsAPngOfTheRequestedSizeWithStats) {
     EXPECT_GT(st.render_ms(), 0);
     EXPECT_GT(st.encode_ms(), 0);
     EXPECT_GE(st.total_ms(), st.render_ms());
-    EXPECT_NE(st.backend().find("cpu"), std::string::npos) << st.backend();
+    // The daemon's --backend auto: the CPU here, CUDA on a GPU machine.
+    EXPECT_TRUE(st.backend().rfind("cpu", 0) == 0 || st.backend().rfind("cuda", 0) == 0)
+        << st.backend();
     EXPECT_GT(st.samples(), 0u);
     EXPECT_GT(st.step_mm(), 0);
     EXPECT_EQ(st.render_width(), 96);

@@ -122,7 +122,9 @@ TEST(Http, HealthzAndMetrics) {
     EXPECT_EQ(h->status, 200);
     EXPECT_EQ(h->headers["content-type"], "application/json");
     EXPECT_NE(h->body.find("\"status\":\"ok\""), std::string::npos) << h->body;
-    EXPECT_NE(h->body.find("\"backend\":\"cpu"), std::string::npos) << h->body;
+    EXPECT_TRUE(h->body.find("\"backend\":\"cpu") != std::string::npos ||
+                h->body.find("\"backend\":\"cuda") != std::string::npos)
+        << h->body;
     EXPECT_NE(h->body.find("\"volumes\":0"), std::string::npos) << h->body;
 
     const pb::VolumeInfo info = LoadOrDie(*d.Volumes(), kCh2);
@@ -152,7 +154,8 @@ TEST(Http, HealthzAndMetrics) {
               static_cast<double>(f.image().size()));
     EXPECT_EQ(MetricValue(t, "surlens_sessions_active"), 0.0);
     EXPECT_EQ(MetricValue(t, "surlens_volumes_loaded"), 1.0);
-    EXPECT_EQ(MetricValue(t, "surlens_gpu_memory_bytes"), 0.0);
+    // 0 on the CPU backend; the volume cache's bytes on CUDA.
+    EXPECT_GE(MetricValue(t, "surlens_gpu_memory_bytes").value_or(-1), 0.0);
     EXPECT_EQ(MetricValue(t, "surlens_errors_total{code=\"NOT_FOUND\"}"), 1.0);
     EXPECT_NE(t.find("# TYPE surlens_frame_render_ms histogram"), std::string::npos);
 }

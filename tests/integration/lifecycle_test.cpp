@@ -386,7 +386,9 @@ TEST(Lifecycle, DemoVolumeLoadsAtStartup) {
     EXPECT_NE(log.find("open http://127.0.0.1:" + std::to_string(d.http_port()) + "/"),
               std::string::npos)
         << log;
-    EXPECT_NE(log.find("backend: cpu"), std::string::npos) << log;
+    EXPECT_TRUE(log.find("backend: cpu") != std::string::npos ||
+                log.find("backend: cuda") != std::string::npos)
+        << log;
     // No patient-identifying names in the log: ids and sizes only.
     EXPECT_EQ(log.find("ch2.nii.gz stored"), std::string::npos) << log;
 }
