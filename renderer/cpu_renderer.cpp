@@ -71,32 +71,9 @@ void RenderTyped(ThreadPool& pool, const Scene& scene, const core::FrameParams<T
 template <typename T>
 void RenderWithPlan(ThreadPool& pool, const Scene& scene, const core::FrameParams<T>& P,
                     const std::vector<std::uint16_t>* labels16, ImageF* out, TileCounters* c) {
-    switch (scene.volume->type) {
-        case ScalarType::kU8:
-            RenderTyped<T, std::uint8_t>(pool, scene, P, labels16, out, c);
-            break;
-        case ScalarType::kI8:
-            RenderTyped<T, std::int8_t>(pool, scene, P, labels16, out, c);
-            break;
-        case ScalarType::kU16:
-            RenderTyped<T, std::uint16_t>(pool, scene, P, labels16, out, c);
-            break;
-        case ScalarType::kI16:
-            RenderTyped<T, std::int16_t>(pool, scene, P, labels16, out, c);
-            break;
-        case ScalarType::kU32:
-            RenderTyped<T, std::uint32_t>(pool, scene, P, labels16, out, c);
-            break;
-        case ScalarType::kI32:
-            RenderTyped<T, std::int32_t>(pool, scene, P, labels16, out, c);
-            break;
-        case ScalarType::kF32:
-            RenderTyped<T, float>(pool, scene, P, labels16, out, c);
-            break;
-        case ScalarType::kF64:
-            RenderTyped<T, double>(pool, scene, P, labels16, out, c);
-            break;
-    }
+    VisitScalarType(scene.volume->type, [&](auto zero) {
+        RenderTyped<T, decltype(zero)>(pool, scene, P, labels16, out, c);
+    });
 }
 
 template <typename S>
@@ -136,28 +113,9 @@ std::shared_ptr<std::vector<std::uint16_t>> CpuRenderer::LabelsFor(
     if (c.volume.lock() != v) c = VolumeCache{v, nullptr, nullptr};
     if (!c.labels16) {
         auto out = std::make_shared<std::vector<std::uint16_t>>();
-        switch (v->type) {
-            case ScalarType::kU8:
-                ToU16<std::uint8_t>(*v, out.get());
-                break;
-            case ScalarType::kI8:
-                ToU16<std::int8_t>(*v, out.get());
-                break;
-            case ScalarType::kU16:
-                ToU16<std::uint16_t>(*v, out.get());
-                break;
-            case ScalarType::kI16:
-                ToU16<std::int16_t>(*v, out.get());
-                break;
-            case ScalarType::kU32:
-                ToU16<std::uint32_t>(*v, out.get());
-                break;
-            case ScalarType::kI32:
-                ToU16<std::int32_t>(*v, out.get());
-                break;
-            default:
-                Fail(ErrorCode::kInvalidArgument, "labels: a label volume must hold integers.");
-        }
+        if (IsFloatType(v->type))
+            Fail(ErrorCode::kInvalidArgument, "labels: a label volume must hold integers.");
+        VisitScalarType(v->type, [&](auto zero) { ToU16<decltype(zero)>(*v, out.get()); });
         c.labels16 = out;
     }
     return c.labels16;

@@ -96,32 +96,7 @@ BlockGrid BlockGrid::Build(const Volume& v, int block) {
     g.by = blocks(v.dims[1]);
     g.bz = blocks(v.dims[2]);
     g.minmax.assign(static_cast<std::size_t>(g.bx) * g.by * g.bz * 2, 0.f);
-    switch (v.type) {
-        case ScalarType::kU8:
-            BlockMinMax<std::uint8_t>(v, &g);
-            break;
-        case ScalarType::kI8:
-            BlockMinMax<std::int8_t>(v, &g);
-            break;
-        case ScalarType::kU16:
-            BlockMinMax<std::uint16_t>(v, &g);
-            break;
-        case ScalarType::kI16:
-            BlockMinMax<std::int16_t>(v, &g);
-            break;
-        case ScalarType::kU32:
-            BlockMinMax<std::uint32_t>(v, &g);
-            break;
-        case ScalarType::kI32:
-            BlockMinMax<std::int32_t>(v, &g);
-            break;
-        case ScalarType::kF32:
-            BlockMinMax<float>(v, &g);
-            break;
-        case ScalarType::kF64:
-            BlockMinMax<double>(v, &g);
-            break;
-    }
+    VisitScalarType(v.type, [&](auto zero) { BlockMinMax<decltype(zero)>(v, &g); });
     return g;
 }
 

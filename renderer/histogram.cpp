@@ -55,32 +55,7 @@ Histogram ComputeHistogram(const Volume& v, int bins) {
     h.lo = range[0];
     h.hi = range[1];
     h.counts.assign(static_cast<std::size_t>(bins < 1 ? 1 : bins), 0);
-    switch (v.type) {
-        case ScalarType::kU8:
-            Bin<std::uint8_t>(v, &h);
-            break;
-        case ScalarType::kI8:
-            Bin<std::int8_t>(v, &h);
-            break;
-        case ScalarType::kU16:
-            Bin<std::uint16_t>(v, &h);
-            break;
-        case ScalarType::kI16:
-            Bin<std::int16_t>(v, &h);
-            break;
-        case ScalarType::kU32:
-            Bin<std::uint32_t>(v, &h);
-            break;
-        case ScalarType::kI32:
-            Bin<std::int32_t>(v, &h);
-            break;
-        case ScalarType::kF32:
-            Bin<float>(v, &h);
-            break;
-        case ScalarType::kF64:
-            Bin<double>(v, &h);
-            break;
-    }
+    VisitScalarType(v.type, [&](auto zero) { Bin<decltype(zero)>(v, &h); });
     std::uint64_t total = 0;
     for (auto c : h.counts) total += c;
     // Background: a large population at the bottom of the range.

@@ -28,25 +28,8 @@ double SampleReal(const Volume& v, double i, double j, double k) {
 }
 
 double SampleAt(const Volume& v, double i, double j, double k) {
-    switch (v.type) {
-        case ScalarType::kU8:
-            return SampleReal<std::uint8_t>(v, i, j, k);
-        case ScalarType::kI8:
-            return SampleReal<std::int8_t>(v, i, j, k);
-        case ScalarType::kU16:
-            return SampleReal<std::uint16_t>(v, i, j, k);
-        case ScalarType::kI16:
-            return SampleReal<std::int16_t>(v, i, j, k);
-        case ScalarType::kU32:
-            return SampleReal<std::uint32_t>(v, i, j, k);
-        case ScalarType::kI32:
-            return SampleReal<std::int32_t>(v, i, j, k);
-        case ScalarType::kF32:
-            return SampleReal<float>(v, i, j, k);
-        case ScalarType::kF64:
-            return SampleReal<double>(v, i, j, k);
-    }
-    return 0;
+    return VisitScalarType(v.type,
+                           [&](auto zero) { return SampleReal<decltype(zero)>(v, i, j, k); });
 }
 
 // World -> fractional index: inverse of origin + axes * spacing * ijk.

@@ -54,25 +54,7 @@ double Load(const std::uint8_t* p, std::uint64_t index) {
 
 double Volume::StoredAt(std::uint64_t index) const {
     const std::uint8_t* p = data.data();
-    switch (type) {
-        case ScalarType::kU8:
-            return Load<std::uint8_t>(p, index);
-        case ScalarType::kI8:
-            return Load<std::int8_t>(p, index);
-        case ScalarType::kU16:
-            return Load<std::uint16_t>(p, index);
-        case ScalarType::kI16:
-            return Load<std::int16_t>(p, index);
-        case ScalarType::kU32:
-            return Load<std::uint32_t>(p, index);
-        case ScalarType::kI32:
-            return Load<std::int32_t>(p, index);
-        case ScalarType::kF32:
-            return Load<float>(p, index);
-        case ScalarType::kF64:
-            return Load<double>(p, index);
-    }
-    return 0.0;
+    return VisitScalarType(type, [&](auto zero) { return Load<decltype(zero)>(p, index); });
 }
 
 Vec3d Volume::IndexToLps(double i, double j, double k) const {
@@ -113,32 +95,7 @@ void MinMax(const Volume& v, double* lo, double* hi) {
 std::array<double, 2> Volume::ValueRange() const {
     double lo = 0, hi = 0;
     if (VoxelCount() == 0 || data.size() < ByteCount()) return {0.0, 0.0};
-    switch (type) {
-        case ScalarType::kU8:
-            MinMax<std::uint8_t>(*this, &lo, &hi);
-            break;
-        case ScalarType::kI8:
-            MinMax<std::int8_t>(*this, &lo, &hi);
-            break;
-        case ScalarType::kU16:
-            MinMax<std::uint16_t>(*this, &lo, &hi);
-            break;
-        case ScalarType::kI16:
-            MinMax<std::int16_t>(*this, &lo, &hi);
-            break;
-        case ScalarType::kU32:
-            MinMax<std::uint32_t>(*this, &lo, &hi);
-            break;
-        case ScalarType::kI32:
-            MinMax<std::int32_t>(*this, &lo, &hi);
-            break;
-        case ScalarType::kF32:
-            MinMax<float>(*this, &lo, &hi);
-            break;
-        case ScalarType::kF64:
-            MinMax<double>(*this, &lo, &hi);
-            break;
-    }
+    VisitScalarType(type, [&](auto zero) { MinMax<decltype(zero)>(*this, &lo, &hi); });
     double a = lo * slope + intercept, b = hi * slope + intercept;
     if (a > b) std::swap(a, b);
     return {a, b};

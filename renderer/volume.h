@@ -20,6 +20,32 @@ namespace surlens {
 enum class ScalarType : std::uint8_t { kU8, kI8, kU16, kI16, kU32, kI32, kF32, kF64 };
 
 std::size_t ScalarSize(ScalarType type);
+
+// Calls f(S{}) with S the C++ type that holds `type`'s voxels (std::uint8_t ... double) and returns
+// what f returns: one place maps the enum to types, e.g.
+//     VisitScalarType(v.type, [&](auto zero) { Use(v.As<decltype(zero)>()); });
+template <typename F>
+decltype(auto) VisitScalarType(ScalarType type, F&& f) {
+    switch (type) {
+        case ScalarType::kU8:
+            return f(std::uint8_t{});
+        case ScalarType::kI8:
+            return f(std::int8_t{});
+        case ScalarType::kU16:
+            return f(std::uint16_t{});
+        case ScalarType::kI16:
+            return f(std::int16_t{});
+        case ScalarType::kU32:
+            return f(std::uint32_t{});
+        case ScalarType::kI32:
+            return f(std::int32_t{});
+        case ScalarType::kF32:
+            return f(float{});
+        case ScalarType::kF64:
+            break;
+    }
+    return f(double{});
+}
 const char* ScalarTypeName(ScalarType type);  // "u8", "i16", "f32", ...
 bool ParseScalarType(const std::string& name, ScalarType* type);
 bool IsFloatType(ScalarType type);
