@@ -18,6 +18,7 @@
 #include "renderer/error.h"
 #include "renderer/io/reader.h"
 #include "renderer/io/source.h"
+#include "tests/ch2_raw.h"
 #include "tests/test_util.h"
 
 namespace surlens {
@@ -28,31 +29,8 @@ using io::ReadMetaImage;
 
 // ---- Shared fixtures: ch2 read independently, the python-written files --------------------------
 
-struct Ch2 {
-    Dims3 dims{0, 0, 0};
-    std::vector<std::uint8_t> voxels;
-};
-
-// Parses the 348-byte NIfTI-1 header of ch2.nii.gz here (not with the NIfTI reader).
-Ch2 LoadCh2() {
-    auto src = io::ByteSource::Open(test::DataPath("mricron/ch2.nii.gz"));
-    std::uint8_t hdr[352];
-    src->ReadExact(hdr, sizeof(hdr), "header");
-    std::int32_t sizeof_hdr = 0;
-    std::memcpy(&sizeof_hdr, hdr, 4);
-    EXPECT_EQ(sizeof_hdr, 348);
-    std::int16_t dim[8], datatype = 0;
-    std::memcpy(dim, hdr + 40, sizeof(dim));
-    std::memcpy(&datatype, hdr + 70, 2);
-    float vox_offset = 0;
-    std::memcpy(&vox_offset, hdr + 108, 4);
-    EXPECT_EQ(datatype, 2);  // uint8
-    Ch2 c;
-    c.dims = {dim[1], dim[2], dim[3]};
-    src->Skip(static_cast<std::uint64_t>(vox_offset) - sizeof(hdr), "extension");
-    c.voxels = src->ReadVoxels(static_cast<std::uint64_t>(dim[1] * dim[2] * dim[3]));
-    return c;
-}
+using test::Ch2;
+using test::LoadCh2;
 
 struct Expect {
     std::map<std::string, std::vector<double>> num;  // "FILE key" -> numbers

@@ -19,6 +19,7 @@
 #include "renderer/error.h"
 #include "renderer/io/reader.h"
 #include "renderer/io/source.h"
+#include "tests/ch2_raw.h"
 #include "tests/test_util.h"
 
 namespace surlens {
@@ -28,35 +29,8 @@ namespace fs = std::filesystem;
 using io::ReadImageStack;
 using io::ReadRaw;
 
-struct Ch2 {
-    Dims3 dims{0, 0, 0};
-    std::vector<std::uint8_t> voxels;
-    std::size_t Plane() const { return static_cast<std::size_t>(dims[0] * dims[1]); }
-    const std::uint8_t* Slice(std::int64_t k) const {
-        return voxels.data() + static_cast<std::size_t>(k) * Plane();
-    }
-};
-
-// Parses the 348-byte NIfTI-1 header of ch2.nii.gz here (not with the NIfTI reader).
-const Ch2& LoadCh2() {
-    static const Ch2 c = [] {
-        auto src = io::ByteSource::Open(test::DataPath("mricron/ch2.nii.gz"));
-        std::uint8_t hdr[352];
-        src->ReadExact(hdr, sizeof(hdr), "header");
-        std::int16_t dim[8], datatype = 0;
-        std::memcpy(dim, hdr + 40, sizeof(dim));
-        std::memcpy(&datatype, hdr + 70, 2);
-        float vox_offset = 0;
-        std::memcpy(&vox_offset, hdr + 108, 4);
-        EXPECT_EQ(datatype, 2);
-        Ch2 r;
-        r.dims = {dim[1], dim[2], dim[3]};
-        src->Skip(static_cast<std::uint64_t>(vox_offset) - sizeof(hdr), "extension");
-        r.voxels = src->ReadVoxels(static_cast<std::uint64_t>(dim[1] * dim[2] * dim[3]));
-        return r;
-    }();
-    return c;
-}
+using test::Ch2;
+using test::LoadCh2;
 
 void WriteFile(const fs::path& p, const void* data, std::size_t n) {
     std::ofstream out(p, std::ios::binary);

@@ -19,6 +19,7 @@
 #include "renderer/error.h"
 #include "renderer/io/reader.h"
 #include "renderer/io/source.h"
+#include "tests/ch2_raw.h"
 #include "tests/test_util.h"
 
 namespace surlens {
@@ -27,28 +28,8 @@ namespace {
 namespace fs = std::filesystem;
 using io::ReadVti;
 
-struct Ch2 {
-    Dims3 dims{0, 0, 0};
-    std::vector<std::uint8_t> voxels;
-};
-
-// Parses the 348-byte NIfTI-1 header of ch2.nii.gz here (not with the NIfTI reader).
-Ch2 LoadCh2() {
-    auto src = io::ByteSource::Open(test::DataPath("mricron/ch2.nii.gz"));
-    std::uint8_t hdr[352];
-    src->ReadExact(hdr, sizeof(hdr), "header");
-    std::int16_t dim[8], datatype = 0;
-    std::memcpy(dim, hdr + 40, sizeof(dim));
-    std::memcpy(&datatype, hdr + 70, 2);
-    float vox_offset = 0;
-    std::memcpy(&vox_offset, hdr + 108, 4);
-    EXPECT_EQ(datatype, 2);
-    Ch2 c;
-    c.dims = {dim[1], dim[2], dim[3]};
-    src->Skip(static_cast<std::uint64_t>(vox_offset) - sizeof(hdr), "extension");
-    c.voxels = src->ReadVoxels(static_cast<std::uint64_t>(dim[1] * dim[2] * dim[3]));
-    return c;
-}
+using test::Ch2;
+using test::LoadCh2;
 
 struct Expect {
     std::map<std::string, std::vector<double>> num;                  // "FILE key" -> numbers
