@@ -60,7 +60,13 @@ const std::vector<Flag>& Flags() {
         {"still-delay-ms", "MS",
          "quiet time after the last update before the lossless still frame (default 150)"},
         {"render-workers", "N", "frames rendered at once (default 2)"},
-        {"job-workers", "N", "volume loads, uploads and meshes at once (default 2)"},
+        {"job-workers", "N", "volume loads and uploads at once (default 2)"},
+        {"mesh-workers", "N",
+         "isosurface meshes extracted at once, for gRPC and HTTP together (default 1)"},
+        {"max-mesh-queue", "N",
+         "mesh requests that may wait for a mesh worker; more are refused as busy (default 4)"},
+        {"max-mesh-triangles", "N",
+         "largest mesh, in triangles, before smoothing and decimation (default 50000000)"},
         {"http-threads", "N", "threads serving HTTP and WebSockets (default 2)"},
         {"cache-bytes", "BYTES", "voxel bytes the volume store keeps in memory (default 8G)"},
         {"drain-timeout-s", "S",
@@ -212,6 +218,12 @@ void Apply(const std::string& name, const std::string& value, Config* c) {
         c->render_workers = static_cast<int>(ParseInt(name, value, 1, 256));
     } else if (name == "job-workers") {
         c->job_workers = static_cast<int>(ParseInt(name, value, 1, 256));
+    } else if (name == "mesh-workers") {
+        c->mesh_workers = static_cast<int>(ParseInt(name, value, 1, 256));
+    } else if (name == "max-mesh-queue") {
+        c->max_mesh_queue = static_cast<int>(ParseInt(name, value, 0, 100000));
+    } else if (name == "max-mesh-triangles") {
+        c->max_mesh_triangles = static_cast<std::uint64_t>(ParseInt(name, value, 1, 1'000'000'000));
     } else if (name == "http-threads") {
         c->http_threads = static_cast<int>(ParseInt(name, value, 1, 256));
     } else if (name == "cache-bytes") {

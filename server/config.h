@@ -36,6 +36,9 @@ struct Config {
     int still_delay_ms = 150;
     int render_workers = 2;
     int job_workers = 2;
+    int mesh_workers = 1;                           // meshes extracted at once (gRPC and HTTP)
+    int max_mesh_queue = 4;                         // mesh requests waiting for a worker
+    std::uint64_t max_mesh_triangles = 50'000'000;  // larger surfaces are refused
     int http_threads = 2;
     std::uint64_t cache_bytes = 8ull << 30;  // voxel bytes kept in memory by the volume store
     double drain_timeout_s = 10;

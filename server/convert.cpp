@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <sstream>
 
 #include "renderer/camera.h"
 #include "renderer/error.h"
@@ -395,21 +396,75 @@ SliceJob SliceFromProto(const pb::SliceRequest& req, VolumeStore& store,
     return j;
 }
 
-MeshJob MeshFromProto(const pb::ExtractMeshRequest& req, VolumeStore& store) {
-    CheckVolumeId("volume_id", req.volume_id(), store);
-    MeshJob j;
-    j.volume = store.Get(req.volume_id());
+namespace {
+
+std::string Num(double v) {
+    std::ostringstream o;
+    o.precision(10);
+    o << v;
+    return o.str();
+}
+
+}  // namespace
+
+void CheckMeshRequest(const pb::ExtractMeshRequest& req, const VolumeStore& store) {
+    const auto entry = store.Find(req.volume_id());
+    if (!entry) {
+        CheckVolumeId("volume_id", req.volume_id(), store);  // throws: empty or not loaded
+        Fail(ErrorCode::kNotFound, "volume_id: the volume was removed; load it again.");
+    }
     if (!std::isfinite(req.iso_value())) {
         Fail(ErrorCode::kInvalidArgument, "iso_value: must be finite.");
     }
-    j.extract.iso_value = req.iso_value();
-    j.extract.threads = 2;
-    j.extract.max_triangles = 50'000'000;
+    // The catalogue's range is the voxels' ValueRange(), so ExtractIsosurface would refuse the
+    // same values; checked here so that the refusal needs no voxels and no worker.
+    const auto& range = entry->value_range;
+    if (req.iso_value() < range[0] || req.iso_value() > range[1]) {
+        Fail(ErrorCode::kInvalidArgument,
+             "iso_value: " + Num(req.iso_value()) + " is outside the volume's data range [" +
+                 Num(range[0]) + ", " + Num(range[1]) + "] (real units, after rescale).");
+    }
     if (req.crop_size() != 0) {
         if (req.crop_size() != 6) {
             Fail(ErrorCode::kInvalidArgument,
                  "crop: give 6 voxel indices {i0, j0, k0, i1, j1, k1} (inclusive), or none.");
         }
+        const char axis[3] = {'i', 'j', 'k'};
+        for (int a = 0; a < 3; ++a) {
+            const std::int64_t lo = req.crop(a), hi = req.crop(a + 3);
+            const std::int64_t last = entry->header.dims[static_cast<std::size_t>(a)] - 1;
+            if (lo < 0 || hi < lo || hi > last) {
+                Fail(ErrorCode::kInvalidArgument,
+                     std::string("crop: ") + axis[a] + " " + std::to_string(lo) + ".." +
+                         std::to_string(hi) + " is not a non-empty range inside 0.." +
+                         std::to_string(last) + ".");
+            }
+        }
+    }
+    if (req.smooth_passes() < 0 || req.smooth_passes() > 1000) {
+        Fail(ErrorCode::kInvalidArgument, "smooth_passes: must lie in 0..1000.");
+    }
+    if (req.decimate_to() < 0 || (req.decimate_to() > 0 && req.decimate_to() < 4)) {
+        Fail(ErrorCode::kInvalidArgument,
+             "decimate_to: give a target of at least 4 triangles (0: no decimation).");
+    }
+    if (!pb::MeshFormat_IsValid(req.format())) {
+        Fail(
+            ErrorCode::kInvalidArgument,
+            "format: " + std::to_string(static_cast<int>(req.format())) +
+                " is not a mesh format; give MESH_FORMAT_STL, MESH_FORMAT_PLY or MESH_FORMAT_OBJ.");
+    }
+}
+
+MeshJob MeshFromProto(const pb::ExtractMeshRequest& req, VolumeStore& store,
+                      std::uint64_t max_triangles) {
+    CheckMeshRequest(req, store);
+    MeshJob j;
+    j.volume = store.Get(req.volume_id());
+    j.extract.iso_value = req.iso_value();
+    j.extract.threads = 2;
+    j.extract.max_triangles = max_triangles;
+    if (req.crop_size() != 0) {
         mesh::CropBox box;
         for (int a = 0; a < 3; ++a) {
             box.lo[static_cast<std::size_t>(a)] = req.crop(a);
@@ -417,31 +472,25 @@ MeshJob MeshFromProto(const pb::ExtractMeshRequest& req, VolumeStore& store) {
         }
         j.extract.crop = box;
     }
-    if (req.smooth_passes() < 0 || req.smooth_passes() > 1000) {
-        Fail(ErrorCode::kInvalidArgument, "smooth_passes: must lie in 0..1000.");
-    }
     j.smooth_passes = req.smooth_passes();
-    if (req.decimate_to() < 0 || (req.decimate_to() > 0 && req.decimate_to() < 4)) {
-        Fail(ErrorCode::kInvalidArgument,
-             "decimate_to: give a target of at least 4 triangles (0: no decimation).");
-    }
     j.decimate_to = static_cast<std::uint64_t>(req.decimate_to());
     j.largest_component = req.largest_component();
-    switch (req.format()) {
-        case pb::MESH_FORMAT_PLY:
-            j.format = mesh::MeshFormat::kPly;
-            j.extension = ".ply";
-            break;
-        case pb::MESH_FORMAT_OBJ:
-            j.format = mesh::MeshFormat::kObj;
-            j.extension = ".obj";
-            break;
-        default:
-            j.format = mesh::MeshFormat::kStl;
-            j.extension = ".stl";
-            break;
-    }
+    j.format = req.format() == pb::MESH_FORMAT_PLY   ? mesh::MeshFormat::kPly
+               : req.format() == pb::MESH_FORMAT_OBJ ? mesh::MeshFormat::kObj
+                                                     : mesh::MeshFormat::kStl;
+    j.extension = MeshExtension(req.format());
     return j;
+}
+
+const char* MeshExtension(pb::MeshFormat format) {
+    switch (format) {
+        case pb::MESH_FORMAT_PLY:
+            return ".ply";
+        case pb::MESH_FORMAT_OBJ:
+            return ".obj";
+        default:  // UNSPECIFIED and STL
+            return ".stl";
+    }
 }
 
 }  // namespace surlens::server

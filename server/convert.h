@@ -78,6 +78,15 @@ struct MeshJob {
     mesh::MeshFormat format = mesh::MeshFormat::kStl;
     const char* extension = ".stl";
 };
-MeshJob MeshFromProto(const pb::ExtractMeshRequest& req, VolumeStore& store);
+// Checks everything that needs no voxels (the id in the catalogue, the iso-value against the
+// catalogue's value range, the crop box against the dims, smoothing, decimation, the format);
+// throws surlens::Error naming the field. Cheap enough for network threads.
+void CheckMeshRequest(const pb::ExtractMeshRequest& req, const VolumeStore& store);
+// ".stl" (also for UNSPECIFIED), ".ply", ".obj".
+const char* MeshExtension(pb::MeshFormat format);
+// CheckMeshRequest, then the voxels. Defaults: format UNSPECIFIED -> STL, smooth_passes 0 and
+// decimate_to 0 -> none, crop empty -> the whole volume.
+MeshJob MeshFromProto(const pb::ExtractMeshRequest& req, VolumeStore& store,
+                      std::uint64_t max_triangles);
 
 }  // namespace surlens::server

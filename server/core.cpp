@@ -26,7 +26,24 @@ Core::Core(Config c)
       renderer(MakeRenderer(config.backend, &backend_line)),
       render_pool("render", config.render_workers,
                   static_cast<std::size_t>(config.max_sessions) * 4 + 64),
-      job_pool("job", config.job_workers, 256) {}
+      job_pool("job", config.job_workers, 256),
+      mesh_pool("mesh", config.mesh_workers,
+                static_cast<std::size_t>(config.mesh_workers + config.max_mesh_queue)) {}
+
+bool Core::SubmitMesh(std::function<void(MeshSlot&)> job) {
+    const int limit = config.mesh_workers + config.max_mesh_queue;
+    int n = mesh_jobs_.load();
+    for (;;) {
+        if (n >= limit) return false;
+        if (mesh_jobs_.compare_exchange_weak(n, n + 1)) break;
+    }
+    const bool queued = mesh_pool.Submit([this, job = std::move(job)] {
+        MeshSlot slot(&mesh_jobs_);
+        job(slot);
+    });
+    if (!queued) --mesh_jobs_;
+    return queued;
+}
 
 bool Core::BareTokenOk(std::string_view token) const {
     if (config.token.empty()) return true;

@@ -41,13 +41,15 @@ class Core {
     Metrics metrics;
 
   private:
-    std::atomic<int> sessions_{0};  // before io: sessions ending during io's destruction use it
+    std::atomic<int> sessions_{0};   // before io: sessions ending during io's destruction use it
+    std::atomic<int> mesh_jobs_{0};  // queued or running on mesh_pool
 
   public:
     boost::asio::io_context io;
     // Declared last: destroyed (joined) first, while everything their jobs use still exists.
     TaskPool render_pool;
     TaskPool job_pool;
+    TaskPool mesh_pool;  // meshes only, so that long extractions never hold up loads and uploads
 
     std::atomic<bool> draining{false};
 
@@ -81,6 +83,28 @@ class Core {
     };
     // Throws ApiError when no slot is free.
     SessionSlot AcquireSession();
+
+    // One of the mesh_workers + max_mesh_queue places of mesh jobs, held from SubmitMesh until the
+    // job releases it (once its mesh is made, before answering) or ends.
+    class MeshSlot {
+      public:
+        explicit MeshSlot(std::atomic<int>* count) : count_(count) {}
+        MeshSlot(const MeshSlot&) = delete;
+        MeshSlot& operator=(const MeshSlot&) = delete;
+        ~MeshSlot() { Release(); }
+        void Release() {
+            if (count_) --*count_;
+            count_ = nullptr;
+        }
+
+      private:
+        std::atomic<int>* count_;
+    };
+    // Queues a mesh job (gRPC ExtractMesh, HTTP .../mesh) on mesh_pool unless mesh_workers +
+    // max_mesh_queue jobs are already queued or running; false (the job dropped) when busy or
+    // draining. `job` must not throw.
+    bool SubmitMesh(std::function<void(MeshSlot&)> job);
+    int MeshJobs() const { return mesh_jobs_.load(); }
 
     std::string BackendName() const { return renderer->Name(); }
 };

@@ -215,10 +215,15 @@ bool Daemon::Drain(std::ostream& log) {
     const auto left = wait - std::chrono::duration_cast<std::chrono::milliseconds>(
                                  std::chrono::steady_clock::now() - t0);
     const bool jobs_done = core.job_pool.Drain(std::max(left, std::chrono::milliseconds(0)));
-    if (!frames_done || !jobs_done) {
+    const auto left_meshes = wait - std::chrono::duration_cast<std::chrono::milliseconds>(
+                                        std::chrono::steady_clock::now() - t0);
+    const bool meshes_done =
+        core.mesh_pool.Drain(std::max(left_meshes, std::chrono::milliseconds(0)));
+    if (!frames_done || !jobs_done || !meshes_done) {
         // Calls still rendering would hold gRPC's shutdown forever: leave them to the exit.
         log << "surlens-server: drain timed out after " << config_.drain_timeout_s << " s with "
-            << core.render_pool.Pending() + core.job_pool.Pending() << " jobs unfinished\n";
+            << core.render_pool.Pending() + core.job_pool.Pending() + core.mesh_pool.Pending()
+            << " jobs unfinished\n";
         log.flush();
         return false;
     }

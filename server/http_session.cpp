@@ -6,6 +6,7 @@
 #include <filesystem>
 #include <sstream>
 
+#include "server/http_api.h"
 #include "server/paths.h"
 #include "server/websocket_session.h"
 
@@ -17,6 +18,7 @@ namespace websocket = beast::websocket;
 namespace {
 
 constexpr auto kReadTimeout = std::chrono::seconds(30);
+constexpr auto kMeshWriteTimeout = std::chrono::minutes(5);  // a mesh may be hundreds of MB
 constexpr std::uint64_t kBodyLimit = 64 * 1024;
 
 template <class Request>
@@ -101,6 +103,17 @@ void HttpSession<Stream>::OnRead(beast::error_code ec, std::size_t) {
             http::request<http::string_body> dummy;
             dummy.version(11);
             dummy.keep_alive(false);
+            // The start line is parsed by now (the limits apply to the fields and the body).
+            if (PathOf(parser_->get().target()).rfind("/api/", 0) == 0) {
+                auto res = Text(dummy, http::status::payload_too_large,
+                                ErrorJson(state_->core().Count(
+                                    {grpc::StatusCode::RESOURCE_EXHAUSTED,
+                                     "the request is over " + std::to_string(kBodyLimit / 1024) +
+                                         " KiB; API requests are small JSON objects."})) +
+                                    "\n",
+                                "application/json");
+                return Send(std::move(res));
+            }
             return Send(Text(dummy, http::status::payload_too_large, "request too large\n"));
         }
         return;  // timeout, reset, TLS failure: nothing to answer
@@ -113,6 +126,7 @@ void HttpSession<Stream>::OnRead(beast::error_code ec, std::size_t) {
         if (path == "/ws") return Upgrade();
         return Send(Text(req, http::status::not_found, "no WebSocket endpoint here; use /ws\n"));
     }
+    if (path.rfind("/api/", 0) == 0) return Api(path);
     if (req.method() != http::verb::get && req.method() != http::verb::head) {
         auto res = Text(req, http::status::method_not_allowed, "only GET and HEAD\n");
         res.set(http::field::allow, "GET, HEAD");
@@ -190,6 +204,109 @@ void HttpSession<Stream>::Upgrade() {
     beast::get_lowest_layer(stream_).expires_never();  // the WebSocket has its own timeouts
     std::make_shared<WebSocketSession<Stream>>(std::move(stream_), state_)
         ->Run(std::move(req), authed);
+}
+
+template <class Stream>
+void HttpSession<Stream>::SendApiError(http::status status, const ApiStatus& s) {
+    auto res = Text(parser_->get(), status, ErrorJson(s) + "\n", "application/json");
+    if (status == http::status::unauthorized) res.set(http::field::www_authenticate, "Bearer");
+    if (status == http::status::service_unavailable) res.set(http::field::retry_after, "5");
+    if (status == http::status::method_not_allowed) res.set(http::field::allow, "POST");
+    return Send(std::move(res));
+}
+
+template <class Stream>
+void HttpSession<Stream>::Api(const std::string& path) {
+    auto& req = parser_->get();
+    Core& core = state_->core();
+    const auto id = MeshRouteId(path);
+    if (!id) {
+        return SendApiError(http::status::not_found,
+                            core.Count({grpc::StatusCode::NOT_FOUND,
+                                        "no API route here; the daemon answers POST "
+                                        "/api/v1/volumes/{id}/mesh."}));
+    }
+    if (req.method() != http::verb::post) {
+        return SendApiError(http::status::method_not_allowed,
+                            core.Count({grpc::StatusCode::INVALID_ARGUMENT,
+                                        "use POST with an ExtractMeshRequest JSON body."}));
+    }
+    // The same rules as the WebSocket: a browser page of another origin may not use the daemon
+    // unless --allow-origin names it (clients that send no Origin are not browsers).
+    if (!state_->OriginAllowed(req[http::field::origin], req[http::field::host])) {
+        return SendApiError(http::status::forbidden,
+                            core.Count({grpc::StatusCode::PERMISSION_DENIED,
+                                        "this page's origin may not use the daemon's API; the "
+                                        "daemon's operator can add it with --allow-origin."}));
+    }
+    const std::string_view authorization = req[http::field::authorization];
+    ApiStatus admit = core.Admit(authorization);
+    if (!admit.ok()) {
+        if (admit.code == grpc::StatusCode::UNAUTHENTICATED && authorization.empty()) {
+            admit.message =
+                "this daemon requires a token: send the header 'Authorization: Bearer <token>'.";
+        }
+        return SendApiError(HttpStatusOf(admit.code), core.Count(admit));
+    }
+    pb::ExtractMeshRequest mreq;
+    std::string filename;
+    try {
+        mreq = ParseMeshRequest(req.body(), *id);
+        CheckMeshRequest(mreq, core.store);  // no voxels: refused before it takes a slot
+        const auto entry = core.store.Info(*id);
+        filename = MeshFileName(*entry, mreq.iso_value(), MeshExtension(mreq.format()));
+    } catch (...) {
+        const ApiStatus s = core.Count(StatusOf(std::current_exception()));
+        return SendApiError(HttpStatusOf(s.code), s);
+    }
+    // The connection waits (no read timeout) while a mesh worker runs the job; the answer comes
+    // back to this session's strand.
+    beast::get_lowest_layer(stream_).expires_never();
+    auto self = this->shared_from_this();
+    auto executor = stream_.get_executor();
+    Core* c = &core;
+    const bool queued = core.SubmitMesh([self, executor, c, mreq, filename](Core::MeshSlot& slot) {
+        MeshFile file;
+        ApiStatus status;
+        try {
+            file = RunMeshJob(*c, mreq, MeshApi::kHttp);
+        } catch (...) {
+            status = c->Count(StatusOf(std::current_exception()));
+        }
+        slot.Release();  // before the answer: a client may ask again as soon as it has it
+        net::post(executor, [self, file = std::move(file), status, filename]() mutable {
+            self->SendMesh(std::move(file), status, filename);
+        });
+    });
+    if (!queued) {
+        // Busy is worth a retry (503 + Retry-After), unlike a mesh over the limits (507).
+        return SendApiError(http::status::service_unavailable, core.Count(MeshRefusal(core)));
+    }
+}
+
+template <class Stream>
+void HttpSession<Stream>::SendMesh(MeshFile file, const ApiStatus& status,
+                                   const std::string& filename) {
+    beast::get_lowest_layer(stream_).expires_after(kMeshWriteTimeout);
+    if (!status.ok()) return SendApiError(HttpStatusOf(status.code), status);
+    auto& req = parser_->get();
+    http::file_body::value_type body;
+    beast::error_code ec;
+    body.open(file.path.c_str(), beast::file_mode::scan, ec);
+    file.Remove();  // the open file stays readable; nothing is left behind if the client goes
+    if (ec) {
+        return SendApiError(http::status::internal_server_error,
+                            state_->core().Count({grpc::StatusCode::INTERNAL,
+                                                  "the mesh file could not be read back on "
+                                                  "the daemon."}));
+    }
+    const auto size = body.size();
+    http::response<http::file_body> res{std::piecewise_construct, std::make_tuple(std::move(body)),
+                                        std::make_tuple(http::status::ok, req.version())};
+    SetMeshHeaders(res.base(), file, filename);
+    res.content_length(size);
+    res.keep_alive(req.keep_alive());
+    return Send(std::move(res));
 }
 
 template <class Stream>

@@ -1,12 +1,16 @@
 // One HTTP connection (plain or TLS): keep-alive GET/HEAD of the static web client, /healthz and
-// /metrics; an upgrade on /ws becomes a WebSocketSession after the Origin check.
+// /metrics; the JSON API under /api/v1 (http_api.h: POST .../volumes/{id}/mesh, run on a mesh
+// worker while the connection waits); an upgrade on /ws becomes a WebSocketSession after the
+// Origin check.
 #pragma once
 
 #include <boost/beast/http.hpp>
 #include <memory>
 #include <optional>
 
+#include "server/errors.h"
 #include "server/listener.h"
+#include "server/mesh_job.h"
 
 namespace surlens::server {
 
@@ -26,6 +30,9 @@ class HttpSession : public std::enable_shared_from_this<HttpSession<Stream>> {
     void OnWrite(bool keep_alive, beast::error_code ec, std::size_t bytes);
     void DoClose();
     void Upgrade();
+    void Api(const std::string& path);
+    void SendApiError(http::status status, const ApiStatus& s);
+    void SendMesh(MeshFile file, const ApiStatus& status, const std::string& filename);
 
     Stream stream_;
     beast::flat_buffer buffer_;

@@ -1,18 +1,13 @@
-// MeshService.ExtractMesh: isosurface -> optional cleanup, smoothing, decimation -> a mesh file
-// in the state folder's temporary folder -> streamed back in 1 MiB chunks (read one at a time, so
-// a large mesh never sits in memory twice).
+// MeshService.ExtractMesh: the shared mesh pipeline (mesh_job.h) on a mesh worker, into a file in
+// the state folder's temporary folder, streamed back in 1 MiB chunks (read one at a time, so a
+// large mesh never sits in memory twice).
 #include <fstream>
-#include <iostream>
-#include <random>
-#include <sstream>
 
-#include "renderer/mesh/mesh.h"
 #include "server/grpc_util.h"
+#include "server/mesh_job.h"
 #include "server/services.h"
 
 namespace surlens::server {
-
-namespace fs = std::filesystem;
 
 namespace {
 
@@ -28,14 +23,18 @@ class MeshReactor final : public grpc::ServerWriteReactor<pb::MeshChunk> {
             Finish(s.ToGrpc());
             return;
         }
-        const bool queued = core_.job_pool.Submit([this, req] { Extract(*req); });
+        try {
+            CheckMeshRequest(*req, core_.store);  // no voxels: refused before it takes a slot
+        } catch (...) {
+            finished_ = true;
+            Finish(core_.Count(StatusOf(std::current_exception())).ToGrpc());
+            return;
+        }
+        const bool queued =
+            core_.SubmitMesh([this, req](Core::MeshSlot& slot) { Extract(*req, slot); });
         if (!queued) {
             finished_ = true;
-            Finish(core_
-                       .Count({grpc::StatusCode::RESOURCE_EXHAUSTED,
-                               "the daemon's job queue is full (loads, uploads, meshes); retry "
-                               "shortly."})
-                       .ToGrpc());
+            Finish(core_.Count(MeshRefusal(core_)).ToGrpc());
         }
     }
 
@@ -61,53 +60,35 @@ class MeshReactor final : public grpc::ServerWriteReactor<pb::MeshChunk> {
     }
 
   private:
-    void Extract(const pb::ExtractMeshRequest& req) {
+    void Extract(const pb::ExtractMeshRequest& req, Core::MeshSlot& slot) {
         ApiStatus status;
-        std::uint64_t triangles = 0;
-        double area = 0, volume = 0;
+        MeshFile file;
         try {
-            MeshJob job = MeshFromProto(req, core_.store);
-            mesh::Mesh m = mesh::ExtractIsosurface(*job.volume, job.extract);
-            if (job.largest_component) mesh::KeepLargestComponent(&m);
-            if (job.smooth_passes > 0) {
-                mesh::SmoothOptions so;
-                so.passes = job.smooth_passes;
-                mesh::TaubinSmooth(&m, so);
-            }
-            if (job.decimate_to > 0 && job.decimate_to < m.triangles.size()) {
-                mesh::DecimateOptions d;
-                d.target_triangles = job.decimate_to;
-                mesh::Decimate(&m, d);
-            }
-            const mesh::MeshStats st = mesh::ComputeStats(m);
-            triangles = st.triangles;
-            area = st.area_mm2;
-            volume = st.volume_mm3;
-            std::ostringstream name;
-            name << std::hex << std::random_device{}() << std::random_device{}();
-            path_ = core_.store.TempDir() / ("mesh-" + name.str() + job.extension);
-            mesh::WriteMesh(m, path_);
-            std::cerr << "surlens-server: mesh of volume " << req.volume_id() << ": " << triangles
-                      << " triangles\n";
+            file = RunMeshJob(core_, req, MeshApi::kGrpc, [this] {
+                std::lock_guard<std::mutex> lock(mutex_);
+                return cancelled_;
+            });
         } catch (...) {
             status = core_.Count(StatusOf(std::current_exception()));
         }
+        slot.Release();  // the mesh is made; streaming it back needs no mesh worker
         std::lock_guard<std::mutex> lock(mutex_);
         if (!status.ok() || cancelled_) {
             FinishLocked(cancelled_ ? ApiStatus{grpc::StatusCode::CANCELLED, "cancelled."}
                                     : status);
             return;
         }
-        in_.open(path_, std::ios::binary);
+        file_ = std::move(file);
+        in_.open(file_.path, std::ios::binary);
         if (!in_) {
             FinishLocked(core_.Count({grpc::StatusCode::INTERNAL,
                                       "the mesh file could not be read back on the daemon."}));
             return;
         }
         first_ = true;
-        triangles_ = triangles;
-        area_ = area;
-        volume_ = volume;
+        triangles_ = file_.stats.triangles;
+        area_ = file_.stats.area_mm2;
+        volume_ = file_.stats.volume_mm3;
         WriteNextLocked();
     }
 
@@ -139,16 +120,13 @@ class MeshReactor final : public grpc::ServerWriteReactor<pb::MeshChunk> {
 
     void Cleanup() {
         if (in_.is_open()) in_.close();
-        if (!path_.empty()) {
-            std::error_code ec;
-            fs::remove(path_, ec);
-        }
+        file_.Remove();
     }
 
     Core& core_;
     std::mutex mutex_;
     pb::MeshChunk chunk_;
-    fs::path path_;
+    MeshFile file_;
     std::ifstream in_;
     bool first_ = true, cancelled_ = false, finished_ = false;
     std::uint64_t triangles_ = 0;

@@ -14,6 +14,14 @@ void Metrics::FrameDone(Quality quality, double render_ms) {
     ++render_count_;
 }
 
+void Metrics::MeshDone(bool http, bool ok, double ms, std::uint64_t triangles) {
+    ++mesh_jobs_[(http ? 2u : 0u) + (ok ? 1u : 0u)];
+    if (ok) mesh_triangles_ += triangles;
+    std::lock_guard<std::mutex> lock(mutex_);
+    mesh_ms_sum_ += ms;
+    ++mesh_ms_count_;
+}
+
 void Metrics::Error(const std::string& code) {
     std::lock_guard<std::mutex> lock(mutex_);
     ++errors_[code];
@@ -60,6 +68,12 @@ std::string Metrics::Render(const Gauges& g) const {
         o << "surlens_frame_render_ms_bucket{le=\"+Inf\"} " << cum << "\n";
         o << "surlens_frame_render_ms_sum " << render_sum_ << "\n";
         o << "surlens_frame_render_ms_count " << render_count_ << "\n";
+        o << "# HELP surlens_mesh_job_ms Time one mesh job took (voxels, extraction, clean-up, "
+             "file), in milliseconds.\n"
+             "# TYPE surlens_mesh_job_ms summary\n"
+             "surlens_mesh_job_ms_sum "
+          << mesh_ms_sum_ << "\n"
+          << "surlens_mesh_job_ms_count " << mesh_ms_count_ << "\n";
         o << "# HELP surlens_errors_total Requests answered with an error, by status code.\n"
              "# TYPE surlens_errors_total counter\n";
         if (errors_.empty()) o << "surlens_errors_total{code=\"INTERNAL\"} 0\n";
@@ -80,6 +94,20 @@ std::string Metrics::Render(const Gauges& g) const {
          "# TYPE surlens_scene_updates_coalesced_total counter\n"
          "surlens_scene_updates_coalesced_total "
       << coalesced_.load() << "\n";
+    o << "# HELP surlens_mesh_jobs_total Mesh jobs that ran, by API and outcome.\n"
+         "# TYPE surlens_mesh_jobs_total counter\n";
+    for (std::size_t i = 0; i < mesh_jobs_.size(); ++i) {
+        o << "surlens_mesh_jobs_total{api=\"" << (i >= 2 ? "http" : "grpc") << "\",outcome=\""
+          << (i % 2 ? "ok" : "error") << "\"} " << mesh_jobs_[i].load() << "\n";
+    }
+    o << "# HELP surlens_mesh_triangles_total Triangles in the meshes extracted.\n"
+         "# TYPE surlens_mesh_triangles_total counter\n"
+         "surlens_mesh_triangles_total "
+      << mesh_triangles_.load() << "\n";
+    o << "# HELP surlens_mesh_queue_jobs Mesh jobs waiting or running.\n"
+         "# TYPE surlens_mesh_queue_jobs gauge\n"
+         "surlens_mesh_queue_jobs "
+      << g.mesh_queue << "\n";
     o << "# HELP surlens_sessions_active Interactive sessions (gRPC streams and WebSockets).\n"
          "# TYPE surlens_sessions_active gauge\n"
          "surlens_sessions_active "

@@ -22,6 +22,9 @@ class Metrics {
     void SessionClosed() { --sessions_; }
     void UpdateReceived() { ++updates_; }
     void UpdateCoalesced() { ++coalesced_; }
+    // A mesh job that ran (refusals before it was queued count as errors only), from the HTTP
+    // route or gRPC; `ms` from the start of the job to the file written.
+    void MeshDone(bool http, bool ok, double ms, std::uint64_t triangles);
 
     std::int64_t Sessions() const { return sessions_; }
     std::uint64_t Frames(Quality q) const { return frames_[static_cast<int>(q)]; }
@@ -33,6 +36,7 @@ class Metrics {
         std::uint64_t cached_volume_bytes = 0;
         std::uint64_t gpu_memory_bytes = 0;
         std::size_t render_queue = 0;
+        std::size_t mesh_queue = 0;
         std::string backend;
     };
     // The exposition text; gauges are sampled by the caller.
@@ -46,12 +50,16 @@ class Metrics {
     std::atomic<std::int64_t> sessions_{0};
     std::atomic<std::uint64_t> updates_{0};
     std::atomic<std::uint64_t> coalesced_{0};
+    std::array<std::atomic<std::uint64_t>, 4> mesh_jobs_{};  // [http][ok]
+    std::atomic<std::uint64_t> mesh_triangles_{0};
 
     mutable std::mutex mutex_;                                         // histogram and error map
     std::array<std::uint64_t, kBuckets.size() + 1> render_buckets_{};  // last: +Inf
     double render_sum_ = 0;
     std::uint64_t render_count_ = 0;
     std::map<std::string, std::uint64_t> errors_;
+    double mesh_ms_sum_ = 0;
+    std::uint64_t mesh_ms_count_ = 0;
 };
 
 }  // namespace surlens::server

@@ -74,6 +74,7 @@ std::string SharedState::MetricsText() const {
     g.volumes = core_.store.Count();
     g.cached_volume_bytes = core_.store.CachedBytes();
     g.render_queue = core_.render_pool.Pending();
+    g.mesh_queue = static_cast<std::size_t>(core_.MeshJobs());
     g.backend = core_.BackendName();
     g.gpu_memory_bytes = 0;  // the CPU backend holds no device memory
 #if SURLENS_SERVER_WITH_CUDA

@@ -23,7 +23,7 @@ std::string UniquePrefix() {
 }
 
 const ApiStatus kBusy{grpc::StatusCode::RESOURCE_EXHAUSTED,
-                      "the daemon's job queue is full (loads, uploads, meshes); retry shortly."};
+                      "the daemon's job queue is full (loads, uploads); retry shortly."};
 
 // Client stream of file chunks -> a temporary file in the state folder -> the readers -> store.
 class UploadReactor final : public grpc::ServerReadReactor<pb::UploadVolumeChunk> {

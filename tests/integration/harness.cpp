@@ -256,14 +256,10 @@ bool RunUntil(net::io_context& io, Pred done, std::chrono::milliseconds timeout)
     return true;
 }
 
-template <class Stream>
-std::optional<HttpResponse> Exchange(net::io_context& io, Stream& stream, int port,
-                                     const std::string& target, const std::string& method,
-                                     const std::map<std::string, std::string>& headers) {
-    http::request<http::empty_body> req{http::string_to_verb(method), target, 11};
-    req.set(http::field::host, "127.0.0.1:" + std::to_string(port));
-    req.set(http::field::connection, "close");
-    for (const auto& [k, v] : headers) req.set(k, v);
+template <class Stream, class Request>
+std::optional<HttpResponse> Roundtrip(net::io_context& io, Stream& stream, Request& req,
+                                      const std::string& method, std::uint64_t body_limit,
+                                      std::chrono::milliseconds timeout) {
     bool done = false;
     beast::error_code ec;
     http::async_write(stream, req, [&](beast::error_code e, std::size_t) {
@@ -276,7 +272,7 @@ std::optional<HttpResponse> Exchange(net::io_context& io, Stream& stream, int po
         return std::nullopt;
     beast::flat_buffer buf;
     http::response_parser<http::string_body> parser;
-    parser.body_limit(64u << 20);
+    parser.body_limit(body_limit);
     if (method == "HEAD") parser.skip(true);
     done = false;
     http::async_read(stream, buf, parser, [&](beast::error_code e, std::size_t) {
@@ -284,19 +280,30 @@ std::optional<HttpResponse> Exchange(net::io_context& io, Stream& stream, int po
         done = true;
     });
     if (!RunUntil(
-            io, [&] { return done; }, 20s) ||
+            io, [&] { return done; }, timeout) ||
         ec)
         return std::nullopt;
     HttpResponse r;
     auto& res = parser.get();
     r.status = static_cast<int>(res.result_int());
-    r.body = res.body();
+    r.body = std::move(res.body());
     for (const auto& f : res) {
         std::string name(f.name_string());
         for (auto& c : name) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
         r.headers[name] = std::string(f.value());
     }
     return r;
+}
+
+template <class Stream>
+std::optional<HttpResponse> Exchange(net::io_context& io, Stream& stream, int port,
+                                     const std::string& target, const std::string& method,
+                                     const std::map<std::string, std::string>& headers) {
+    http::request<http::empty_body> req{http::string_to_verb(method), target, 11};
+    req.set(http::field::host, "127.0.0.1:" + std::to_string(port));
+    req.set(http::field::connection, "close");
+    for (const auto& [k, v] : headers) req.set(k, v);
+    return Roundtrip(io, stream, req, method, 64u << 20, 20s);
 }
 
 }  // namespace
@@ -331,6 +338,25 @@ std::optional<HttpResponse> HttpRequest(int port, const std::string& target,
         ec)
         return std::nullopt;
     return Exchange(io, stream, port, target, method, headers);
+}
+
+std::optional<HttpResponse> HttpPost(int port, const std::string& target, const std::string& body,
+                                     const std::map<std::string, std::string>& headers,
+                                     std::chrono::milliseconds timeout) {
+    net::io_context io;
+    const tcp::endpoint ep(net::ip::make_address("127.0.0.1"), static_cast<unsigned short>(port));
+    beast::error_code ec;
+    beast::tcp_stream stream(io);
+    stream.connect(ep, ec);
+    if (ec) return std::nullopt;
+    http::request<http::string_body> req{http::verb::post, target, 11};
+    req.set(http::field::host, "127.0.0.1:" + std::to_string(port));
+    req.set(http::field::connection, "close");
+    req.set(http::field::content_type, "application/json");
+    for (const auto& [k, v] : headers) req.set(k, v);
+    req.body() = body;
+    req.prepare_payload();
+    return Roundtrip(io, stream, req, "POST", 512u << 20, timeout);
 }
 
 // ---------------------------------------------------------------------------------------------

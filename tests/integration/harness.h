@@ -100,6 +100,12 @@ std::optional<HttpResponse> HttpRequest(int port, const std::string& target,
                                         const std::map<std::string, std::string>& headers = {},
                                         const fs::path& ca = {});
 
+// POST `body` over plain HTTP/1.1 (Content-Type application/json unless `headers` set one),
+// waiting at most `timeout` for the whole answer (bodies up to 512 MiB).
+std::optional<HttpResponse> HttpPost(int port, const std::string& target, const std::string& body,
+                                     const std::map<std::string, std::string>& headers = {},
+                                     std::chrono::milliseconds timeout = 120s);
+
 // A WebSocket client for /ws on 127.0.0.1.
 class WsClient {
   public:

@@ -74,6 +74,10 @@ TEST(Lifecycle, HelpDocumentsEveryFlag) {
                              "--still-delay-ms",
                              "--demo",
                              "--allow-origin",
+                             "--mesh-workers",
+                             "--max-mesh-queue",
+                             "--max-mesh-triangles",
+                             "SURLENS_MESH_WORKERS",
                              "SURLENS_GRPC_PORT",
                              "SURLENS_TOKEN_FILE",
                              "SURLENS_TOKEN"}) {

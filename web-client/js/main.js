@@ -4,6 +4,7 @@
 
 import { cloneCamera, defaultCamera, scale, add, volumeAxes, volumeBounds } from './camera.js';
 import { Connection } from './connection.js';
+import { MeshDownload } from './mesh.js';
 import { histogramPercentile, knownPreset, presetShade, seedPoints } from './presets.js';
 import {
     MODES, ORIENTATIONS, decodeHash, defaultState, encodeHash, hexToRgb, rgbToHex, sceneMessage,
@@ -350,6 +351,7 @@ function volumeArrived(v) {
     setRange('hl-lo', lo, hi, state.highlight.lo);
     setRange('hl-hi', lo, hi, state.highlight.hi);
     setRange('shift', -(hi - lo), hi - lo, state.shift);
+    meshUi.setVolume(info, state.iso);
     editor.setHistogram(hist);
     cropLegend();
     syncControls();
@@ -401,6 +403,17 @@ function progressArrived(p) {
 }
 
 // ---- controls ---------------------------------------------------------------------------------
+
+// "Download surface": the daemon extracts the mesh (POST /api/v1/volumes/{id}/mesh).
+const meshUi = new MeshDownload({
+    form: $('mesh-form'), iso: $('mesh-iso'), useView: $('mesh-use-view'), hint: $('mesh-hint'),
+    format: $('mesh-format'), smooth: $('mesh-smooth'), decimate: $('mesh-decimate'),
+    largest: $('mesh-largest'), go: $('mesh-go'), cancel: $('mesh-cancel'), status: $('mesh-status'),
+}, {
+    token: () => conn.token,
+    viewIso: () => state.iso,
+    status: (text) => { $('st-mesh').textContent = text; },
+});
 
 const editor = new TfEditor($('tf'), {
     change: (points) => {
@@ -475,7 +488,10 @@ function bindSlider(id, apply) {
         sceneChanged();
     });
 }
-bindSlider('iso', (v) => { state.iso = v; });
+bindSlider('iso', (v) => {
+    state.iso = v;
+    meshUi.followIso(v);
+});
 bindSlider('shift', (v) => { state.shift = v; syncEditor(); });
 bindSlider('hl-lo', (v) => { state.highlight.lo = v; });
 bindSlider('hl-hi', (v) => { state.highlight.hi = v; });
@@ -762,6 +778,7 @@ conn.on('volumes', (list) => {
     } else {
         info = null;
         state.volumeId = '';
+        meshUi.setVolume(null);
         $('volume-title').textContent = 'no volume loaded';
     }
 });
@@ -941,6 +958,7 @@ window.__surlens = {
     get reconnects() { return conn.reconnects; },
     get lastStill() { return lastStill; },
     get interacting() { return interacting; },
+    get mesh() { return meshUi.last; },
     // True while a change waits to be sent (the next frame will not answer it yet).
     pending: () => sceneDirty || sceneTimer !== null,
     slicesPending: () => slicesTimer !== null,
