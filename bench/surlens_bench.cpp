@@ -117,7 +117,7 @@ struct Args {
 // One setting of the knobs. Values of 0 mean "from the quality level".
 struct Setting {
     std::string knob;   // step, early-termination, resolution, skipping, trilinear, encoder,
-                        // level, grid
+                        // level, pre-integration, candidate, grid
     std::string label;  // short text next to the point in the chart
     Quality quality = Quality::kStill;
     double step_vox = 0.5;  // in units of the smallest voxel spacing
@@ -126,15 +126,17 @@ struct Setting {
     bool skipping = true;
     bool hw_trilinear = false;  // cuda: hardware filtering; cpu: 8-bit weights emulated
     int jpeg_quality = 0;       // 0: PNG (lossless)
+    Preintegration preint = Preintegration::kAuto;
 };
 
 struct RenderKey {
     double step_mm, et, res;
     bool skipping, hw;
     int quality;
+    bool preint;  // pre-integration in effect
     bool operator<(const RenderKey& o) const {
-        return std::tie(step_mm, et, res, skipping, hw, quality) <
-               std::tie(o.step_mm, o.et, o.res, o.skipping, o.hw, o.quality);
+        return std::tie(step_mm, et, res, skipping, hw, quality, preint) <
+               std::tie(o.step_mm, o.et, o.res, o.skipping, o.hw, o.quality, o.preint);
     }
 };
 
@@ -153,6 +155,7 @@ struct Row {
     ImageDiff d;
     std::size_t bytes = 0;
     double p99_error = 0;  // 99th percentile of the per-pixel max |R, G, B| error, 8-bit levels
+    bool preint = false;   // pre-integrated classification in effect
     bool pareto = false;
     double Rmse() const { return std::max(d.rmse, 0.02); }  // chart floor: identical -> 0.02
 };
@@ -256,6 +259,20 @@ std::vector<Setting> SettingsFor(const bench::Case& c, bool quick, bool cuda) {
         t.hw_trilinear = cuda;
         t.label = "still";
         add(t);
+        // DVR: both levels with pre-integration forced off and on (auto picks it for sharp
+        // TFs): the remedy against plain post-classification.
+        if (c.composite) {
+            for (const Setting& level : {s, t}) {
+                for (Preintegration p : {Preintegration::kOff, Preintegration::kOn}) {
+                    Setting u = level;
+                    u.knob = "pre-integration";
+                    u.preint = p;
+                    u.label = std::string(level.quality == Quality::kStill ? "S " : "I ") +
+                              (p == Preintegration::kOn ? "pre" : "post");
+                    add(u);
+                }
+            }
+        }
     }
     // Candidates for the quality levels: the still level with a finer step and/or a later early
     // termination, the interactive level with a coarser step, a finer resolution or ET 0.99.
@@ -374,9 +391,12 @@ class Bench {
             sc.settings.resolution_scale = s.res;
             sc.settings.empty_space_skipping = s.skipping;
             sc.settings.hardware_trilinear = cuda_ ? s.hw_trilinear : false;
+            sc.settings.preintegration = s.preint;
             const QualityParams q = ResolveQuality(sc);
+            const bool preint = ResolvePreintegration(sc, Grid(c.base.volume)->ValueRange(v));
             const RenderKey key{q.step_mm,  q.early_termination, q.resolution_scale,
-                                s.skipping, s.hw_trilinear,      static_cast<int>(s.quality)};
+                                s.skipping, s.hw_trilinear,      static_cast<int>(s.quality),
+                                preint};
             auto it = cache_.find(key);
             if (it == cache_.end()) {
                 it = cache_.emplace(key, RenderTimed(sc, s.hw_trilinear && !cuda_)).first;
@@ -391,6 +411,7 @@ class Bench {
             row.render_h = rd.stats.render_height;
             row.samples = rd.stats.samples;
             row.skipped = rd.stats.skipped;
+            row.preint = preint;
             std::vector<double> frame, enc;
             Image shown = rd.img;
             for (std::size_t f = 0; f < rd.render_ms.size(); ++f) {
@@ -508,7 +529,8 @@ void WriteCsv(const std::filesystem::path& path, const std::vector<CaseResult>& 
     std::ofstream o(path);
     o << "backend,device,scene,volume,preset,tf_class,width,height,blend_mode,knob,setting,quality,"
          "step_mm,"
-         "step_voxels,early_termination,skipping,trilinear,resolution_scale,render_width,"
+         "step_voxels,early_termination,skipping,trilinear,classification,resolution_scale,"
+         "render_width,"
          "render_height,encoder,jpeg_quality,frames,median_ms,p90_ms,render_ms_median,"
          "encode_ms_median,samples,skipped,psnr_db,ssim,max_abs_error,p99_abs_error,mean_abs_error,"
          "rmse,encoded_bytes,pareto\n";
@@ -528,12 +550,12 @@ void WriteCsv(const std::filesystem::path& path, const std::vector<CaseResult>& 
               << "," << cr.c.base.width << "," << cr.c.base.height << "," << cr.c.mode << ","
               << r.s.knob << "," << q(r.s.label) << "," << QualityName(r.s.quality) << ","
               << r.step_mm << "," << r.step_mm / ms << "," << r.et << ","
-              << (r.s.skipping ? "on" : "off") << "," << TrilinearName(r, cuda) << "," << r.res
-              << "," << r.render_w << "," << r.render_h << ","
-              << (r.s.jpeg_quality > 0 ? "jpeg" : "png") << "," << r.s.jpeg_quality << "," << frames
-              << "," << Fmt("%.3f", r.median_ms) << "," << Fmt("%.3f", r.p90_ms) << ","
-              << Fmt("%.3f", r.render_ms) << "," << Fmt("%.3f", r.encode_ms) << "," << r.samples
-              << "," << r.skipped << ","
+              << (r.s.skipping ? "on" : "off") << "," << TrilinearName(r, cuda) << ","
+              << (r.preint ? "pre-integrated" : "post") << "," << r.res << "," << r.render_w << ","
+              << r.render_h << "," << (r.s.jpeg_quality > 0 ? "jpeg" : "png") << ","
+              << r.s.jpeg_quality << "," << frames << "," << Fmt("%.3f", r.median_ms) << ","
+              << Fmt("%.3f", r.p90_ms) << "," << Fmt("%.3f", r.render_ms) << ","
+              << Fmt("%.3f", r.encode_ms) << "," << r.samples << "," << r.skipped << ","
               << (std::isfinite(r.d.psnr_db) ? Fmt("%.3f", r.d.psnr_db) : std::string("inf")) << ","
               << Fmt("%.5f", r.d.ssim) << "," << r.d.max_abs_error << "," << r.p99_error << ","
               << Fmt("%.4f", r.d.mean_abs_error) << "," << Fmt("%.4f", r.d.rmse) << "," << r.bytes
@@ -556,13 +578,13 @@ void WriteSvg(const std::filesystem::path& path, const std::vector<CaseResult>& 
                     "shapes, not absolute values."),
         "Error: RMSE (8-bit levels, log) of the displayed frame against the converged reference "
         "(0.05-voxel step, double precision); right axis: the same as PSNR.",
-        "Each curve moves one knob away from the still setting (1/2-voxel step, early termination "
+        "Each curve moves one knob away from a base setting (1/2-voxel step, early termination "
         "0.99, full resolution, skipping on, software trilinear, PNG); labels give the knob's "
         "value (step in voxels).",
         "Grey: step/resolution combinations (early termination 0.95). Cyan: candidates for the "
         "levels (S step,ET = still; unlabelled = interactive variants).",
         "Diamonds: the daemon's quality levels as they are today (interactive frames are sent as "
-        "JPEG 85)."};
+        "JPEG 85). Pink (DVR): the levels with pre-integration forced off (post) and on (pre)."};
     ch.x_label = "frame time, ms (log)";
     ch.y_label = "RMSE vs reference, 8-bit levels (log)";
     ch.y2_label = "PSNR";
@@ -571,7 +593,7 @@ void WriteSvg(const std::filesystem::path& path, const std::vector<CaseResult>& 
     const std::vector<std::pair<std::string, std::string>> knobs = {
         {"step", "#1f77b4"},    {"early-termination", "#d62728"}, {"resolution", "#2ca02c"},
         {"encoder", "#9467bd"}, {"skipping", "#ff7f0e"},          {"trilinear", "#8c564b"},
-        {"grid", "#9a9a9a"},    {"candidate", "#17becf"}};
+        {"grid", "#9a9a9a"},    {"candidate", "#17becf"},         {"pre-integration", "#e377c2"}};
     const std::map<std::string, std::string> names = {
         {"candidate", "quality-level candidates"},
         {"step", "step (voxels)"},
@@ -580,7 +602,8 @@ void WriteSvg(const std::filesystem::path& path, const std::vector<CaseResult>& 
         {"encoder", "JPEG quality"},
         {"skipping", "empty-space skipping off"},
         {"trilinear", cuda ? "hardware trilinear" : "8-bit-weight trilinear (emulated)"},
-        {"grid", "step x resolution"}};
+        {"grid", "step x resolution"},
+        {"pre-integration", "levels, pre-integration off/on"}};
     for (const CaseResult& cr : all) {
         bench::svg::Panel p;
         const Volume& v = *cr.c.base.volume;
@@ -592,8 +615,8 @@ void WriteSvg(const std::filesystem::path& path, const std::vector<CaseResult>& 
             bench::svg::Series s;
             s.name = names.at(knob);
             s.colour = colour;
-            s.connect =
-                knob != "grid" && knob != "skipping" && knob != "trilinear" && knob != "candidate";
+            s.connect = knob != "grid" && knob != "skipping" && knob != "trilinear" &&
+                        knob != "candidate" && knob != "pre-integration";
             for (const Row& r : cr.rows) {
                 if (r.s.knob != knob) continue;
                 // Interactive candidates sit among the grid points: their labels would only
@@ -677,6 +700,30 @@ std::string Summary(const std::vector<CaseResult>& all, const std::string& devic
               << Fmt("%.3f", r.d.mean_abs_error) << " | " << r.bytes << " |\n";
         }
 
+    o << "\n## Pre-integration against post-classification (DVR, at the levels)\n\n| scene | "
+         "TF class | level | post: samples | ms | PSNR dB | p99 | max | pre-integrated: samples "
+         "| ms | PSNR dB | p99 | max |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|\n";
+    for (const CaseResult& cr : all) {
+        for (const char* lv : {"I", "S"}) {
+            const Row* post = nullptr;
+            const Row* pre = nullptr;
+            for (const Row& r : cr.rows) {
+                if (r.s.knob != "pre-integration" || r.s.label[0] != lv[0]) continue;
+                (r.s.preint == Preintegration::kOn ? pre : post) = &r;
+            }
+            if (!post || !pre) continue;
+            auto cols = [&](const Row* r) {
+                return std::to_string(r->samples) + " | " + Fmt("%.1f", r->median_ms) + " | " +
+                       Fmt("%.2f", r->d.psnr_db) + " | " + Fmt("%.0f", r->p99_error) + " | " +
+                       std::to_string(r->d.max_abs_error);
+            };
+            o << "| " << cr.c.scene << " | "
+              << (cr.tf_class == TfClass::kSharp ? "sharp" : "smooth") << " | "
+              << (lv[0] == 'I' ? "interactive" : "still") << " | " << cols(post) << " | "
+              << cols(pre) << " |\n";
+        }
+    }
+
     o << "\n## Pareto fronts (time, RMSE)\n\n| scene | mode | knob | setting | step vox | ET | "
          "res | encoder | median ms | samples | PSNR dB | SSIM | max err |\n"
          "|---|---|---|---|---|---|---|---|---|---|---|---|---|\n";
@@ -707,12 +754,14 @@ std::string Summary(const std::vector<CaseResult>& all, const std::string& devic
         const Row* still = nullptr;
         const Row* et1 = nullptr;
         const Row* et95 = nullptr;
+        const Row* et99 = nullptr;
         const Row* inter = nullptr;
         for (const Row& r : cr.rows) {
             if (r.s.knob == "level" && r.s.label == "still") still = &r;
             if (r.s.knob == "level" && r.s.label == "interactive") inter = &r;
             if (r.s.knob == "early-termination" && r.et == 1.0) et1 = &r;
             if (r.s.knob == "early-termination" && r.et == 0.95) et95 = &r;
+            if (r.s.knob == "early-termination" && r.et == 0.99) et99 = &r;
         }
         const std::uint64_t host = cr.native_bytes + cr.grid_bytes;
         o << "| " << cr.c.scene << " | " << cr.c.mode << " | " << cr.native_bytes << " | " << host
@@ -722,8 +771,8 @@ std::string Summary(const std::vector<CaseResult>& all, const std::string& devic
             o << Fmt("%.1f %%", 100.0 * static_cast<double>(still->skipped) /
                                     static_cast<double>(still->samples + still->skipped));
         o << " | ";
-        if (still && et1 && et1->samples > 0)
-            o << Fmt("%.1f %%", 100.0 * (1.0 - static_cast<double>(still->samples) /
+        if (et99 && et1 && et1->samples > 0)
+            o << Fmt("%.1f %%", 100.0 * (1.0 - static_cast<double>(et99->samples) /
                                                    static_cast<double>(et1->samples)));
         else
             o << "n/a";

@@ -14,21 +14,21 @@ struct Row {
 };
 
 // Filled from the output of (CPU backend, 2 shared cores, AMD EPYC; 2026-12-12)
-//     build-bench/bench/surlens-bench --quick --size 512 --out /tmp/final-512
-// section "Calibration": per quality level as ResolveQuality defines it today (interactive:
-// 1-voxel step, half resolution, early termination 0.95, sent as JPEG 85; still: 1/2-voxel step,
-// early termination 0.99, PNG), blend mode and TF class, the worst over the scenes measured at
-// 512 x 512 (scene names after each row; docs/ACCURACY.md describes them). Reference rows: the
-// reference against itself at half its step. Re-run and paste the rows when ResolveQuality, the
-// core or the encoders change. Columns: level, mode, TF class, p99, max, mean (8-bit levels),
-// PSNR dB, SSIM.
+//     build/bench/surlens-bench --quick --size 512 --out /tmp/bench-q
+// section "Calibration": per quality level as ResolveQuality defines it (interactive: 1-voxel
+// step, half resolution, early termination 0.99, sent as JPEG 85; still: 1/4-voxel step, early
+// termination 0.999, PNG; sharp TFs pre-integrated at both, RenderSettings::preintegration auto),
+// blend mode and TF class, the worst over the scenes measured at 512 x 512 (scene names after
+// each row; docs/ACCURACY.md describes them). Reference rows: the reference against itself at
+// half its step. Re-run and paste the rows when ResolveQuality, the core or the encoders change.
+// Columns: level, mode, TF class, p99, max, mean (8-bit levels), PSNR dB, SSIM.
 constexpr const char* kSource =
     "surlens-bench --quick --size 512 (CPU backend, 2026-12-12), docs/ACCURACY.md";
 constexpr Row kTable[] = {
-    {Quality::kInteractive, BlendMode::kComposite, TfClass::kSmooth, 30, 116, 3.080, 31.97,
-     0.8948},  // big512, colin05mm, colin1mm, ct-bone, sphere, vessel
-    {Quality::kInteractive, BlendMode::kComposite, TfClass::kSharp, 198, 234, 43.757, 10.75,
-     0.5657},  // ct-soft
+    {Quality::kInteractive, BlendMode::kComposite, TfClass::kSmooth, 28, 115, 2.831, 32.61,
+     0.8960},  // big512, colin05mm, colin1mm, ct-bone, sphere, vessel
+    {Quality::kInteractive, BlendMode::kComposite, TfClass::kSharp, 16, 202, 1.862, 32.34,
+     0.9446},  // ct-soft
     {Quality::kInteractive, BlendMode::kMip, TfClass::kSmooth, 18, 144, 2.169, 34.47,
      0.9477},  // colin1mm, vessel
     {Quality::kInteractive, BlendMode::kMinip, TfClass::kSmooth, 11, 169, 0.606, 35.38,
@@ -37,18 +37,18 @@ constexpr Row kTable[] = {
      0.9947},  // colin1mm
     {Quality::kInteractive, BlendMode::kIsosurface, TfClass::kSmooth, 27, 162, 1.395, 34.34,
      0.9417},  // colin1mm
-    {Quality::kStill, BlendMode::kComposite, TfClass::kSmooth, 16, 74, 1.284, 38.44,
-     0.9612},  // big512, colin05mm, colin1mm, ct-bone, sphere, vessel
-    {Quality::kStill, BlendMode::kComposite, TfClass::kSharp, 150, 254, 22.410, 15.30,
-     0.5865},  // ct-soft
-    {Quality::kStill, BlendMode::kMip, TfClass::kSmooth, 8, 80, 0.601, 43.00,
-     0.9938},  // colin1mm, vessel
-    {Quality::kStill, BlendMode::kMinip, TfClass::kSmooth, 3, 201, 0.153, 39.14,
-     0.9969},  // colin1mm
-    {Quality::kStill, BlendMode::kAverage, TfClass::kSmooth, 1, 255, 0.133, 45.76,
-     0.9989},  // colin1mm
-    {Quality::kStill, BlendMode::kIsosurface, TfClass::kSmooth, 0, 188, 0.108, 39.24,
-     0.9892},  // colin1mm
+    {Quality::kStill, BlendMode::kComposite, TfClass::kSmooth, 6, 26, 0.476, 46.56,
+     0.9925},  // big512, colin05mm, colin1mm, ct-bone, sphere, vessel
+    {Quality::kStill, BlendMode::kComposite, TfClass::kSharp, 2, 227, 0.263, 47.11,
+     0.9964},  // ct-soft
+    {Quality::kStill, BlendMode::kMip, TfClass::kSmooth, 3, 80, 0.249, 49.56,
+     0.9973},  // colin1mm, vessel
+    {Quality::kStill, BlendMode::kMinip, TfClass::kSmooth, 1, 201, 0.074, 41.84,
+     0.9985},  // colin1mm
+    {Quality::kStill, BlendMode::kAverage, TfClass::kSmooth, 1, 255, 0.068, 49.27,
+     0.9995},  // colin1mm
+    {Quality::kStill, BlendMode::kIsosurface, TfClass::kSmooth, 0, 188, 0.054, 42.20,
+     0.9944},  // colin1mm
     {Quality::kReference, BlendMode::kComposite, TfClass::kSmooth, 1, 3, 0.045, 69.61,
      1.0000},  // big512, colin05mm, colin1mm, ct-bone, sphere, vessel
     {Quality::kReference, BlendMode::kComposite, TfClass::kSharp, 1, 1, 0.145, 60.49,

@@ -20,7 +20,8 @@ namespace surlens {
 
 // Transfer functions whose opacity jumps within a sliver of the value range (CT-Soft-Tissue,
 // CT-AAA) behave like isosurfaces under post-classification: their error is far larger at every
-// practical step (docs/ACCURACY.md, "sharp transfer-function peak").
+// practical step (docs/ACCURACY.md, "sharp transfer-function peak"). The interactive and still
+// levels pre-integrate them (RenderSettings::preintegration auto); they are calibrated apart.
 enum class TfClass { kSmooth, kSharp };
 
 // kSharp when some segment of the opacity function changes by at least 0.3 (opacity per unit

@@ -5,6 +5,7 @@
 #include <limits>
 #include <type_traits>
 
+#include "renderer/calibration.h"
 #include "renderer/error.h"
 
 namespace surlens {
@@ -84,6 +85,59 @@ std::array<double, 9> Inverse(const std::array<double, 9>& m) {
             C * s, -(a * h - b * g) * s, (a * e - b * d) * s};
 }
 
+// Pre-integration table (core::PreintView) for a TF table: per entry the prefix integral of
+// g = (tau, tau r, tau g, tau b), tau = -ln(1 - a), from entry 0, as a float pair, and each
+// cell's integral. Between entries the TF is what LookupTf interpolates (rgba linear); each
+// cell is integrated by 4-point Gauss-Legendre in double, the prefix summed in double.
+void BuildPreintTable(const std::vector<core::V4<float>>& tf, std::vector<core::V4<float>>* out,
+                      core::V4<float>* below, core::V4<float>* above) {
+    const std::size_t n = tf.size();
+    auto integrand = [&](std::size_t e, double f, double* g) {
+        const core::V4<float>& a = tf[e];
+        const core::V4<float>& b = tf[std::min(e + 1, n - 1)];
+        const double op = std::clamp(a.w + (static_cast<double>(b.w) - a.w) * f, 0.0, 0.999999);
+        const double tau = -std::log1p(-op);
+        g[0] = tau;
+        g[1] = tau * (a.x + (static_cast<double>(b.x) - a.x) * f);
+        g[2] = tau * (a.y + (static_cast<double>(b.y) - a.y) * f);
+        g[3] = tau * (a.z + (static_cast<double>(b.z) - a.z) * f);
+    };
+    auto v4 = [](const double* g) {
+        return core::V4<float>{static_cast<float>(g[0]), static_cast<float>(g[1]),
+                               static_cast<float>(g[2]), static_cast<float>(g[3])};
+    };
+    constexpr double kNode[4] = {0.5 - 0.5 * 0.8611363115940526, 0.5 - 0.5 * 0.3399810435848563,
+                                 0.5 + 0.5 * 0.3399810435848563, 0.5 + 0.5 * 0.8611363115940526};
+    constexpr double kWeight[4] = {0.5 * 0.3478548451374538, 0.5 * 0.6521451548625461,
+                                   0.5 * 0.6521451548625461, 0.5 * 0.3478548451374538};
+    out->resize(3 * n);
+    double G[4] = {0, 0, 0, 0}, g[4], cell[4];
+    for (std::size_t e = 0; e < n; ++e) {
+        double hi[4], lo[4];
+        for (int c = 0; c < 4; ++c) {
+            hi[c] = static_cast<float>(G[c]);
+            lo[c] = G[c] - hi[c];
+        }
+        (*out)[3 * e] = v4(hi);
+        (*out)[3 * e + 1] = v4(lo);
+        if (e + 1 < n) {
+            cell[0] = cell[1] = cell[2] = cell[3] = 0;
+            for (int q = 0; q < 4; ++q) {
+                integrand(e, kNode[q], g);
+                for (int c = 0; c < 4; ++c) cell[c] += kWeight[q] * g[c];
+            }
+            for (int c = 0; c < 4; ++c) G[c] += cell[c];
+        } else {
+            integrand(e, 0, cell);
+        }
+        (*out)[3 * e + 2] = v4(cell);
+    }
+    integrand(0, 0, g);
+    *below = v4(g);
+    integrand(n - 1, 0, g);
+    *above = v4(g);
+}
+
 }  // namespace
 
 BlockGrid BlockGrid::Build(const Volume& v, int block) {
@@ -106,10 +160,10 @@ QualityParams ResolveQuality(const Scene& scene) {
     QualityParams q{};
     switch (scene.settings.quality) {
         case Quality::kInteractive:
-            q = {min_spacing * 1.0, 0.5, 0.95, false, 4096};
+            q = {min_spacing * 1.0, 0.5, 0.99, false, 4096};
             break;
         case Quality::kStill:
-            q = {min_spacing * 0.5, 1.0, 0.99, false, 4096};
+            q = {min_spacing * 0.25, 1.0, 0.999, false, 4096};
             break;
         case Quality::kReference:
             q = {min_spacing * 0.05, 1.0, 0.9999, true, 65536};
@@ -129,6 +183,23 @@ std::array<double, 2> BlockGrid::ValueRange(const Volume& v) const {
     return {a, b};
 }
 
+bool ResolvePreintegration(const Scene& scene, const std::array<double, 2>& value_range) {
+    const RenderSettings& st = scene.settings;
+    if (st.mode != BlendMode::kComposite || scene.labels_only) return false;
+    switch (st.preintegration) {
+        case Preintegration::kOn:
+            return true;
+        case Preintegration::kOff:
+            return false;
+        case Preintegration::kAuto:
+            // The reference level stays post-classified: its converged integral checks both.
+            return st.quality != Quality::kReference &&
+                   ClassifyTransferFunction(scene.tf, value_range[1] - value_range[0]) ==
+                       TfClass::kSharp;
+    }
+    return false;
+}
+
 double ResolveIsoValue(const Scene& scene, const std::array<double, 2>& range) {
     if (std::isfinite(scene.settings.iso_value)) return scene.settings.iso_value;
     const auto vis = scene.tf.VisibleRange();
@@ -139,7 +210,7 @@ double ResolveIsoValue(const Scene& scene, const std::array<double, 2>& range) {
 
 template <typename T>
 void BuildFramePlan(const Scene& scene, const Camera& camera, const BlockGrid* grid,
-                    FramePlan<T>* plan) {
+                    FramePlan<T>* plan, bool host_visibility) {
     const Volume& v = *scene.volume;
     const RenderSettings& st = scene.settings;
     core::FrameParams<T>& P = plan->params;
@@ -222,9 +293,32 @@ void BuildFramePlan(const Scene& scene, const Camera& camera, const BlockGrid* g
                        static_cast<T>(w)};
     }
 
-    // Transfer function table over the volume's value range (real units).
+    // Transfer function table (real units) over the TF's own point range (and the highlight's)
+    // within the volume's value range: the TF is constant beyond its first and last points, so
+    // values outside the table clamp to end entries that hold exactly the TF's value there, and
+    // one outlier voxel (1e30) cannot stretch the table over values that never occur.
     const auto range = grid ? grid->ValueRange(v) : v.ValueRange();
     double lo = range[0], hi = range[1];
+    if (!scene.labels_only) {
+        double tlo = std::numeric_limits<double>::infinity(), thi = -tlo;
+        for (const auto& p : scene.tf.opacity) {
+            tlo = std::min(tlo, p.x);
+            thi = std::max(thi, p.x);
+        }
+        for (const auto& p : scene.tf.colour) {
+            tlo = std::min(tlo, p.x);
+            thi = std::max(thi, p.x);
+        }
+        if (st.highlight) {
+            tlo = std::min(tlo, st.highlight->lo);
+            thi = std::max(thi, st.highlight->hi);
+        }
+        // Without overlap the TF is constant over the volume's values: any range will do.
+        if (std::max(lo, tlo) < std::min(hi, thi)) {
+            lo = std::max(lo, tlo);
+            hi = std::min(hi, thi);
+        }
+    }
     if (!(hi > lo)) hi = lo + 1.0;
     const int N = scene.labels_only ? 0 : q.tf_table_size;
     if (scene.labels_only) {
@@ -318,48 +412,52 @@ void BuildFramePlan(const Scene& scene, const Camera& camera, const BlockGrid* g
     const double iso_real = ResolveIsoValue(scene, range);
     P.iso_value = static_cast<T>((iso_real - v.intercept) / v.slope);
     P.slope = static_cast<T>(v.slope);
+    // A gradient below 1e-4 of the table's value range per (smallest) voxel has no direction
+    // worth shading: near-flat noise must not turn the normals at random.
+    const double min_spacing = std::min({v.spacing[0], v.spacing[1], v.spacing[2]});
+    P.flat_gradient = static_cast<T>(1e-4 * (hi - lo) / std::abs(v.slope) / min_spacing);
+
+    // Pre-integrated classification (composite).
+    plan->preint_table.clear();
+    if (N >= 2 && ResolvePreintegration(scene, range)) {
+        BuildPreintTable(plan->tf_table, &plan->preint_table, &P.preint.below, &P.preint.above);
+        P.preint.table = plan->preint_table.data();
+    }
     P.jitter = st.jitter && scene.settings.quality != Quality::kReference ? 1 : 0;
 
     // Empty-space skipping: a block is visible when the TF is non-zero anywhere in its range.
     plan->visible.clear();
+    plan->next_visible.clear();
+    plan->needs_visibility = false;
     if (grid && st.empty_space_skipping && !(st.mode == BlendMode::kAverage)) {
-        const std::size_t nb = static_cast<std::size_t>(grid->bx) * grid->by * grid->bz;
         P.skip = {nullptr, grid->minmax.data(), grid->bx, grid->by, grid->bz, grid->block};
         if (st.mode == BlendMode::kComposite || st.mode == BlendMode::kIsosurface) {
-            plan->visible.resize(nb);
-            // Prefix maximum of table opacity: visibility of [a, b] in O(1) via a sparse check.
+            plan->needs_visibility = true;
             const int n = P.tf.size;
-            std::vector<int> next_visible(static_cast<std::size_t>(n) + 1, n);
+            plan->next_visible.assign(static_cast<std::size_t>(n) + 1, n);
             for (int e = n - 1; e >= 0; --e) {
-                next_visible[static_cast<std::size_t>(e)] =
+                plan->next_visible[static_cast<std::size_t>(e)] =
                     plan->tf_table[static_cast<std::size_t>(e)].w > 0
                         ? e
-                        : next_visible[static_cast<std::size_t>(e) + 1];
+                        : plan->next_visible[static_cast<std::size_t>(e) + 1];
             }
-            for (std::size_t b = 0; b < nb; ++b) {
-                const double bmin = grid->minmax[2 * b], bmax = grid->minmax[2 * b + 1];
-                bool vis;
-                if (st.mode == BlendMode::kIsosurface) {
-                    vis = bmin <= static_cast<double>(P.iso_value) &&
-                          bmax >= static_cast<double>(P.iso_value);
-                } else {
-                    // Table entries touched by interpolation over [bmin, bmax].
-                    const double xa = bmin * P.tf.scale + P.tf.offset,
-                                 xb = bmax * P.tf.scale + P.tf.offset;
-                    const int ea = std::clamp(static_cast<int>(std::floor(xa)), 0, n - 1);
-                    const int eb = std::clamp(static_cast<int>(std::ceil(xb)), 0, n - 1);
-                    vis = next_visible[static_cast<std::size_t>(ea)] <= eb;
+            if (host_visibility) {
+                const int nb = grid->bx * grid->by * grid->bz;
+                plan->visible.resize(static_cast<std::size_t>(nb));
+                for (int b = 0; b < nb; ++b) {
+                    plan->visible[static_cast<std::size_t>(b)] = core::BlockVisible(
+                        grid->minmax.data(), b, P.blend, P.tf, plan->next_visible.data(),
+                        static_cast<float>(P.iso_value));
                 }
-                plan->visible[b] = vis ? 1 : 0;
+                P.skip.visible = plan->visible.data();
             }
-            P.skip.visible = plan->visible.data();
         }
     }
 }
 
 template void BuildFramePlan<float>(const Scene&, const Camera&, const BlockGrid*,
-                                    FramePlan<float>*);
+                                    FramePlan<float>*, bool);
 template void BuildFramePlan<double>(const Scene&, const Camera&, const BlockGrid*,
-                                     FramePlan<double>*);
+                                     FramePlan<double>*, bool);
 
 }  // namespace surlens

@@ -37,19 +37,30 @@ struct FramePlan {
     core::FrameParams<T> params{};
     std::vector<core::V4<float>> tf_table;
     std::vector<float> alpha_step;  // tf_table's opacity corrected for one step
+    // Pre-integration (composite; empty when off): 3 per tf_table entry, see core::PreintView.
+    std::vector<core::V4<float>> preint_table;
     std::vector<float> grad_table;
     std::vector<core::V4<float>> label_table;
-    std::vector<std::uint8_t> visible;  // per block of the BlockGrid
+    std::vector<int> next_visible;      // composite: see core::BlockVisible (tf size + 1 entries)
+    std::vector<std::uint8_t> visible;  // per block of the BlockGrid (when computed on the host)
+    bool needs_visibility = false;  // composite/iso with skipping: params.skip.visible must be set
     QualityParams quality{};
     int render_width = 0, render_height = 0;  // after the resolution scale
 };
 
 // Builds the plan for one eye's camera (stereo renders call it twice). `grid` may be null (no
 // empty-space skipping; the value range is then computed from the voxels). Pointers in params refer
-// to the plan's own vectors and grid->minmax.
+// to the plan's own vectors and grid->minmax. With host_visibility false the per-block visibility
+// is left to the backend (needs_visibility says when; the CUDA backend runs core::BlockVisible in a
+// kernel) and params.skip.visible stays null.
 template <typename T>
 void BuildFramePlan(const Scene& scene, const Camera& camera, const BlockGrid* grid,
-                    FramePlan<T>* plan);
+                    FramePlan<T>* plan, bool host_visibility = true);
+
+// Whether a scene's frames use pre-integrated classification: composite only (not label maps),
+// RenderSettings::preintegration on, or auto with a sharp TF (ClassifyTransferFunction over the
+// volume's real value range) below the reference level.
+bool ResolvePreintegration(const Scene& scene, const std::array<double, 2>& value_range);
 
 // The iso value in real units that a scene asks for (settings, else a quarter into the TF's
 // visible part of the value range).

@@ -10,6 +10,7 @@ namespace surlens {
 namespace {
 constexpr const char* kBlendNames[] = {"dvr", "mip", "minip", "average", "iso"};
 constexpr const char* kQualityNames[] = {"interactive", "still", "reference"};
+constexpr const char* kPreintegrationNames[] = {"auto", "on", "off"};
 }  // namespace
 
 const char* BlendModeName(BlendMode m) { return kBlendNames[static_cast<int>(m)]; }
@@ -38,6 +39,20 @@ bool ParseQuality(const std::string& s, Quality* q) {
     for (int i = 0; i < 3; ++i) {
         if (s == kQualityNames[i]) {
             *q = static_cast<Quality>(i);
+            return true;
+        }
+    }
+    return false;
+}
+
+const char* PreintegrationName(Preintegration p) {
+    return kPreintegrationNames[static_cast<int>(p)];
+}
+
+bool ParsePreintegration(const std::string& s, Preintegration* p) {
+    for (int i = 0; i < 3; ++i) {
+        if (s == kPreintegrationNames[i]) {
+            *p = static_cast<Preintegration>(i);
             return true;
         }
     }

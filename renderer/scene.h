@@ -17,11 +17,20 @@ namespace surlens {
 
 enum class BlendMode { kComposite, kMip, kMinip, kAverage, kIsosurface };
 enum class Quality { kInteractive, kStill, kReference };
+// Classification of the composite (DVR) blend mode. Post-classification evaluates the transfer
+// function at the samples; pre-integration integrates it over the segment between two samples
+// (the value varying linearly), so features of the TF thinner than one step are not missed.
+// kAuto: pre-integration for sharp TFs (ClassifyTransferFunction, renderer/calibration.h) at the
+// interactive and still levels; the reference level stays post-classified (its own converged
+// check, docs/ACCURACY.md).
+enum class Preintegration { kAuto, kOn, kOff };
 
 const char* BlendModeName(BlendMode m);  // "dvr", "mip", "minip", "average", "iso"
 bool ParseBlendMode(const std::string& s, BlendMode* m);
 const char* QualityName(Quality q);  // "interactive", "still", "reference"
 bool ParseQuality(const std::string& s, Quality* q);
+const char* PreintegrationName(Preintegration p);  // "auto", "on", "off"
+bool ParsePreintegration(const std::string& s, Preintegration* p);
 
 // Keeps the half-space the normal points into.
 struct ClipPlane {
@@ -43,11 +52,12 @@ struct RenderSettings {
     double eye_separation_mm = 0;  // 0: 1/30 of the camera distance
     double resolution_scale = 0;   // 0: from the quality level (interactive renders at half size)
     bool empty_space_skipping = true;
-    // GPU: hardware trilinear filtering (fast, 8-bit interpolation weights) or software trilinear in
-    // float (exact, what the CPU computes). The CPU backend always interpolates in software.
+    // GPU: hardware trilinear filtering (fast, 8-bit interpolation weights) or software trilinear
+    // in float (exact, what the CPU computes). The CPU backend always interpolates in software.
     bool hardware_trilinear = true;
     bool jitter = true;
-    double early_termination = 0;  // 0: from the quality level
+    double early_termination = 0;                           // 0: from the quality level
+    Preintegration preintegration = Preintegration::kAuto;  // composite only
     std::optional<Highlight> highlight;
 };
 

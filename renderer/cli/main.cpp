@@ -18,6 +18,7 @@
 #include "renderer/cli/mesh_command.h"
 #include "renderer/cli/options.h"
 #include "renderer/error.h"
+#include "renderer/frame_plan.h"
 #include "renderer/histogram.h"
 #include "renderer/image.h"
 #include "renderer/io/reader.h"
@@ -36,6 +37,7 @@ constexpr const char* kUsage =
     "              [--stereo anaglyph] [--labels LABELVOLUME] [--backend auto|cpu|cuda]\n"
     "              [--format png|jpeg] [--shift DELTA] [--shade on|off] [--gradient-opacity]\n"
     "              [--ortho] [--no-skip] [--no-jitter] [--crop I0:I1,J0:J1,K0:K1 (fractions)]\n"
+    "              [--preintegration auto|on|off (dvr; auto: on for sharp transfer functions)]\n"
     "       surlens-render mesh PATH --iso-value V -o OUT.stl|.ply|.obj [--smooth N]\n"
     "              [--decimate TRIANGLES] [--largest-component] [--crop i0:i1,j0:j1,k0:k1]\n"
     "       surlens-render presets\n";
@@ -196,6 +198,10 @@ int Render(const Args& args) {
     st.gradient_opacity = args.Flag("gradient-opacity");
     st.empty_space_skipping = !args.Flag("no-skip");
     st.jitter = !args.Flag("no-jitter");
+    if (args.Has("preintegration") &&
+        !ParsePreintegration(args.Str("preintegration"), &st.preintegration)) {
+        throw UsageError("--preintegration must be auto, on or off");
+    }
     if (args.Has("highlight")) st.highlight = ParseHighlight(args.Str("highlight"));
     if (args.Has("stereo")) {
         if (args.Str("stereo") != "anaglyph") throw UsageError("--stereo must be anaglyph");
@@ -228,7 +234,8 @@ int Render(const Args& args) {
       << ", \"render_height\": " << stats.render_height
       << ", \"preset\": " << JsonString(scene.tf.name)
       << ", \"mode\": " << JsonString(BlendModeName(st.mode))
-      << ", \"quality\": " << JsonString(QualityName(st.quality))
+      << ", \"quality\": " << JsonString(QualityName(st.quality)) << ", \"preintegration\": "
+      << (ResolvePreintegration(scene, volume->ValueRange()) ? "true" : "false")
       << ", \"step_mm\": " << JsonNumber(stats.step_mm) << ", \"samples\": " << stats.samples
       << ", \"skipped\": " << stats.skipped << ", \"bytes\": " << bytes.size()
       << ", \"backend\": " << JsonString(renderer->Name()) << "}";

@@ -172,13 +172,24 @@ SURLENS_HD SURLENS_INLINE T PowSpecular(T x, T p) {
 }
 
 // Blinn-Phong with a headlight, two-sided: colour * (ka + kd N.L) + ks (N.H)^p.
-// Returns the unshaded colour where the gradient vanishes or is not finite.
+// Returns the unshaded colour where |gradient| <= flat (no direction worth shading: near-flat
+// noise; FrameParams.flat_gradient) or where it is not finite, and fades the shading in between
+// flat and 2 flat so that no edge appears where the gradient crosses the threshold.
 template <typename T>
 SURLENS_HD SURLENS_INLINE V3<T> Shade(V3<T> colour, V3<T> grad, V3<T> to_light, V3<T> to_eye,
-                                      const Material<T>& m) {
-    const T len = Length(grad);
-    if (!(len > T(1e-6)) || !IsFinite(len)) return colour;
-    V3<T> n = grad * (T(-1) / len);     // normals point from high to low values
+                                      const Material<T>& m, T flat) {
+    T len = Length(grad), unit = len;
+    if (!IsFinite(len) || len < T(1e-18)) {
+        // |g|^2 overflowed (values beyond ~1e19 in float) or underflowed: scale by the largest
+        // component first.
+        const T big = Max(Abs(grad.x), Max(Abs(grad.y), Abs(grad.z)));
+        if (!(big > T(1e-37)) || !IsFinite(big)) return colour;
+        grad = grad * (T(1) / big);
+        unit = Length(grad);
+        len = big * unit;
+    }
+    if (!(len > flat)) return colour;
+    V3<T> n = grad * (T(-1) / unit);    // normals point from high to low values
     if (Dot(n, to_eye) < T(0)) n = -n;  // two-sided lighting
     const T ndl = Dot(n, to_light);
     const T diffuse = ndl > T(0) ? ndl : T(0);
@@ -188,7 +199,12 @@ SURLENS_HD SURLENS_INLINE V3<T> Shade(V3<T> colour, V3<T> grad, V3<T> to_light, 
         const T ndh = Dot(n, hv);
         if (ndh > T(0)) spec = m.specular * PowSpecular(ndh, m.power);
     }
-    const T k = m.ambient + m.diffuse * diffuse;
+    T k = m.ambient + m.diffuse * diffuse;
+    if (len < flat * T(2)) {
+        const T w = len / flat - T(1);  // 0 at flat, 1 at 2 flat
+        k = T(1) + (k - T(1)) * w;
+        spec *= w;
+    }
     return V3<T>{colour.x * k + spec, colour.y * k + spec, colour.z * k + spec};
 }
 
@@ -236,6 +252,141 @@ SURLENS_HD SURLENS_INLINE bool SkipBlockAhead(const SkipGridView& g, V3<T> o, V3
     return true;
 }
 
+// ---- pre-integrated classification (composite) -------------------------------------------------
+//
+// Between two samples the value is taken to vary linearly, and the TF (extinction
+// tau = -ln(1 - a) per unit distance and colour) is integrated over the values it passes: a peak of
+// the TF thinner than one step is then found whatever the phase of the samples. The integral over
+// a value interval is a difference of two prefix integrals (PreintView), so the table is one
+// dimensional and independent of the step. The segment's colour is its extinction-weighted mean
+// colour; segments whose optical depth exceeds kPreintMaxDepth are split into parts of the same
+// linear value model (no extra volume samples), composited front to back, so the colour is also
+// attenuated within an optically thick segment.
+
+constexpr float kPreintMaxDepth = 0.5f;   // optical depth of one part of a split segment
+constexpr int kPreintMaxParts = 64;       // parts of a segment at most
+constexpr float kPreintFlat = 1.0f / 64;  // table entries: a smaller change is a constant value
+
+template <typename T>
+struct PreintPoint {
+    V4<T> hi, rest;  // the prefix integral at x is hi + rest; hi is a stored float, exact
+};
+
+template <typename T>
+SURLENS_HD SURLENS_INLINE V4<T> ToV4(const V4<float>& a) {
+    return {static_cast<T>(a.x), static_cast<T>(a.y), static_cast<T>(a.z), static_cast<T>(a.w)};
+}
+
+// The integrand (tau, tau r, tau g, tau b) at table coordinate x: the cell's mean, the end
+// entries' beyond the table.
+template <typename T>
+SURLENS_HD SURLENS_INLINE V4<T> PreintIntegrand(const PreintView& pv, int size, T x) {
+    if (!(x > T(0))) return ToV4<T>(pv.below);
+    if (!(x < static_cast<T>(size - 1))) return ToV4<T>(pv.above);
+    return ToV4<T>(pv.table[3 * static_cast<int>(x) + 2]);
+}
+
+// The prefix integral at table coordinate x (linear within a cell, extended beyond the ends).
+template <typename T>
+SURLENS_HD SURLENS_INLINE PreintPoint<T> PreintPrefix(const PreintView& pv, int size, T x) {
+    const T last = static_cast<T>(size - 1);
+    int e = 0;
+    T f = x;
+    V4<float> slope = pv.below;
+    if (x > T(0) && x < last) {
+        e = static_cast<int>(x);
+        f = x - static_cast<T>(e);
+        slope = pv.table[3 * e + 2];
+    } else if (!(x <= T(0))) {
+        e = size - 1;
+        f = x - last;
+        slope = pv.above;
+    }
+    const V4<float> h = pv.table[3 * e], l = pv.table[3 * e + 1];
+    return {ToV4<T>(h),
+            {static_cast<T>(l.x) + static_cast<T>(slope.x) * f,
+             static_cast<T>(l.y) + static_cast<T>(slope.y) * f,
+             static_cast<T>(l.z) + static_cast<T>(slope.z) * f,
+             static_cast<T>(l.w) + static_cast<T>(slope.w) * f}};
+}
+
+// Mean integrand over the value interval from xa to xb (either order; a, b their prefixes).
+template <typename T>
+SURLENS_HD SURLENS_INLINE V4<T> PreintMean(const PreintView& pv, int size, T xa, T xb,
+                                           const PreintPoint<T>& a, const PreintPoint<T>& b) {
+    const T dx = xb - xa;
+    if (!(Abs(dx) > static_cast<T>(kPreintFlat))) {
+        return PreintIntegrand(pv, size, (xa + xb) * T(0.5));
+    }
+    const T inv = T(1) / dx;
+    return {((b.hi.x - a.hi.x) + (b.rest.x - a.rest.x)) * inv,
+            ((b.hi.y - a.hi.y) + (b.rest.y - a.rest.y)) * inv,
+            ((b.hi.z - a.hi.z) + (b.rest.z - a.rest.z)) * inv,
+            ((b.hi.w - a.hi.w) + (b.rest.w - a.rest.w)) * inv};
+}
+
+// One segment of `ratio` unit distances over which the table coordinate goes linearly from xa to
+// xb (prefixes pa, pb; `mean` = PreintMean over it), front to back: returns its opacity and sets
+// *colour to its mean colour (not premultiplied). `gscale` (gradient opacity, 1 when off) scales
+// the opacity per unit distance as post-classification does. A split stops once the segment's
+// opacity reaches `stop`. *where: the opacity-weighted position of the parts' centres in the
+// segment (0 front, 1 back; 0.5 unsplit), where shading is taken.
+template <typename T>
+SURLENS_HD SURLENS_INLINE T PreintSegment(const PreintView& pv, int size, T xa, T xb,
+                                          const PreintPoint<T>& pa, const PreintPoint<T>& pb,
+                                          V4<T> mean, T ratio, T gscale, T stop, V3<T>* colour,
+                                          T* where) {
+    *where = T(0.5);
+    if (!(ratio * mean.x > static_cast<T>(kPreintMaxDepth))) {
+        // Optically thin: one part, the extinction-weighted mean colour.
+        T tau = mean.x;
+        const T inv = T(1) / tau;
+        *colour = {Clamp(mean.y * inv, T(0), T(1)), Clamp(mean.z * inv, T(0), T(1)),
+                   Clamp(mean.w * inv, T(0), T(1))};
+        if (gscale != T(1)) tau = -Log1p(-Min((T(1) - Exp(-tau)) * gscale, T(0.999999)));
+        return T(1) - Exp(-ratio * tau);
+    }
+    // The extinction may sit in a part of the segment: size the parts for the larger of the mean
+    // and the ends' extinction.
+    const T most =
+        Max(mean.x, Max(PreintIntegrand(pv, size, xa).x, PreintIntegrand(pv, size, xb).x)) * ratio;
+    const int parts = static_cast<int>(
+        Min(Ceil(most / static_cast<T>(kPreintMaxDepth)), static_cast<T>(kPreintMaxParts)));
+    const T r = ratio / static_cast<T>(parts);
+    V4<T> out{T(0), T(0), T(0), T(0)};  // premultiplied
+    T moment = T(0);
+    T x0 = xa;
+    PreintPoint<T> p0 = pa;
+    for (int j = 1; j <= parts; ++j) {
+        T x1 = xb;
+        PreintPoint<T> p1 = pb;
+        if (j < parts) {
+            x1 = xa + (xb - xa) * (static_cast<T>(j) / static_cast<T>(parts));
+            p1 = PreintPrefix(pv, size, x1);
+        }
+        const V4<T> g = PreintMean(pv, size, x0, x1, p0, p1);
+        T tau = g.x;
+        if (tau > T(0)) {
+            const T inv = T(1) / tau;
+            const T cr = Clamp(g.y * inv, T(0), T(1)), cg = Clamp(g.z * inv, T(0), T(1)),
+                    cb = Clamp(g.w * inv, T(0), T(1));
+            if (gscale != T(1)) tau = -Log1p(-Min((T(1) - Exp(-tau)) * gscale, T(0.999999)));
+            const T w = (T(1) - out.w) * (T(1) - Exp(-r * tau));
+            out = {out.x + cr * w, out.y + cg * w, out.z + cb * w, out.w + w};
+            moment += w * (static_cast<T>(j) - T(0.5));
+            if (out.w >= stop) break;
+        }
+        x0 = x1;
+        p0 = p1;
+    }
+    if (out.w > T(0)) {
+        const T inv = T(1) / out.w;
+        *colour = {out.x * inv, out.y * inv, out.z * inv};
+        *where = moment * inv / static_cast<T>(parts);
+    }
+    return out.w;
+}
+
 // Marches one ray. `vol` samples the intensity (or label) volume, `labels` the overlay labels.
 template <typename T, class S, class L>
 SURLENS_HD RayResult<T> MarchRay(const FrameParams<T>& P, const S& vol, const L& labels, V3<T> ro,
@@ -254,6 +405,122 @@ SURLENS_HD RayResult<T> MarchRay(const FrameParams<T>& P, const S& vol, const L&
     const V3<T> to_eye = -rd;
     const V3<T> to_light = -P.camera.forward;  // headlight
     const auto invisible = [&P](int b) { return !P.skip.visible[b]; };
+
+    if (P.blend == kBlendComposite && P.preint.table) {
+        // Pre-integration: sample k closes the segment from sample k-1 (from the entry point for
+        // k = 0, at its own value) and the last sample opens the one to the exit point, so the
+        // segments tile [t0, t1] and a constant medium integrates exactly at any step. Gradient,
+        // labels and shading are taken at the sample closing the segment.
+        V3<T> acc{T(0), T(0), T(0)};
+        T alpha = T(0);
+        const int n = P.tf.size;
+        // Table coordinate; far beyond the table the TF is constant: bounded, no overflow.
+        const T lim = T(1e6);
+        const auto coord = [&P, n, lim](T s) {
+            return Clamp(s * static_cast<T>(P.tf.scale) + static_cast<T>(P.tf.offset), -lim,
+                         static_cast<T>(n - 1) + lim);
+        };
+        T xprev = T(0);
+        PreintPoint<T> pprev{};
+        // have_prev: sample k-1 was taken (not skipped); prev_nan: it was NaN (transparent);
+        // prev_invisible: its skip-grid block is invisible. A block is skipped only where the
+        // segment into it starts in an invisible block too: both ends of such a segment lie in
+        // neighbouring invisible blocks, whose value ranges overlap, so every value between them
+        // is invisible and the segment adds nothing. The segment out of a skipped run is
+        // integrated from the sample before it, taken again.
+        bool have_prev = false, prev_nan = false, prev_invisible = false, done = false;
+        for (int k = 0; k < count && !done; ++k) {
+            const T t = t0 + (static_cast<T>(k) + jitter) * step;
+            const V3<T> p = o + d * t;
+            if (skipping) {
+                bool here_invisible = false;
+                const auto skip_here = [&](int b) {
+                    here_invisible = !P.skip.visible[b];
+                    return here_invisible && (!have_prev || prev_invisible);
+                };
+                if (SkipBlockAhead(P.skip, o, d, p, t0, step, jitter, count, skip_here, &k,
+                                   &out.skipped)) {
+                    have_prev = false;
+                    continue;
+                }
+                prev_invisible = here_invisible;
+            }
+            const T s = vol.Sample(p);
+            ++out.samples;
+            if (k > 0 && !have_prev) {
+                const T sp = vol.Sample(o + d * (t0 + (static_cast<T>(k - 1) + jitter) * step));
+                ++out.samples;
+                prev_nan = !(sp == sp);
+                if (!prev_nan) {
+                    xprev = coord(sp);
+                    pprev = PreintPrefix(P.preint, n, xprev);
+                }
+            }
+            const bool front_ok = k == 0 || !prev_nan;
+            have_prev = true;
+            prev_nan = !(s == s);
+            if (prev_nan) continue;  // NaN voxels are transparent: both segments at this sample
+            const T xs = coord(s);
+            const PreintPoint<T> ps = PreintPrefix(P.preint, n, xs);
+            const T xf = k == 0 ? xs : xprev;
+            const PreintPoint<T> pf = k == 0 ? ps : pprev;
+            xprev = xs;
+            pprev = ps;
+            // Segment 0 ends here, segment 1 (the last sample's) runs on to the exit point.
+            const T len[2] = {front_ok ? (k == 0 ? t - t0 : step) : T(0),
+                              k == count - 1 ? t1 - t : T(0)};
+            V4<T> mean[2] = {{T(0), T(0), T(0), T(0)}, {T(0), T(0), T(0), T(0)}};
+            if (len[0] > T(0)) mean[0] = PreintMean(P.preint, n, xf, xs, pf, ps);
+            if (len[1] > T(0)) mean[1] = PreintIntegrand(P.preint, n, xs);
+            if (!(mean[0].x > T(0)) && !(mean[1].x > T(0))) continue;
+            // Gradient (shading, gradient opacity) and labels where the segment deposits its
+            // opacity: the constant first and last segments at this sample; a segment between two
+            // samples at its opacity-weighted centre (its middle with gradient opacity, which
+            // must be known before its opacity).
+            for (int part = 0; part < 2 && !done; ++part) {
+                if (!(len[part] > T(0)) || !(mean[part].x > T(0))) continue;
+                const bool between = part == 0 && k > 0;
+                const T ratio = P.step_ratio * len[part] / step;
+                const T stop = (P.early_termination - alpha) / (T(1) - alpha);
+                T where = T(0.5), gscale = T(1);
+                V3<T> g{T(0), T(0), T(0)};
+                V3<T> at = p;
+                if (P.grad_opacity.a) {
+                    if (between) at = o + d * (t - step * T(0.5));
+                    g = Gradient(vol, P.geom.world_to_index, at);
+                    const T gm = Length(g) * Abs(P.slope);
+                    gscale = IsFinite(gm) ? LookupGradOpacity(P.grad_opacity, gm) : T(0);
+                    if (!(gscale > T(0))) continue;
+                }
+                V3<T> rgb;  // the segment's mean colour
+                const T as =
+                    PreintSegment(P.preint, n, part == 0 ? xf : xs, xs, part == 0 ? pf : ps, ps,
+                                  mean[part], ratio, gscale, stop, &rgb, &where);
+                if (!(as > T(0))) continue;
+                if (between && !P.grad_opacity.a) at = o + d * (t - step * (T(1) - where));
+                if (P.label_mode == kLabelsOverlay) {
+                    const int label = static_cast<int>(labels.Nearest(at));
+                    if (label > 0 && label < P.labels.count) {
+                        const V4<float> lc = P.labels.rgba[label];
+                        const T w = static_cast<T>(lc.w);
+                        rgb = V3<T>{rgb.x + (static_cast<T>(lc.x) - rgb.x) * w,
+                                    rgb.y + (static_cast<T>(lc.y) - rgb.y) * w,
+                                    rgb.z + (static_cast<T>(lc.z) - rgb.z) * w};
+                    }
+                }
+                if (P.shade) {
+                    if (!P.grad_opacity.a) g = Gradient(vol, P.geom.world_to_index, at);
+                    rgb = Shade(rgb, g, to_light, to_eye, P.material, P.flat_gradient);
+                }
+                const T w = (T(1) - alpha) * as;
+                acc = acc + rgb * w;
+                alpha += w;
+                done = alpha >= P.early_termination;
+            }
+        }
+        out.rgba = {acc.x, acc.y, acc.z, alpha};
+        return out;
+    }
 
     if (P.blend == kBlendComposite) {
         V3<T> acc{T(0), T(0), T(0)};
@@ -289,7 +556,7 @@ SURLENS_HD RayResult<T> MarchRay(const FrameParams<T>& P, const S& vol, const L&
                     a *= IsFinite(gm) ? LookupGradOpacity(P.grad_opacity, gm) : T(0);
                     if (!(a > T(0))) continue;
                 }
-                if (P.shade) rgb = Shade(rgb, g, to_light, to_eye, P.material);
+                if (P.shade) rgb = Shade(rgb, g, to_light, to_eye, P.material, P.flat_gradient);
             }
             // Each sample stands for the segment around it; the first and last segments reach
             // the entry and exit points, so a constant medium integrates exactly at any step.
@@ -356,7 +623,7 @@ SURLENS_HD RayResult<T> MarchRay(const FrameParams<T>& P, const S& vol, const L&
                 V3<T> rgb{c.x, c.y, c.z};
                 if (P.shade)
                     rgb = Shade(rgb, Gradient(vol, P.geom.world_to_index, ph), to_light, to_eye,
-                                P.material);
+                                P.material, P.flat_gradient);
                 out.rgba = {rgb.x, rgb.y, rgb.z, T(1)};
                 return out;
             }

@@ -76,6 +76,7 @@ TEST(Cli, EveryModeAndOptionRenders) {
         "--stereo anaglyph",
         "--labels " + test::DataPath("mricron/aal.nii.gz").string(),
         "--format jpeg",
+        "--preintegration on --preset CT-Soft-Tissue",
         "--backend cpu --step 2 --zoom 1.5 --ortho"};
     for (const std::string& opts : options) {
         const CliRun r =
@@ -99,6 +100,10 @@ TEST(Cli, ErrorsAndUsageErrors) {
     r = Cli("render " + test::DataPath("mricron/ch2.nii.gz").string() +
             " -o /tmp/x.png --mode sideways");
     EXPECT_EQ(r.status, 2) << r.out;
+    r = Cli("render " + test::DataPath("mricron/ch2.nii.gz").string() +
+            " -o /tmp/x.png --preintegration sometimes");
+    EXPECT_EQ(r.status, 2) << r.out;
+    EXPECT_TRUE(Contains(r.out, "--preintegration")) << r.out;
     r = Cli("render");
     EXPECT_EQ(r.status, 2) << r.out;
     r = Cli("frobnicate x");

@@ -206,11 +206,12 @@ TEST(Vessel, OneVoxelVesselIsVisibleAtEveryStepUpToOneVoxel) {
 
 // ---- sharp transfer-function peak ---------------------------------------------------------------
 
-TEST(SharpTransferFunction, PostClassificationBandsAndConvergesWithTheStep) {
+TEST(SharpTransferFunction, PreIntegrationRemovesThePostClassificationBanding) {
     // Value = distance from the centre (mm), a smooth ramp; the TF is a 0.6-unit-wide opacity
     // peak at 20: an isosurface-like thin shell. Plain post-classification samples the TF at the
     // sample points only, so at coarse steps the shell is hit at varying phases: rings (no
-    // jitter) or noise (jitter). Pre-integration would remove this; the core does not implement it.
+    // jitter) or noise (jitter). Pre-integration integrates the TF between successive samples and
+    // finds the shell at any phase.
     auto v = MakeGrid({64, 64, 64}, {1, 1, 1}, ScalarType::kF32);
     auto* p = Voxels<float>(*v);
     for (int k = 0; k < 64; ++k)
@@ -228,21 +229,30 @@ TEST(SharpTransferFunction, PostClassificationBandsAndConvergesWithTheStep) {
     s.camera = Ortho(24);
     s.width = s.height = 96;
     s.settings.early_termination = 1.0;
+    // The peak is sharp: auto picks pre-integration for it.
+    EXPECT_EQ(ClassifyTransferFunction(tf, 54.6), TfClass::kSharp);
     CpuRenderer r(2);
     Scene ref = s;
-    ref.settings.quality = Quality::kReference;
+    ref.settings.quality = Quality::kReference;  // post-classified at 1/20 voxel
     const Image rf = ToImage(r.RenderLinear(ref));
     double prev_rmse[2] = {1e9, 1e9};
     for (double step : {1.0, 0.5, 0.25, 0.125, 0.0625}) {
         for (int jitter = 0; jitter < 2; ++jitter) {
             s.settings.step_mm = step;
             s.settings.jitter = jitter == 1;
-            const Image f = ToImage(r.RenderLinear(s));
-            const ImageDiff d = CompareImages(f, rf);
+            RenderStats post_st, pre_st;
+            s.settings.preintegration = Preintegration::kOff;
+            const ImageDiff d = CompareImages(ToImage(r.RenderLinear(s, &post_st)), rf);
+            s.settings.preintegration = Preintegration::kAuto;
+            const ImageDiff e = CompareImages(ToImage(r.RenderLinear(s, &pre_st)), rf);
             std::printf(
-                "stability: sharp TF peak step %.4f voxel jitter %s: max err %3d, RMSE %6.2f, "
-                "PSNR %5.1f dB\n",
-                step, jitter ? "on " : "off", d.max_abs_error, d.rmse, d.psnr_db);
+                "stability: sharp TF peak step %.4f voxel jitter %s: post-classified max err %3d, "
+                "RMSE %6.2f, PSNR %5.1f dB (%llu samples); pre-integrated max err %3d, RMSE "
+                "%5.2f, PSNR %5.1f dB (%llu samples)\n",
+                step, jitter ? "on " : "off", d.max_abs_error, d.rmse, d.psnr_db,
+                static_cast<unsigned long long>(post_st.samples), e.max_abs_error, e.rmse,
+                e.psnr_db, static_cast<unsigned long long>(pre_st.samples));
+            // Post-classification converges with the step only.
             if (jitter == 0) {
                 EXPECT_LT(d.rmse, prev_rmse[jitter]) << "step " << step;
             } else {
@@ -255,7 +265,166 @@ TEST(SharpTransferFunction, PostClassificationBandsAndConvergesWithTheStep) {
             if (step == 0.0625) {
                 EXPECT_LE(d.max_abs_error, 6);
             }
+            // The remedy meets at every step up to one voxel (the interactive level's) a bound
+            // that post-classification misses at the still level's 1/4 voxel (RMSE 5.5) and at
+            // the interactive level's 1 voxel (RMSE 44-60).
+            EXPECT_LT(e.rmse, 1.0) << "step " << step;
+            EXPECT_LE(e.max_abs_error, 12) << "step " << step;
+            if (step >= 0.25) {
+                EXPECT_GT(d.rmse, 4.0) << "step " << step;
+            }
+            // The cost: the same samples but for those taken again after a skipped block.
+            EXPECT_LE(pre_st.samples, post_st.samples * 11 / 10 + 100) << "step " << step;
         }
+    }
+}
+
+TEST(SharpTransferFunction, PreIntegrationOnCtSoftTissueAtTheLevels) {
+    // CT-Soft-Tissue (opacity 0 -> 1 within 7 HU) on the synthetic CT, as the bench renders it:
+    // its surface is an isosurface-like crossing that post-classification finds at a depth that
+    // varies with the step's phase.
+    auto colin = bench::LoadCached(test::DataPath("mricron/ch2.nii.gz"));
+    auto ct =
+        bench::SyntheticCt(*colin, *bench::LoadCached(test::DataPath("mricron/ch2bet.nii.gz")));
+    const Histogram h = ComputeHistogram(*ct);
+    Scene s;
+    s.volume = ct;
+    s.tf = MakePreset("CT-Soft-Tissue", h);
+    s.camera = bench::ObliqueCamera(*ct, 1.3);
+    s.width = s.height = 96;
+    const auto range = ct->ValueRange();
+    ASSERT_EQ(ClassifyTransferFunction(s.tf, range[1] - range[0]), TfClass::kSharp);
+    CpuRenderer r(2);
+    Scene ref = s;
+    ref.settings.quality = Quality::kReference;
+    ref.settings.step_mm = 0.05 / 8;  // converged (docs/ACCURACY.md, section 2: 3 halvings)
+    const Image rf = ToImage(r.RenderLinear(ref));
+    for (Quality q : {Quality::kInteractive, Quality::kStill}) {
+        s.settings.quality = q;
+        s.settings.resolution_scale = 1.0;  // the classification's error, not the resolution's
+        RenderStats post_st, pre_st;
+        s.settings.preintegration = Preintegration::kOff;
+        const ImageDiff d = CompareImages(ToImage(r.RenderLinear(s, &post_st)), rf);
+        s.settings.preintegration = Preintegration::kAuto;
+        const ImageDiff e = CompareImages(ToImage(r.RenderLinear(s, &pre_st)), rf);
+        std::printf(
+            "stability: CT-Soft-Tissue %s step, full resolution: post-classified PSNR %.2f dB, "
+            "RMSE %.2f (%llu samples); pre-integrated PSNR %.2f dB, RMSE %.2f (%llu samples)\n",
+            QualityName(q), d.psnr_db, d.rmse, static_cast<unsigned long long>(post_st.samples),
+            e.psnr_db, e.rmse, static_cast<unsigned long long>(pre_st.samples));
+        EXPECT_GT(e.psnr_db, d.psnr_db + 10) << QualityName(q);
+        EXPECT_GT(e.psnr_db, q == Quality::kStill ? 38.0 : 30.0) << QualityName(q);
+        EXPECT_LT(d.psnr_db, q == Quality::kStill ? 30.0 : 20.0) << QualityName(q);
+        EXPECT_LE(pre_st.samples, post_st.samples * 13 / 10) << QualityName(q);
+    }
+}
+
+TEST(SharpTransferFunction, PreIntegrationKeepsMediaSkippingShadingAndOverlaysRight) {
+    CpuRenderer r(2);
+    // A constant medium integrates exactly at any step and quality, also through the first and
+    // last segments (camera inside, clipped range).
+    auto box = MakeGrid({33, 33, 33}, {1, 1, 1}, ScalarType::kF32);
+    std::fill(Voxels<float>(*box), Voxels<float>(*box) + box->VoxelCount(), 1.0f);
+    const double a = 0.05;
+    for (Quality q : {Quality::kInteractive, Quality::kStill, Quality::kReference}) {
+        for (double near_mm : {0.0, 3.3}) {
+            for (double step : {0.0, 0.7, 3.0}) {
+                Scene s;
+                s.volume = box;
+                s.tf = WhiteMedium(0, 1, a, a);
+                s.settings.quality = q;
+                s.settings.step_mm = step;
+                s.settings.preintegration = Preintegration::kOn;
+                s.settings.early_termination = 1.0;
+                s.camera.position = {0, 0, 0};
+                s.camera.focal_point = {0, 10, 0};
+                s.camera.view_up = {0, 0, 1};
+                s.camera.near_mm = near_mm;
+                s.width = s.height = 33;
+                const ImageF f = r.RenderLinear(s);
+                EXPECT_NEAR(f.Pixel(f.width / 2, f.height / 2)[3],
+                            1 - std::pow(1 - a, 16 - near_mm), 2e-4)
+                    << QualityName(q) << " step " << step << " near " << near_mm;
+            }
+        }
+    }
+    // Skipping is exact: the skip grid never hides a segment that crosses a visible value. A
+    // shell of the sharp peak in an otherwise empty volume, rays entering and leaving visible
+    // blocks at every phase, at steps up to one voxel and beyond a block.
+    auto v = MakeGrid({64, 64, 64}, {1, 1, 1}, ScalarType::kF32);
+    auto* p = Voxels<float>(*v);
+    for (int k = 0; k < 64; ++k)
+        for (int j = 0; j < 64; ++j)
+            for (int i = 0; i < 64; ++i)
+                p[Index(*v, i, j, k)] = static_cast<float>(std::sqrt(
+                    (i - 31.5) * (i - 31.5) + (j - 31.5) * (j - 31.5) + (k - 31.5) * (k - 31.5)));
+    Scene s;
+    s.volume = v;
+    s.tf.colour = {{0, 1, 0.5, 0.2}, {60, 0.2, 0.5, 1}};
+    s.tf.opacity = {{0, 0}, {19.7, 0}, {20, 0.8}, {20.3, 0}, {60, 0}};
+    s.tf.shade = true;
+    s.settings.preintegration = Preintegration::kOn;
+    s.camera = DefaultCamera(*v);
+    Azimuth(s.camera, 31);
+    Elevation(s.camera, 17);
+    s.width = s.height = 64;
+    for (double step : {0.25, 1.0, 2.7, 9.0}) {
+        for (bool jitter : {false, true}) {
+            s.settings.step_mm = step;
+            s.settings.jitter = jitter;
+            s.settings.empty_space_skipping = true;
+            RenderStats on_st;
+            const ImageF on = r.RenderLinear(s, &on_st);
+            s.settings.empty_space_skipping = false;
+            const ImageF off = r.RenderLinear(s);
+            const double diff = MaxAbsDiff(on, off);
+            std::printf(
+                "stability: pre-integration, skipping on vs off, step %.2f mm jitter %s: max diff "
+                "%.2g (%llu samples, %llu skipped)\n",
+                step, jitter ? "on " : "off", diff, static_cast<unsigned long long>(on_st.samples),
+                static_cast<unsigned long long>(on_st.skipped));
+            EXPECT_LT(diff, 1e-6) << "step " << step;
+            EXPECT_GT(on_st.skipped, on_st.samples) << "step " << step;
+        }
+    }
+    // Shading, gradient opacity, a highlight range and a label overlay (Colin27, MR-Default):
+    // pre-integration converges to the converged reference as post-classification does, and is
+    // no further from it at any step (the highlight's edges are sharp: there it is closer).
+    auto colin = bench::LoadCached(test::DataPath("mricron/ch2.nii.gz"));
+    const Histogram h = ComputeHistogram(*colin);
+    auto labels = std::make_shared<Volume>(*colin);
+    for (std::size_t i = 0; i < labels->data.size(); ++i)
+        labels->data[i] = static_cast<std::uint8_t>(colin->data[i] > 90 ? 1 + (i % 181) / 91 : 0);
+    labels->is_label_map = true;
+    Scene c;
+    c.volume = colin;
+    c.labels = labels;
+    c.label_colours = LabelColours::Default(3);
+    c.label_colours.rgba[1][3] = 0.5f;
+    c.tf = MakePreset("MR-Default", h);
+    c.tf.gradient_opacity = DefaultGradientOpacity(h);
+    c.settings.gradient_opacity = true;
+    c.settings.highlight = Highlight{h.Percentile(0.6), h.Percentile(0.65), 1, 0, 0, 0.8};
+    c.camera = bench::ObliqueCamera(*colin, 1.3);
+    c.width = c.height = 64;
+    c.settings.jitter = false;
+    Scene cref = c;
+    cref.settings.quality = Quality::kReference;
+    const Image crf = ToImage(r.RenderLinear(cref));
+    for (double step : {0.5, 0.25, 0.125}) {
+        c.settings.step_mm = step;
+        c.settings.preintegration = Preintegration::kOff;
+        const ImageDiff d = CompareImages(ToImage(r.RenderLinear(c)), crf);
+        c.settings.preintegration = Preintegration::kOn;
+        const ImageF pre = r.RenderLinear(c);
+        ASSERT_TRUE(AllFinite(pre));
+        const ImageDiff e = CompareImages(ToImage(pre), crf);
+        std::printf(
+            "stability: shaded MR-Default with gradient opacity, highlight and labels, step %.3f "
+            "mm: post-classified PSNR %.1f dB (max err %d), pre-integrated %.1f dB (max err %d)\n",
+            step, d.psnr_db, d.max_abs_error, e.psnr_db, e.max_abs_error);
+        EXPECT_GT(e.psnr_db, d.psnr_db - 0.5) << "step " << step;
+        EXPECT_GT(e.psnr_db, step < 0.2 ? 40.0 : 30.0) << "step " << step;
     }
 }
 
@@ -301,7 +470,7 @@ TEST(FlatRegions, NoNanAndNoSpeckleWhereTheGradientVanishes) {
     };
     // The picture's change from noise, inside the disc where the rays cross the flat interior.
     const ImageF exact = render(make(0), false), exact_go = render(make(0), true);
-    const ImageF tiny = render(make(1e-8), false);   // |gradient| ~1e-8/mm: under Shade's 1e-6
+    const ImageF tiny = render(make(1e-8), false);   // |gradient| ~1e-8/mm
     const ImageF small = render(make(1e-3), false);  // 0.002 % of the range: invisible in the TF
     const ImageF mr = render(make(1.0), false);      // 1.7 % of the range: MR-like noise
     const ImageF small_go = render(make(1e-3), true), mr_go = render(make(1.0), true);
@@ -316,11 +485,15 @@ TEST(FlatRegions, NoNanAndNoSpeckleWhereTheGradientVanishes) {
         "1.0 %.3f (with gradient opacity %.3f)\n",
         s_tiny, s_small, s_small_go, s_mr, s_mr_go);
     EXPECT_LT(s_tiny, 0.01);  // gradients under the threshold: unshaded, no speckle
-    // Noise far below anything the TF can show still turns the normals at random (Shade's
-    // threshold is absolute, 1e-6 per mm): the failure. Gradient opacity hides the flat interior.
-    EXPECT_GT(s_small, 1.0);
-    EXPECT_LT(s_small_go, s_small / 4);
-    EXPECT_LT(s_mr_go, s_mr);
+    // Noise far below anything the TF can show must not turn the normals at random. Shade()'s
+    // threshold is relative to the data (FrameParams.flat_gradient, 1e-4 of the TF table's value
+    // range per voxel: 0.006 per mm here; noise of 1e-3 makes gradients up to 0.0017 per mm):
+    // 0.05 levels. An absolute 1e-6 per mm gave 43.3. MR-like noise (1.0) is a real gradient
+    // and stays shaded; gradient opacity hides the flat interior there.
+    EXPECT_LT(s_small, 0.5);
+    EXPECT_LT(s_small_go, 0.5);
+    EXPECT_GT(s_mr, 10.0);
+    EXPECT_LT(s_mr_go, s_mr / 4);
 
     // Where the gradient vanishes at a point: the iso surface just under a smooth maximum, and
     // every blend mode over an exactly flat u8 volume.
@@ -710,40 +883,6 @@ TEST(NonFinite, NanAndInfVoxelsStayLocalAndNeverReachThePixels) {
 
 // ---- huge dynamic range -------------------------------------------------------------------------
 
-// Renders with the plan's table replaced by one over the TF's own point range (clamped beyond
-// it), the mitigation docs/ACCURACY.md proposes for frame_plan.cpp; no skipping.
-ImageF RenderWithTfRangeTable(const Scene& s) {
-    FramePlan<float> plan;
-    BuildFramePlan(s, s.camera, nullptr, &plan);
-    double lo = s.tf.opacity.front().x, hi = s.tf.opacity.back().x;
-    for (const auto& c : s.tf.colour) {
-        lo = std::min(lo, c.x);
-        hi = std::max(hi, c.x);
-    }
-    const int N = 4096;
-    plan.tf_table.resize(N);
-    plan.alpha_step.resize(N);
-    for (int e = 0; e < N; ++e) {
-        const double x = lo + (hi - lo) * e / (N - 1);
-        const auto c = s.tf.Colour(x);
-        const double a = s.tf.Opacity(x);
-        plan.tf_table[static_cast<std::size_t>(e)] = {
-            static_cast<float>(c[0]), static_cast<float>(c[1]), static_cast<float>(c[2]),
-            static_cast<float>(a)};
-        plan.alpha_step[static_cast<std::size_t>(e)] =
-            static_cast<float>(1 - std::exp(static_cast<double>(plan.params.step_ratio) *
-                                            std::log1p(-std::min(a, 0.999999))));
-    }
-    const double scale = (N - 1) / (hi - lo);
-    plan.params.tf = {plan.tf_table.data(), plan.alpha_step.data(), N,
-                      static_cast<float>(s.volume->slope * scale),
-                      static_cast<float>((s.volume->intercept - lo) * scale)};
-    const Volume& v = *s.volume;
-    const core::GridSampler<float, float> sampler{v.As<float>(), plan.params.geom.nx,
-                                                  plan.params.geom.ny, plan.params.geom.nz};
-    return bench::RenderWithSampler(plan.params, sampler, 2);
-}
-
 TEST(DynamicRange, ValuesFrom1eMinus30To1e30) {
     const double R = 12;
     auto sphere = [&](double scale, double background) {
@@ -796,16 +935,15 @@ TEST(DynamicRange, ValuesFrom1eMinus30To1e30) {
                 "stored 0..1 with slope 1e30: %.2f levels\n",
                 shade ? "shaded" : "unshaded", QualityName(q), d_huge, d_sloped);
             EXPECT_LT(d_sloped, 0.6);
-            if (!shade || q == Quality::kReference) {
-                EXPECT_LT(d_huge, 0.6);
-            } else {
-                // Float gradients of 1e30 / mm overflow in |g|^2: Shade() falls back to unshaded.
-                EXPECT_GT(d_huge, 5.0);
-            }
+            // Float gradients of 1e30 / mm overflow in |g|^2: Shade() scales them by their
+            // largest component first (unshaded before: 122 levels at the still level).
+            EXPECT_LT(d_huge, 0.6);
         }
     }
-    // One outlier voxel of 1e30 stretches the 4096-entry table over 0..1e30: the object (values
-    // 0..1) falls into entry 0 and vanishes. A table over the TF's own range keeps it.
+    // One outlier voxel of 1e30 used to stretch the 4096-entry table over 0..1e30: the object
+    // (values 0..1) fell into entry 0 and vanished (alpha 0.992 -> 0.000, 232 levels). The table
+    // now spans the TF's own point range within the volume's values: the outlier changes nothing
+    // (skipping on or off: the skip grid reads the same clamped table).
     auto outlier = sphere(1, 0);
     Voxels<float>(*outlier)[0] = 1e30f;
     Scene plain = scene(sphere(1, 0), 1, false, Quality::kStill);
@@ -813,23 +951,44 @@ TEST(DynamicRange, ValuesFrom1eMinus30To1e30) {
     Scene with_outlier = plain;
     with_outlier.volume = outlier;
     const ImageF want = r.RenderLinear(plain);
-    const ImageF lost = r.RenderLinear(with_outlier);
-    const ImageF kept = RenderWithTfRangeTable(with_outlier);
-    ASSERT_TRUE(AllFinite(lost));
-    double max_want = 0, max_lost = 0;
+    const ImageF kept = r.RenderLinear(with_outlier);
+    with_outlier.settings.empty_space_skipping = false;
+    const ImageF kept_noskip = r.RenderLinear(with_outlier);
+    ASSERT_TRUE(AllFinite(kept));
+    double max_want = 0, max_kept = 0;
     for (std::size_t i = 0; i < want.PixelCount(); ++i) {
         max_want = std::max(max_want, static_cast<double>(want.rgba[i * 4 + 3]));
-        max_lost = std::max(max_lost, static_cast<double>(lost.rgba[i * 4 + 3]));
+        max_kept = std::max(max_kept, static_cast<double>(kept.rgba[i * 4 + 3]));
     }
-    const double d_lost = 255 * MaxAbsDiff(want, lost, 3), d_kept = 255 * MaxAbsDiff(want, kept, 3);
+    const double d_kept = 255 * MaxAbsDiff(want, kept, 3);
+    const double d_skip = 255 * MaxAbsDiff(kept, kept_noskip, 4);
     std::printf(
-        "stability: one 1e30 outlier voxel: object alpha %.3f -> %.3f, max error %.1f levels; with "
-        "a "
-        "table over the TF's range %.2f levels\n",
-        max_want, max_lost, d_lost, d_kept);
+        "stability: one 1e30 outlier voxel: object alpha %.3f -> %.3f, max error %.2f levels "
+        "(skipping on vs off %.2g)\n",
+        max_want, max_kept, d_kept, d_skip);
     EXPECT_GT(max_want, 0.5);
     EXPECT_LT(d_kept, 1.0);
-    EXPECT_GT(d_lost, 50.0);
+    EXPECT_LT(d_skip, 1e-3);
+
+    // Values beyond the table clamp to its end entries, which hold the TF's values there: a TF
+    // over 0.2..0.8 of a 0..1 volume, non-zero and different at both ends.
+    Scene part = scene(sphere(1, 0), 1, false, Quality::kStill);
+    part.tf.colour = {{0.2, 0.1, 0.2, 0.3}, {0.8, 0.9, 0.8, 0.7}};
+    part.tf.opacity = {{0.2, 0.3}, {0.5, 0.9}, {0.8, 0.1}};
+    FramePlan<float> plan;
+    BuildFramePlan(part, part.camera, nullptr, &plan);
+    double worst = 0;
+    for (double x : {-1e30, -5.0, 0.0, 0.1, 0.2, 0.35, 0.5, 0.65, 0.8, 0.9, 1.0, 7.0, 1e30}) {
+        const core::V4<double> c = core::LookupTf(plan.params.tf, x);
+        const auto want_c = part.tf.Colour(x);
+        worst = std::max({worst, std::abs(c.x - want_c[0]), std::abs(c.y - want_c[1]),
+                          std::abs(c.z - want_c[2]), std::abs(c.w - part.tf.Opacity(x))});
+    }
+    std::printf(
+        "stability: TF table over the TF's points, lookups inside and beyond: max error "
+        "%.2g\n",
+        worst);
+    EXPECT_LT(worst, 5e-4);  // linear between entries: 2e-4 across the kink at 0.5
 }
 
 // ---- hardware trilinear (8-bit weights) ---------------------------------------------------------
@@ -857,7 +1016,9 @@ TEST(HardwareTrilinear, EmulatedEightBitWeightsAgainstSoftware) {
         std::printf(
             "stability: bench loop with the software sampler vs CpuRenderer: max diff %.2g\n",
             diff);
-        EXPECT_LT(diff, 3e-4) << "the harness must reproduce the CPU backend";
+        // 3.4e-3 in one pixel at the still level's 1/4-voxel step: one shaded sample whose normal
+        // rounds differently with and without fused multiply-add.
+        EXPECT_LT(diff, 5e-3) << "the harness must reproduce the CPU backend";
         EXPECT_LE(CompareImages(ToImage(mine), ToImage(cpu)).max_abs_error, 1);
     }
     // Sampler level: on a ramp of D per voxel, |hw - sw| <= D/512 (round) or D/256 (truncate), and
@@ -1032,8 +1193,12 @@ TEST(Calibration, EveryLevelAndModeHasAMeasuredEstimate) {
             EXPECT_LE(e.max_error, 255);
             EXPECT_GT(e.psnr_db, 0);
             EXPECT_EQ(EstimatedMaxError(q, m), e.p99_error);
-            // A sharp TF is never estimated better than a smooth one.
-            EXPECT_GE(EstimateError(q, m, TfClass::kSharp).p99_error, e.p99_error);
+            // Sharp TFs: their own row where measured (DVR), else the smooth one.
+            const ErrorEstimate sharp = EstimateError(q, m, TfClass::kSharp);
+            EXPECT_TRUE(sharp.measured);
+            if (m != BlendMode::kComposite) {
+                EXPECT_EQ(sharp.p99_error, e.p99_error);
+            }
         }
         // Finer levels are estimated at least as accurate as coarser ones.
         if (q != Quality::kInteractive) {
@@ -1051,10 +1216,16 @@ TEST(Calibration, EveryLevelAndModeHasAMeasuredEstimate) {
     EXPECT_EQ(ClassifyTransferFunction(MakePreset("CT-Bone", h), 4095), TfClass::kSmooth);
     EXPECT_EQ(ClassifyTransferFunction(MakePreset("MR-Default", h), h.hi - h.lo), TfClass::kSmooth);
     EXPECT_EQ(ClassifyTransferFunction(MakePreset("MR-MIP", h), h.hi - h.lo), TfClass::kSmooth);
-    EXPECT_GT(EstimateError(Quality::kStill, BlendMode::kComposite, MakePreset("CT-Soft-Tissue", h),
-                            {-1024, 3071})
-                  .p99_error,
-              EstimatedMaxError(Quality::kStill, BlendMode::kComposite));
+    // CT-Soft-Tissue gets the sharp row: pre-integrated at the levels, it is no longer the worst
+    // (still p99 150 levels post-classified, 2 pre-integrated), but it is its own measurement.
+    for (Quality q : {Quality::kInteractive, Quality::kStill}) {
+        const ErrorEstimate soft =
+            EstimateError(q, BlendMode::kComposite, MakePreset("CT-Soft-Tissue", h), {-1024, 3071});
+        const ErrorEstimate sharp = EstimateError(q, BlendMode::kComposite, TfClass::kSharp);
+        EXPECT_EQ(soft.p99_error, sharp.p99_error);
+        EXPECT_EQ(soft.psnr_db, sharp.psnr_db);
+        EXPECT_NE(sharp.psnr_db, EstimateError(q, BlendMode::kComposite).psnr_db);
+    }
 }
 
 }  // namespace
