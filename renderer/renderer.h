@@ -4,15 +4,22 @@
 #include <cstdint>
 #include <memory>
 #include <string>
+#include <vector>
 
 #include "renderer/image.h"
 #include "renderer/scene.h"
 
 namespace surlens {
 
+namespace mesh {
+struct Mesh;
+struct ExtractOptions;
+}  // namespace mesh
+
 struct RenderStats {
     double render_ms = 0;
-    double kernel_ms = 0;        // GPU: the render kernels alone (CUDA events)
+    double kernel_ms = 0;       // GPU: the render kernels alone (CUDA events)
+    double skip_grid_ms = 0;    // GPU: rebuilding the skip grid's visibility for this frame's TF
     std::uint64_t samples = 0;  // samples classified
     std::uint64_t skipped = 0;  // samples skipped by empty-space skipping
     double step_mm = 0;
@@ -21,6 +28,23 @@ struct RenderStats {
     std::string backend;
 };
 
+// How a frame leaves the renderer.
+struct EncodeOptions {
+    bool png = true;        // lossless still; false: JPEG
+    int jpeg_quality = 85;  // 1..100 (>= 90: 4:4:4 chroma, else 4:2:0, on every encoder)
+};
+
+struct EncodedFrame {
+    std::vector<std::uint8_t> bytes;
+    int width = 0, height = 0;
+    bool png = true;
+    double encode_ms = 0;
+    std::string encoder;  // "png (libspng)", "jpeg (libjpeg-turbo)", "jpeg (nvJPEG)"
+};
+
+// The host encoders (renderer/image), what every backend falls back to.
+EncodedFrame EncodeOnHost(const Image& img, const EncodeOptions& options);
+
 class Renderer {
   public:
     virtual ~Renderer() = default;
@@ -28,6 +52,14 @@ class Renderer {
     virtual std::string Name() const = 0;
     // Renders the scene at its viewport size. Thread-safe: concurrent calls are allowed.
     virtual Image Render(const Scene& scene, RenderStats* stats = nullptr) = 0;
+    // Renders and encodes. The default renders, then encodes on the host; the CUDA backend keeps
+    // the frame on the GPU and encodes it there (nvJPEG) where it can.
+    virtual EncodedFrame RenderEncoded(const Scene& scene, const EncodeOptions& options,
+                                       RenderStats* stats = nullptr);
+    // The isosurface of a volume (renderer/mesh/mesh.h: same options, errors and conventions).
+    // The default runs mesh::ExtractIsosurface on the CPU; the CUDA backend extracts on the GPU.
+    virtual mesh::Mesh ExtractIsosurface(const std::shared_ptr<const Volume>& volume,
+                                         const mesh::ExtractOptions& options);
 };
 
 enum class Backend { kAuto, kCpu, kCuda };

@@ -24,21 +24,18 @@ pb::Frame RenderSceneFrame(Core& core, const pb::Scene& scene, Quality quality,
     const Scene s = SceneFromProto(scene, core.store, core.limits, quality);
     const Encoding enc = EncodingFor(scene.settings(), quality);
     RenderStats stats;
-    const Image img = core.renderer->Render(s, &stats);
-    const auto t0 = Clock::now();
-    std::vector<std::uint8_t> bytes = enc.png ? EncodePng(img) : EncodeJpeg(img, enc.jpeg_quality);
-    const double encode_ms = MsSince(t0);
-
+    const EncodedFrame ef = core.renderer->RenderEncoded(s, {enc.png, enc.jpeg_quality}, &stats);
     pb::Frame f;
     f.set_update_id(update_id);
-    f.set_width(img.width);
-    f.set_height(img.height);
+    f.set_width(ef.width);
+    f.set_height(ef.height);
     f.set_format(ToProto(enc));
-    f.set_image(bytes.data(), bytes.size());
+    f.set_image(ef.bytes.data(), ef.bytes.size());
     f.set_pane("3d");
     stats.quality = quality;
     if (stats.backend.empty()) stats.backend = core.renderer->Name();
-    ToProto(stats, encode_ms, MsSince(since), f.mutable_stats());
+    ToProto(stats, ef.encode_ms, MsSince(since), f.mutable_stats());
+    f.mutable_stats()->set_encoder(ef.encoder);
     // The error this quality level is expected to show (renderer/calibration.h: 99 % of pixels
     // within this many 8-bit levels of the converged image), from the catalogue's value range.
     if (const auto entry = core.store.Find(scene.volume_id())) {
@@ -89,6 +86,7 @@ pb::Frame RenderSliceFrame(Core& core, const pb::SliceRequest& req, std::uint64_
     stats.render_height = img.height;
     stats.samples = img.PixelCount();
     ToProto(stats, encode_ms, MsSince(since), f.mutable_stats());
+    f.mutable_stats()->set_encoder("png (libspng)");
     core.metrics.FrameDone(Quality::kStill, render_ms);
     return f;
 }

@@ -96,7 +96,8 @@ MeshFile RunMeshJob(Core& core, const pb::ExtractMeshRequest& req, MeshApi api,
         MeshJob job = MeshFromProto(req, core.store, core.config.max_mesh_triangles);
         check();
         // The one extraction call of the daemon.
-        mesh::Mesh m = mesh::ExtractIsosurface(*job.volume, job.extract);
+        // The backend extracts: the CUDA backend on the GPU from the resident texture.
+        mesh::Mesh m = core.renderer->ExtractIsosurface(job.volume, job.extract);
         job.volume.reset();
         check();
         if (job.largest_component) mesh::KeepLargestComponent(&m);

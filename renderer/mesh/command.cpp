@@ -31,6 +31,8 @@ struct CliOptions {
     std::optional<CropBox> crop;
     int threads = 2;
     std::uint64_t max_triangles = ExtractOptions{}.max_triangles;
+    Backend backend = Backend::kAuto;
+    bool backend_given = false;
 };
 
 bool ParseDouble(const std::string& s, double* v) {
@@ -124,6 +126,11 @@ CliOptions Parse(const std::vector<std::string>& args, bool* help) {
             const std::int64_t x = int_value("a thread count");
             if (x < 1 || x > 256) throw UsageError{"--threads wants 1 to 256."};
             o.threads = static_cast<int>(x);
+        } else if (arg == "--backend") {
+            if (!ParseBackend(value(), &o.backend)) {
+                throw UsageError{"--backend wants auto, cpu or cuda."};
+            }
+            o.backend_given = true;
         } else if (arg == "--max-triangles") {
             const std::int64_t x = int_value("a triangle count");
             if (x < 1) throw UsageError{"--max-triangles wants a positive count."};
@@ -150,10 +157,11 @@ double Ms(std::chrono::steady_clock::time_point a, std::chrono::steady_clock::ti
 const char* MeshUsage() {
     return "usage: surlens-render mesh PATH --iso-value V -o OUT.stl|.ply|.obj [--smooth N] "
            "[--lambda L] [--mu M] [--decimate TRIANGLES] [--largest-component] "
-           "[--crop i0:i1,j0:j1,k0:k1] [--threads N] [--max-triangles N]";
+           "[--crop i0:i1,j0:j1,k0:k1] [--threads N] [--max-triangles N] [--backend auto|cpu|cuda]";
 }
 
-int RunMeshCli(const std::vector<std::string>& args, std::ostream& out, std::ostream& err) {
+int RunMeshCli(const std::vector<std::string>& args, std::ostream& out, std::ostream& err,
+               const BackendFactory& backends) {
     CliOptions o;
     try {
         bool help = false;
@@ -192,11 +200,20 @@ int RunMeshCli(const std::vector<std::string>& args, std::ostream& out, std::ost
         extract.threads = o.threads;
         extract.max_triangles = o.max_triangles;
 
+        std::unique_ptr<Renderer> backend;
+        if (backends) {
+            std::string why;
+            backend = backends(o.backend, &why);
+        } else if (o.backend == Backend::kCuda) {
+            Fail(ErrorCode::kUnavailable, "--backend cuda: this program has no CUDA backend.");
+        }
+
         using Clock = std::chrono::steady_clock;
         const auto t0 = Clock::now();
-        const Volume volume = io::ReadVolume(o.input);
+        const auto volume = std::make_shared<const Volume>(io::ReadVolume(o.input));
         const auto t1 = Clock::now();
-        Mesh mesh = ExtractIsosurface(volume, extract);
+        Mesh mesh = backend ? backend->ExtractIsosurface(volume, extract)
+                            : ExtractIsosurface(*volume, extract);
         const auto t2 = Clock::now();
         if (o.largest) KeepLargestComponent(&mesh);
         const auto t3 = Clock::now();
@@ -213,12 +230,14 @@ int RunMeshCli(const std::vector<std::string>& args, std::ostream& out, std::ost
                       "{\"triangles\":%llu,\"vertices\":%llu,\"area_mm2\":%.3f,\"volume_mm3\":%.3f,"
                       "\"boundary_edges\":%llu,\"non_manifold_edges\":%llu,"
                       "\"read_ms\":%.1f,\"extract_ms\":%.1f,\"component_ms\":%.1f,"
-                      "\"smooth_ms\":%.1f,\"decimate_ms\":%.1f,\"write_ms\":%.1f}",
+                      "\"smooth_ms\":%.1f,\"decimate_ms\":%.1f,\"write_ms\":%.1f,"
+                      "\"backend\":\"%s\"}",
                       static_cast<unsigned long long>(s.triangles),
                       static_cast<unsigned long long>(s.vertices), s.area_mm2, s.volume_mm3,
                       static_cast<unsigned long long>(s.boundary_edges),
                       static_cast<unsigned long long>(s.non_manifold_edges), Ms(t0, t1), Ms(t1, t2),
-                      Ms(t2, t3), Ms(t3, t4), Ms(t4, t5), Ms(t5, t6));
+                      Ms(t2, t3), Ms(t3, t4), Ms(t4, t5), Ms(t5, t6),
+                      backend ? backend->Name().c_str() : "cpu");
         out << buf << "\n";
         return 0;
     } catch (const Error& e) {

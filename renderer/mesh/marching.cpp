@@ -24,6 +24,7 @@
 #include <utility>
 
 #include "renderer/error.h"
+#include "renderer/mesh/marching_tables.h"
 #include "renderer/mesh/mesh.h"
 
 namespace surlens::mesh {
@@ -31,22 +32,10 @@ namespace surlens::mesh {
 namespace {
 
 constexpr std::int64_t kSlabLayers = 8;
-// A vertex never sits closer than this fraction of its edge to a sample, so samples that equal
-// the iso-value exactly do not create coincident vertices or zero-area triangles.
-constexpr double kMinT = 0.01;
+constexpr double kMinT = kMinEdgeFraction;
 constexpr std::uint32_t kNone = std::numeric_limits<std::uint32_t>::max();
 
-constexpr int kTetEdges[6][2] = {{0, 1}, {0, 2}, {0, 3}, {1, 2}, {1, 3}, {2, 3}};
-
-struct TetCase {
-    int count = 0;      // 0, 3 (triangle) or 4 (quad, cyclic order)
-    int edges[4] = {};  // tet edge indices
-};
-
-struct Tables {
-    int corners[6][4];     // cube corner (bit 0 x, bit 1 y, bit 2 z) of each tet vertex
-    TetCase cases[6][16];  // oriented so the right-hand normal points to the outside vertices
-};
+using Tables = MarchingTables;
 
 int TetEdgeIndex(int p, int q) {
     if (p > q) std::swap(p, q);
@@ -128,10 +117,7 @@ Tables BuildTables() {
     return t;
 }
 
-const Tables& GetTables() {
-    static const Tables tables = BuildTables();
-    return tables;
-}
+const Tables& GetTables() { return GetMarchingTables(); }
 
 // Inside flags (real value >= iso) of `count` samples from voxel `first`. 8- and 16-bit data go
 // through a table of every stored value, built with the same arithmetic.
@@ -579,7 +565,7 @@ std::string Num(double v) {
 
 }  // namespace
 
-Mesh ExtractIsosurface(const Volume& volume, const ExtractOptions& options) {
+CropBox ResolveExtraction(const Volume& volume, const ExtractOptions& options) {
     const std::string what = "mesh extraction";
     volume.Validate(volume.description.empty() ? "volume" : volume.description);
     if (!std::isfinite(options.iso_value)) {
@@ -626,14 +612,29 @@ Mesh ExtractIsosurface(const Volume& volume, const ExtractOptions& options) {
                                                 std::to_string(slice) +
                                                 " samples each); crop the volume.");
     }
-    Extractor extractor(volume, options, box);
-    Mesh mesh = extractor.Run();
-    if (mesh.triangles.empty()) {
+    return box;
+}
+
+void FinishExtraction(const ExtractOptions& options, Mesh* mesh) {
+    const std::string what = "mesh extraction";
+    if (mesh->triangles.empty()) {
         Fail(ErrorCode::kInvalidArgument,
              what + ": no voxel in the " + (options.crop ? "crop box" : "volume") +
                  " reaches the iso-value " + Num(options.iso_value) + "; the surface is empty.");
     }
-    ComputeNormals(&mesh);
+    ComputeNormals(mesh);
+}
+
+const MarchingTables& GetMarchingTables() {
+    static const MarchingTables tables = BuildTables();
+    return tables;
+}
+
+Mesh ExtractIsosurface(const Volume& volume, const ExtractOptions& options) {
+    const CropBox box = ResolveExtraction(volume, options);
+    Extractor extractor(volume, options, box);
+    Mesh mesh = extractor.Run();
+    FinishExtraction(options, &mesh);
     return mesh;
 }
 
