@@ -18,10 +18,13 @@
 #include <mutex>
 #include <vector>
 
+#include "cuda/cuda_mesh.h"
 #include "cuda/cuda_renderer.h"
+#include "cuda/nvjpeg.h"
 #include "renderer/core/march.h"
 #include "renderer/error.h"
 #include "renderer/frame_plan.h"
+#include "renderer/mesh/marching_tables.h"
 
 namespace surlens::cuda {
 
@@ -139,6 +142,72 @@ __global__ void ToRgba8(const float4* in, uchar4* out, int n) {
     }
 }
 
+// The skip grid's visibility under this frame's transfer function, from the same core function
+// the CPU backend runs on the host.
+__global__ void VisibilityKernel(const float* minmax, int blocks, int blend, core::TfView tf,
+                                 const int* next_visible, float iso, std::uint8_t* visible) {
+    const int b = static_cast<int>(blockIdx.x * blockDim.x + threadIdx.x);
+    if (b < blocks) visible[b] = core::BlockVisible(minmax, b, blend, tf, next_visible, iso);
+}
+
+// Red-cyan anaglyph of two eyes, in place over the left eye.
+__global__ void AnaglyphKernel(uchar4* left, const uchar4* right, int n) {
+    const int i = static_cast<int>(blockIdx.x * blockDim.x + threadIdx.x);
+    if (i < n) {
+        uchar4 l = left[i];
+        const uchar4 r = right[i];
+        std::uint8_t lp[4] = {l.x, l.y, l.z, l.w}, rp[4] = {r.x, r.y, r.z, r.w}, o[4];
+        core::AnaglyphPixel(lp, rp, o);
+        left[i] = make_uchar4(o[0], o[1], o[2], o[3]);
+    }
+}
+
+// Bilinear upscale to the viewport with the host's ResizeBilinear taps (renderer/image.cpp):
+// sample (i + 0.5) * src / dst - 0.5, clamped; rows first, then columns, rounded.
+struct Tap {
+    int i0, i1;
+    float t;
+};
+__device__ __forceinline__ Tap TapFor(int i, int src_n, int dst_n) {
+    const double scale = static_cast<double>(src_n) / dst_n;
+    double s = (i + 0.5) * scale - 0.5;
+    s = fmin(fmax(s, 0.0), static_cast<double>(src_n - 1));
+    const int i0 = min(static_cast<int>(s), src_n - 1);
+    return {i0, min(i0 + 1, src_n - 1), static_cast<float>(s - i0)};
+}
+__device__ __forceinline__ float Lerp(float a, float b, float t) {
+    return __fadd_rn(a, __fmul_rn(__fsub_rn(b, a), t));  // no FMA: the host's rounding
+}
+__global__ void ResizeKernel(const uchar4* src, int sw, int sh, uchar4* dst, int dw, int dh) {
+    const int x = static_cast<int>(blockIdx.x * blockDim.x + threadIdx.x);
+    const int y = static_cast<int>(blockIdx.y * blockDim.y + threadIdx.y);
+    if (x >= dw || y >= dh) return;
+    const Tap tx = TapFor(x, sw, dw), ty = TapFor(y, sh, dh);
+    const uchar4 a0 = src[static_cast<size_t>(ty.i0) * sw + tx.i0];
+    const uchar4 b0 = src[static_cast<size_t>(ty.i0) * sw + tx.i1];
+    const uchar4 a1 = src[static_cast<size_t>(ty.i1) * sw + tx.i0];
+    const uchar4 b1 = src[static_cast<size_t>(ty.i1) * sw + tx.i1];
+    auto channel = [&](unsigned char p0, unsigned char q0, unsigned char p1, unsigned char q1) {
+        const float h0 = Lerp(p0, q0, tx.t), h1 = Lerp(p1, q1, tx.t);
+        const float v = Lerp(h0, h1, ty.t);
+        return static_cast<unsigned char>(__fadd_rn(fminf(fmaxf(v, 0.f), 255.f), 0.5f));
+    };
+    dst[static_cast<size_t>(y) * dw + x] =
+        make_uchar4(channel(a0.x, b0.x, a1.x, b1.x), channel(a0.y, b0.y, a1.y, b1.y),
+                    channel(a0.z, b0.z, a1.z, b1.z), channel(a0.w, b0.w, a1.w, b1.w));
+}
+
+// Interleaved RGB for nvJPEG (alpha dropped, as the host JPEG encoder does).
+__global__ void ToRgb8(const uchar4* in, std::uint8_t* out, int n) {
+    const int i = static_cast<int>(blockIdx.x * blockDim.x + threadIdx.x);
+    if (i < n) {
+        const uchar4 v = in[i];
+        out[3 * i] = v.x;
+        out[3 * i + 1] = v.y;
+        out[3 * i + 2] = v.z;
+    }
+}
+
 // ---------------------------------------------------------------------------------------------
 // Device volumes
 
@@ -210,42 +279,63 @@ cudaTextureObject_t MakeTexture(cudaArray_t array, bool linear, bool normalized)
     return tex;
 }
 
-// Per-render resources, pooled: a stream, device buffers for the frame tables and the output,
-// pinned host memory for the table upload and the frame download. Grown as needed, never shrunk.
+// Per-render resources, pooled: a stream, device buffers for the frame tables, the skip grid's
+// visibility and the frame at render and at viewport size, pinned host memory for the table upload
+// and the frame download, and (where nvJPEG loaded) a JPEG encoder bound to the stream. Grown as
+// needed, never shrunk.
 struct FrameContext {
     cudaStream_t stream = nullptr;
-    cudaEvent_t e0 = nullptr, e1 = nullptr;
+    cudaEvent_t e0 = nullptr, e1 = nullptr, ev0 = nullptr, ev1 = nullptr;
     std::uint8_t* d_tables = nullptr;
     std::uint8_t* h_tables = nullptr;
     std::size_t tables_cap = 0;
+    std::uint8_t* d_visible = nullptr;
+    std::size_t visible_cap = 0;
     float4* d_out = nullptr;
     uchar4* d_out8 = nullptr;
-    uchar4* h_frame = nullptr;
     std::size_t pixels_cap = 0;
+    uchar4* d_view = nullptr;       // the frame at viewport size
+    std::uint8_t* d_rgb = nullptr;  // interleaved RGB for nvJPEG
+    uchar4* h_frame = nullptr;
+    std::size_t view_cap = 0;
     Counters* d_counters = nullptr;
     Counters* h_counters = nullptr;
+    bool ev1_recorded = false;  // the visibility kernel ran (its events ev0, ev1 are set)
+    std::unique_ptr<NvJpeg::Encoder> jpeg;
 
     FrameContext() {
         Check(cudaStreamCreateWithFlags(&stream, cudaStreamNonBlocking), "create stream");
-        Check(cudaEventCreate(&e0), "create event");
-        Check(cudaEventCreate(&e1), "create event");
+        for (cudaEvent_t* e : {&e0, &e1, &ev0, &ev1}) Check(cudaEventCreate(e), "create event");
         Check(cudaMalloc(&d_counters, sizeof(Counters)), "allocate counters");
         Check(cudaMallocHost(&h_counters, sizeof(Counters)), "allocate pinned counters");
     }
     ~FrameContext() {
         cudaStreamSynchronize(stream);
+        jpeg.reset();
         cudaFree(d_tables);
         cudaFreeHost(h_tables);
+        cudaFree(d_visible);
         cudaFree(d_out);
         cudaFree(d_out8);
+        cudaFree(d_view);
+        cudaFree(d_rgb);
         cudaFreeHost(h_frame);
         cudaFree(d_counters);
         cudaFreeHost(h_counters);
-        cudaEventDestroy(e0);
-        cudaEventDestroy(e1);
+        for (cudaEvent_t e : {e0, e1, ev0, ev1}) cudaEventDestroy(e);
         cudaStreamDestroy(stream);
     }
-    void Reserve(std::size_t table_bytes, std::size_t pixels) {
+    template <typename P>
+    static void Grow(P** p, std::size_t* cap, std::size_t need, std::size_t unit,
+                     const char* what) {
+        if (need <= *cap) return;
+        cudaFree(*p);
+        *p = nullptr;
+        *cap = 0;
+        Check(cudaMalloc(reinterpret_cast<void**>(p), need * unit), what);
+        *cap = need;
+    }
+    void Reserve(std::size_t table_bytes, std::size_t pixels, std::size_t blocks) {
         if (table_bytes > tables_cap) {
             cudaFree(d_tables);
             cudaFreeHost(h_tables);
@@ -255,19 +345,31 @@ struct FrameContext {
             Check(cudaMallocHost(&h_tables, table_bytes), "allocate pinned frame tables");
             tables_cap = table_bytes;
         }
+        Grow(&d_visible, &visible_cap, std::max<std::size_t>(blocks, 1), 1, "allocate skip grid");
         if (pixels > pixels_cap) {
             cudaFree(d_out);
             cudaFree(d_out8);
-            cudaFreeHost(h_frame);
             d_out = nullptr;
             d_out8 = nullptr;
-            h_frame = nullptr;
             pixels_cap = 0;
             Check(cudaMalloc(&d_out, pixels * sizeof(float4)), "allocate frame buffer");
             Check(cudaMalloc(&d_out8, pixels * sizeof(uchar4)), "allocate frame buffer");
-            Check(cudaMallocHost(&h_frame, pixels * sizeof(uchar4)), "allocate pinned frame");
             pixels_cap = pixels;
         }
+    }
+    void ReserveView(std::size_t pixels) {
+        if (pixels <= view_cap) return;
+        cudaFree(d_view);
+        cudaFree(d_rgb);
+        cudaFreeHost(h_frame);
+        d_view = nullptr;
+        d_rgb = nullptr;
+        h_frame = nullptr;
+        view_cap = 0;
+        Check(cudaMalloc(&d_view, pixels * sizeof(uchar4)), "allocate frame buffer");
+        Check(cudaMalloc(&d_rgb, pixels * 3), "allocate frame buffer");
+        Check(cudaMallocHost(&h_frame, pixels * sizeof(uchar4)), "allocate pinned frame");
+        view_cap = pixels;
     }
 };
 
@@ -337,39 +439,71 @@ class CudaRenderer final : public CudaRendererApi {
     }
 
     Image Render(const Scene& scene, RenderStats* stats) override {
-        ValidateScene(scene);
-        if (stats) *stats = RenderStats{};
-        const auto start = std::chrono::steady_clock::now();
-        Image img;
-        if (scene.settings.stereo_anaglyph) {
-            double sep = scene.settings.eye_separation_mm;
-            if (!(sep > 0)) {
-                const Vec3d& a = scene.camera.position;
-                const Vec3d& b = scene.camera.focal_point;
-                sep = std::sqrt((a[0] - b[0]) * (a[0] - b[0]) + (a[1] - b[1]) * (a[1] - b[1]) +
-                                (a[2] - b[2]) * (a[2] - b[2])) /
-                      30.0;
-            }
-            const auto eyes = StereoEyes(scene.camera, sep);
-            const Image left = RenderEye(scene, eyes.first, stats);
-            const Image right = RenderEye(scene, eyes.second, stats);
-            img = Image(left.width, left.height);
-            for (std::size_t i = 0; i < left.PixelCount(); ++i) {
-                core::AnaglyphPixel(&left.rgba[i * 4], &right.rgba[i * 4], &img.rgba[i * 4]);
-            }
-        } else {
-            img = RenderEye(scene, scene.camera, stats);
-        }
-        if (img.width != scene.width || img.height != scene.height)
-            img = ResizeBilinear(img, scene.width, scene.height);
-        if (stats) {
-            stats->render_ms =
-                std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start)
-                    .count();
-            stats->backend = name_;
-        }
+        DeviceFrame f = RenderOnDevice(scene, stats);
+        FrameContext& c = *f.main.ctx;
+        const std::size_t n = static_cast<std::size_t>(f.width) * f.height;
+        Check(cudaMemcpyAsync(c.h_frame, f.rgba, n * 4, cudaMemcpyDeviceToHost, c.stream),
+              "download frame");
+        Sync(c.stream, "download frame");
+        Image img(f.width, f.height);
+        std::memcpy(img.rgba.data(), c.h_frame, n * 4);
+        f.Done();
         return img;
     }
+
+    EncodedFrame RenderEncoded(const Scene& scene, const EncodeOptions& options,
+                               RenderStats* stats) override {
+        if (options.png || !NvJpeg::Get().Available()) {
+            return EncodeOnHost(Render(scene, stats), options);
+        }
+        DeviceFrame f = RenderOnDevice(scene, stats);
+        FrameContext& c = *f.main.ctx;
+        const auto t0 = std::chrono::steady_clock::now();
+        const int n = f.width * f.height;
+        ToRgb8<<<static_cast<unsigned>((n + 255) / 256), 256, 0, c.stream>>>(f.rgba, c.d_rgb, n);
+        Check(cudaGetLastError(), "launch RGB conversion");
+        if (!c.jpeg) c.jpeg = std::make_unique<NvJpeg::Encoder>(c.stream);
+        EncodedFrame out;
+        out.bytes = c.jpeg->Encode(c.d_rgb, f.width, f.height, options.jpeg_quality);
+        out.width = f.width;
+        out.height = f.height;
+        out.png = false;
+        out.encoder = "jpeg (nvJPEG)";
+        out.encode_ms =
+            std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0)
+                .count();
+        f.Done();
+        return out;
+    }
+
+    mesh::Mesh ExtractIsosurface(const std::shared_ptr<const Volume>& volume,
+                                 const mesh::ExtractOptions& options) override {
+        return ExtractIsosurfaceTimed(volume, options, nullptr);
+    }
+
+    mesh::Mesh ExtractIsosurfaceTimed(const std::shared_ptr<const Volume>& volume,
+                                      const mesh::ExtractOptions& options,
+                                      GpuMeshTimings* timings) override {
+        if (timings) *timings = GpuMeshTimings{};
+        const mesh::CropBox box = mesh::ResolveExtraction(*volume, options);
+        std::uint64_t samples = 1;
+        for (int a = 0; a < 3; ++a)
+            samples *= static_cast<std::uint64_t>(box.hi[a] - box.lo[a] + 3);
+        if (samples > kMaxGpuMeshSamples) {
+            const auto t0 = std::chrono::steady_clock::now();
+            mesh::Mesh m = mesh::ExtractIsosurface(*volume, options);
+            if (timings) {
+                timings->total_ms =
+                    std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0)
+                        .count();
+            }
+            return m;
+        }
+        VolumeLease lease(this, volume);
+        return ExtractOnDevice(lease.dv->array, *volume, options, box, timings);
+    }
+
+    std::string JpegEncoder() const override { return NvJpeg::Get().Describe(); }
 
   private:
     // Finds or uploads the volume and marks it in use (not evictable) until ReleaseUse.
@@ -540,81 +674,206 @@ class CudaRenderer final : public CudaRendererApi {
         if (contexts_.size() < 8) contexts_.push_back(std::move(c));
     }
 
+    // A pooled FrameContext, handed back when the lease ends unless a CUDA error left it in
+    // an unknown state (then it is destroyed).
+    struct ContextLease {
+        CudaRenderer* owner = nullptr;
+        std::unique_ptr<FrameContext> ctx;
+        bool healthy = false;
+        ContextLease() = default;
+        explicit ContextLease(CudaRenderer* r) : owner(r), ctx(r->TakeContext()) {}
+        ContextLease(ContextLease&&) = default;
+        ContextLease& operator=(ContextLease&&) = default;
+        ~ContextLease() {
+            if (ctx && healthy) owner->GiveContext(std::move(ctx));
+        }
+    };
+    // A device volume held in use (not evictable) while kernels may read it.
+    struct VolumeLease {
+        CudaRenderer* owner = nullptr;
+        DeviceVolume* dv = nullptr;
+        VolumeLease() = default;
+        VolumeLease(CudaRenderer* r, const std::shared_ptr<const Volume>& v)
+            : owner(r), dv(r->Acquire(v)) {}
+        VolumeLease(VolumeLease&& o) noexcept : owner(o.owner), dv(o.dv) { o.dv = nullptr; }
+        VolumeLease& operator=(VolumeLease&& o) noexcept {
+            std::swap(owner, o.owner);
+            std::swap(dv, o.dv);
+            return *this;
+        }
+        ~VolumeLease() {
+            if (dv) owner->ReleaseUse(dv);
+        }
+    };
+    // A finished frame at viewport size in device memory, with what it still holds.
+    struct DeviceFrame {
+        ContextLease main, other;  // other: the right eye of a stereo pair
+        VolumeLease volumes[4];
+        uchar4* rgba = nullptr;
+        int width = 0, height = 0;
+        void Done() {
+            main.healthy = true;
+            if (other.ctx) other.healthy = true;
+        }
+    };
+
+    static void Sync(cudaStream_t stream, const char* what) {
+        const cudaError_t e = cudaStreamSynchronize(stream);
+        if (e != cudaSuccess) {
+            cudaGetLastError();
+            Fail(ErrorCode::kInternal, std::string("CUDA: ") + what + ": " + cudaGetErrorString(e));
+        }
+    }
+
+    // Renders the scene into device memory at viewport size: each eye at render size, the
+    // anaglyph, the upscale. Stats are complete when it returns (the streams are synchronized).
+    DeviceFrame RenderOnDevice(const Scene& scene, RenderStats* stats) {
+        ValidateScene(scene);
+        if (stats) *stats = RenderStats{};
+        const auto start = std::chrono::steady_clock::now();
+        DeviceFrame f;
+        f.volumes[0] = VolumeLease(this, scene.volume);
+        if (scene.labels && !scene.labels_only) f.volumes[1] = VolumeLease(this, scene.labels);
+        f.main = ContextLease(this);
+        FrameContext& c = *f.main.ctx;
+        int w = 0, h = 0;
+        if (scene.settings.stereo_anaglyph) {
+            double sep = scene.settings.eye_separation_mm;
+            if (!(sep > 0)) {
+                const Vec3d& a = scene.camera.position;
+                const Vec3d& b = scene.camera.focal_point;
+                sep = std::sqrt((a[0] - b[0]) * (a[0] - b[0]) + (a[1] - b[1]) * (a[1] - b[1]) +
+                                (a[2] - b[2]) * (a[2] - b[2])) /
+                      30.0;
+            }
+            const auto eyes = StereoEyes(scene.camera, sep);
+            f.other = ContextLease(this);
+            RenderEye(scene, eyes.first, f, c, &w, &h);
+            RenderEye(scene, eyes.second, f, *f.other.ctx, &w, &h);
+            Sync(f.other.ctx->stream, "render right eye");
+            const int n = w * h;
+            AnaglyphKernel<<<static_cast<unsigned>((n + 255) / 256), 256, 0, c.stream>>>(
+                c.d_out8, f.other.ctx->d_out8, n);
+            Check(cudaGetLastError(), "launch anaglyph");
+        } else {
+            RenderEye(scene, scene.camera, f, c, &w, &h);
+        }
+        c.ReserveView(static_cast<std::size_t>(scene.width) * scene.height);
+        if (w != scene.width || h != scene.height) {
+            const dim3 block(16, 16);
+            const dim3 grid_dim((scene.width + 15) / 16, (scene.height + 15) / 16);
+            ResizeKernel<<<grid_dim, block, 0, c.stream>>>(c.d_out8, w, h, c.d_view, scene.width,
+                                                           scene.height);
+            Check(cudaGetLastError(), "launch resize");
+            f.rgba = c.d_view;
+        } else {
+            f.rgba = c.d_out8;
+        }
+        f.width = scene.width;
+        f.height = scene.height;
+        Sync(c.stream, "render");
+        if (stats) {
+            for (FrameContext* fc : {f.main.ctx.get(), f.other.ctx.get()}) {
+                if (!fc) continue;
+                float ms = 0;
+                cudaEventElapsedTime(&ms, fc->e0, fc->e1);
+                stats->kernel_ms += ms;
+                if (fc->ev1_recorded) {
+                    cudaEventElapsedTime(&ms, fc->ev0, fc->ev1);
+                    stats->skip_grid_ms += ms;
+                }
+                stats->samples += fc->h_counters->samples;
+                stats->skipped += fc->h_counters->skipped;
+            }
+            const QualityParams q = ResolveQuality(scene);
+            stats->step_mm = q.step_mm;
+            stats->quality = scene.settings.quality;
+            stats->render_width = w;
+            stats->render_height = h;
+            stats->backend = name_;
+            stats->render_ms =
+                std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start)
+                    .count();
+        }
+        return f;
+    }
+
+    // Queues one eye on `c`'s stream: tables, skip-grid visibility, the render kernel, the 8-bit
+    // conversion into c.d_out8 and the counters' download. *w, *h: the render size.
+    void RenderEye(const Scene& scene, const Camera& camera, DeviceFrame& f, FrameContext& c,
+                   int* w, int* h) {
+        DeviceVolume* dv = f.volumes[0].dv;
+        DeviceVolume* lv = f.volumes[1].dv;
+        if (ResolveQuality(scene).double_precision) {
+            RenderPlanned<double>(scene, camera, dv, lv, c, w, h);
+        } else {
+            RenderPlanned<float>(scene, camera, dv, lv, c, w, h);
+        }
+    }
+
     template <typename T>
-    Image RenderPlanned(const Scene& scene, const Camera& camera, DeviceVolume* dv, DeviceVolume* lv, RenderStats* stats) {
+    void RenderPlanned(const Scene& scene, const Camera& camera, DeviceVolume* dv, DeviceVolume* lv,
+                       FrameContext& c, int* w, int* h) {
         FramePlan<T> plan;
-        BuildFramePlan(scene, camera, &dv->grid, &plan);
+        BuildFramePlan(scene, camera, &dv->grid, &plan, /*host_visibility=*/false);
         core::FrameParams<T> P = plan.params;
         const std::size_t n = static_cast<std::size_t>(P.width) * P.height;
+        const int blocks = dv->grid.bx * dv->grid.by * dv->grid.bz;
         TablePacker pack;
         const std::size_t o_tf = pack.Add(plan.tf_table);
         const std::size_t o_alpha = pack.Add(plan.alpha_step);
         const std::size_t o_grad = pack.Add(plan.grad_table);
         const std::size_t o_labels = pack.Add(plan.label_table);
-        const std::size_t o_visible = pack.Add(plan.visible);
-        std::unique_ptr<FrameContext> ctx = TakeContext();
-        FrameContext& c = *ctx;
-        c.Reserve(std::max<std::size_t>(pack.size, 16), n);
+        const std::size_t o_next = pack.Add(plan.next_visible);
+        const std::size_t o_preint = pack.Add(plan.preint_table);
+        c.Reserve(std::max<std::size_t>(pack.size, 16), n, static_cast<std::size_t>(blocks));
         pack.CopyTo(c.h_tables);
         cudaStream_t stream = c.stream;
-        Check(cudaMemcpyAsync(c.d_tables, c.h_tables, pack.size, cudaMemcpyHostToDevice, stream), "upload frame tables");
+        Check(cudaMemcpyAsync(c.d_tables, c.h_tables, pack.size, cudaMemcpyHostToDevice, stream),
+              "upload frame tables");
         P.tf.rgba = reinterpret_cast<const core::V4<float>*>(c.d_tables + o_tf);
         P.tf.alpha_step = reinterpret_cast<const float*>(c.d_tables + o_alpha);
-        if (P.grad_opacity.a) P.grad_opacity.a = reinterpret_cast<const float*>(c.d_tables + o_grad);
-        if (P.labels.rgba) P.labels.rgba = reinterpret_cast<const core::V4<float>*>(c.d_tables + o_labels);
-        if (P.skip.visible) P.skip.visible = c.d_tables + o_visible;
+        if (P.grad_opacity.a) {
+            P.grad_opacity.a = reinterpret_cast<const float*>(c.d_tables + o_grad);
+        }
+        if (P.labels.rgba) {
+            P.labels.rgba = reinterpret_cast<const core::V4<float>*>(c.d_tables + o_labels);
+        }
+        if (P.preint.table) {
+            P.preint.table = reinterpret_cast<const core::V4<float>*>(c.d_tables + o_preint);
+        }
         if (P.skip.minmax) P.skip.minmax = dv->d_minmax;
+        c.ev1_recorded = false;
+        if (plan.needs_visibility) {
+            // The skip grid's visibility for this TF, on the GPU (the host never walks the grid).
+            cudaEventRecord(c.ev0, stream);
+            VisibilityKernel<<<static_cast<unsigned>((blocks + 255) / 256), 256, 0, stream>>>(
+                dv->d_minmax, blocks, P.blend, P.tf,
+                reinterpret_cast<const int*>(c.d_tables + o_next), static_cast<float>(P.iso_value),
+                c.d_visible);
+            Check(cudaGetLastError(), "launch skip-grid visibility");
+            cudaEventRecord(c.ev1, stream);
+            c.ev1_recorded = true;
+            P.skip.visible = c.d_visible;
+        }
         Check(cudaMemsetAsync(c.d_counters, 0, sizeof(Counters), stream), "clear counters");
         cudaEventRecord(c.e0, stream);
         if (lv && !scene.labels_only) {
-            const SoftwareSampler<T, float> lab{lv->point_tex, lv->scale, P.geom.nx, P.geom.ny, P.geom.nz};
+            const SoftwareSampler<T, float> lab{lv->point_tex, lv->scale, P.geom.nx, P.geom.ny,
+                                                P.geom.nz};
             DispatchType(scene, *dv, P, lab, c.d_out, c.d_counters, stream);
         } else {
             DispatchType(scene, *dv, P, NoLabels<T>{}, c.d_out, c.d_counters, stream);
         }
         cudaEventRecord(c.e1, stream);
-        ToRgba8<<<static_cast<unsigned>((n + 255) / 256), 256, 0, stream>>>(c.d_out, c.d_out8, static_cast<int>(n));
+        ToRgba8<<<static_cast<unsigned>((n + 255) / 256), 256, 0, stream>>>(c.d_out, c.d_out8,
+                                                                            static_cast<int>(n));
         Check(cudaGetLastError(), "launch conversion");
-        Check(cudaMemcpyAsync(c.h_frame, c.d_out8, n * 4, cudaMemcpyDeviceToHost, stream), "download frame");
-        Check(cudaMemcpyAsync(c.h_counters, c.d_counters, sizeof(Counters), cudaMemcpyDeviceToHost, stream), "download counters");
-        const cudaError_t done = cudaStreamSynchronize(stream);
-        if (done != cudaSuccess) {
-            cudaGetLastError();
-            Fail(ErrorCode::kInternal, std::string("CUDA: render: ") + cudaGetErrorString(done));  // context dropped
-        }
-        float kernel_ms = 0;
-        cudaEventElapsedTime(&kernel_ms, c.e0, c.e1);
-        Image img(P.width, P.height);
-        std::memcpy(img.rgba.data(), c.h_frame, n * 4);
-        if (stats) {
-            stats->kernel_ms += kernel_ms;
-            stats->samples += c.h_counters->samples;
-            stats->skipped += c.h_counters->skipped;
-            stats->step_mm = plan.quality.step_mm;
-            stats->quality = scene.settings.quality;
-            stats->render_width = P.width;
-            stats->render_height = P.height;
-        }
-        GiveContext(std::move(ctx));
-        return img;
-    }
-
-    Image RenderEye(const Scene& scene, const Camera& camera, RenderStats* stats) {
-        DeviceVolume* dv = Acquire(scene.volume);
-        DeviceVolume* lv = nullptr;
-        try {
-            if (scene.labels && !scene.labels_only) lv = Acquire(scene.labels);
-            const QualityParams q = ResolveQuality(scene);
-            Image img = q.double_precision ? RenderPlanned<double>(scene, camera, dv, lv, stats)
-                                           : RenderPlanned<float>(scene, camera, dv, lv, stats);
-            if (lv) ReleaseUse(lv);
-            ReleaseUse(dv);
-            return img;
-        } catch (...) {
-            if (lv) ReleaseUse(lv);
-            ReleaseUse(dv);
-            throw;
-        }
+        Check(cudaMemcpyAsync(c.h_counters, c.d_counters, sizeof(Counters), cudaMemcpyDeviceToHost,
+                              stream),
+              "download counters");
+        *w = P.width;
+        *h = P.height;
     }
 
     CudaOptions options_;

@@ -27,8 +27,26 @@ struct DeviceMemoryStats {
     std::uint64_t device_free = 0;
 };
 
+// Where the time of one GPU mesh extraction went.
+struct GpuMeshTimings {
+    bool on_gpu = false;     // false: the lattice was too large and the CPU extractor ran
+    double classify_ms = 0;  // inside flags, per-sample vertex and per-cell triangle counts
+    double scan_ms = 0;      // prefix sums (CUB)
+    double emit_ms = 0;      // vertex positions and triangles
+    double download_ms = 0;  // mesh to the host
+    double normals_ms = 0;   // host: area-weighted vertex normals
+    double total_ms = 0;
+    std::uint64_t device_bytes = 0;  // scratch and output on the GPU, at the peak
+};
+
 class CudaRendererApi : public Renderer {
   public:
+    // Which JPEG encoder frames use: "nvJPEG (libnvjpeg.so.12)", or why the host encodes.
+    virtual std::string JpegEncoder() const = 0;
+    // ExtractIsosurface with the time it took.
+    virtual mesh::Mesh ExtractIsosurfaceTimed(const std::shared_ptr<const Volume>& volume,
+                                              const mesh::ExtractOptions& options,
+                                              GpuMeshTimings* timings) = 0;
     virtual DeviceMemoryStats MemoryStats() = 0;
     // Uploads (or finds) the volume; returns its device bytes. Throws kResourceExhausted when it
     // cannot fit the budget even after evicting idle volumes.

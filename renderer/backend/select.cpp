@@ -22,7 +22,7 @@ std::unique_ptr<Renderer> CreateRenderer(Backend backend, std::string* why) {
     std::string device;
     if (cuda::DevicePresent(&device)) {
         auto r = cuda::CreateCudaRenderer();
-        say("backend: " + r->Name() + " (CUDA device found)");
+        say("backend: " + r->Name() + " (CUDA device found; JPEG: " + r->JpegEncoder() + ")");
         return r;
     }
     if (backend == Backend::kCuda) {
