@@ -10,10 +10,12 @@
 #include <cstring>
 #include <fstream>
 #include <string>
+#include <thread>
 #include <vector>
 
 #include "cuda/cuda_renderer.h"
 #include "renderer/io/reader.h"
+#include "renderer/mesh/mesh.h"
 
 using namespace surlens;
 using Clock = std::chrono::steady_clock;
@@ -71,12 +73,13 @@ TransferFunction ClinicalTf(const Volume& v) {
 struct Timing {
     double median_ms, kernel_ms;
     double samples_per_s;
+    double skip_grid_ms;
 };
 
 Timing Time(cuda::CudaRendererApi& r, Scene s, int frames) {
     RenderStats st;
     r.Render(s, &st);  // warm-up
-    std::vector<double> wall, kernel;
+    std::vector<double> wall, kernel, grid;
     std::uint64_t samples = 0;
     for (int f = 0; f < frames; ++f) {
         Azimuth(s.camera, 1.0);
@@ -84,10 +87,37 @@ Timing Time(cuda::CudaRendererApi& r, Scene s, int frames) {
         r.Render(s, &st);
         wall.push_back(Ms(a, Clock::now()));
         kernel.push_back(st.kernel_ms);
+        grid.push_back(st.skip_grid_ms);
         samples += st.samples;
     }
     const double km = Median(kernel);
-    return {Median(wall), km, static_cast<double>(samples) / frames / (km / 1000.0)};
+    return {Median(wall), km, static_cast<double>(samples) / frames / (km / 1000.0), Median(grid)};
+}
+
+// The daemon's path from scene to bytes, median wall ms over `frames` turning frames.
+enum class Path { kRenderOnly, kEncodedOnDevice, kRenderThenHostJpeg };
+double TimePath(cuda::CudaRendererApi& r, Scene s, int frames, Path path, int quality,
+                std::size_t* bytes, double* encode_ms) {
+    std::vector<double> wall, enc;
+    for (int f = -1; f < frames; ++f) {  // -1: warm-up
+        Azimuth(s.camera, 1.0);
+        const auto a = Clock::now();
+        if (path == Path::kRenderOnly) {
+            r.Render(s);
+        } else if (path == Path::kEncodedOnDevice) {
+            const EncodedFrame e = r.RenderEncoded(s, {false, quality});
+            *bytes = e.bytes.size();
+            if (f >= 0) enc.push_back(e.encode_ms);
+        } else {
+            const Image img = r.Render(s);
+            const EncodedFrame e = EncodeOnHost(img, {false, quality});
+            *bytes = e.bytes.size();
+            if (f >= 0) enc.push_back(e.encode_ms);
+        }
+        if (f >= 0) wall.push_back(Ms(a, Clock::now()));
+    }
+    if (encode_ms) *encode_ms = Median(enc);
+    return Median(wall);
 }
 
 void WriteNifti(const std::string& path, const Volume& v) {
@@ -153,7 +183,7 @@ int main(int argc, char** argv) {
             {"Colin27 ch2better 301x370x316 u8", colin}};
         std::printf(
             "| volume | size | mode | setting | median frame ms (wall) | median kernel ms | "
-            "Gsamples/s |\n|---|---|---|---|---|---|---|\n");
+            "Gsamples/s | skip-grid rebuild ms (GPU) |\n|---|---|---|---|---|---|---|---|\n");
         for (const Case& c : cases) {
             const auto t0 = Clock::now();
             const std::uint64_t bytes = gpu->Upload(c.vol);
@@ -179,9 +209,10 @@ int main(int argc, char** argv) {
                     s.settings.iso_value = range[0] + 0.5 * (range[1] - range[0]);
                     const Timing fast = Time(*gpu, s, frames);
                     std::printf(
-                        "| %s | %dx%d | %s | skipping, hw trilinear | %.2f | %.2f | %.1f |\n",
+                        "| %s | %dx%d | %s | skipping, hw trilinear | %.2f | %.2f | %.1f | %.4f "
+                        "|\n",
                         c.name.c_str(), w, h, BlendModeName(mode), fast.median_ms, fast.kernel_ms,
-                        fast.samples_per_s / 1e9);
+                        fast.samples_per_s / 1e9, fast.skip_grid_ms);
                     if (mode == BlendMode::kComposite) {
                         Scene sw = s;
                         sw.settings.hardware_trilinear = false;
@@ -211,7 +242,8 @@ int main(int argc, char** argv) {
         // The seed's dataset sizes: file (uncompressed NIfTI, resampled Colin27) to first frame.
         std::printf(
             "\n| dataset size | file MiB | read ms | upload+first frame ms | file to first frame "
-            "ms |\n|---|---|---|---|---|\n");
+            "ms | fps interactive 1024^2 (JPEG) | fps still 1024^2 (PNG) |\n"
+            "|---|---|---|---|---|---|---|\n");
         const int seeds[][3] = {
             {448, 448, 128}, {352, 448, 176}, {128, 128, 322}, {176, 256, 176}, {208, 256, 160}};
         for (const auto& d : seeds) {
@@ -250,34 +282,149 @@ int main(int argc, char** argv) {
             s.width = s.height = 1024;
             fresh->Render(s);
             const auto t2 = Clock::now();
-            std::printf("| %dx%dx%d | %.1f | %.1f | %.1f | %.1f |\n", d[0], d[1], d[2],
-                        static_cast<double>(v.ByteCount()) / 1048576.0, Ms(t0, t1), Ms(t1, t2),
-                        Ms(t0, t2));
+            // Frames per second as the daemon produces them (render + encode), turning.
+            std::size_t bytes = 0;
+            Scene si = s;
+            si.settings.quality = Quality::kInteractive;
+            const double inter =
+                TimePath(*fresh, si, frames, Path::kEncodedOnDevice, 85, &bytes, nullptr);
+            std::vector<double> still;
+            for (int f = 0; f < std::max(3, frames / 4); ++f) {
+                Azimuth(s.camera, 1.0);
+                const auto a = Clock::now();
+                fresh->RenderEncoded(s, {true, 85});
+                still.push_back(Ms(a, Clock::now()));
+            }
+            std::printf("| %dx%dx%d | %.1f | %.1f | %.1f | %.1f | %.0f | %.1f |\n", d[0], d[1],
+                        d[2], static_cast<double>(v.ByteCount()) / 1048576.0, Ms(t0, t1),
+                        Ms(t1, t2), Ms(t0, t2), 1000.0 / inter, 1000.0 / Median(still));
             std::remove(path.c_str());
         }
 
-        // Encode time per frame (host encoders; frames come back as 8-bit RGBA).
-        Scene s;
-        s.volume = colin;
-        s.tf = ClinicalTf(*colin);
-        s.camera = DefaultCamera(*colin);
-        s.width = 1920;
-        s.height = 1080;
-        const Image img = gpu->Render(s);
-        std::vector<double> jpeg, png;
-        std::size_t jb = 0, pb = 0;
-        for (int f = 0; f < 10; ++f) {
-            auto a = Clock::now();
-            jb = EncodeJpeg(img, 85).size();
-            jpeg.push_back(Ms(a, Clock::now()));
-            a = Clock::now();
-            pb = EncodePng(img).size();
-            png.push_back(Ms(a, Clock::now()));
-        }
+        // From scene to bytes, as the daemon sends frames: render (+ GPU upscale) + encode.
+        std::printf("\nJPEG encoder: %s\n\n", gpu->JpegEncoder().c_str());
         std::printf(
-            "\nEncode 1920x1080 (libjpeg-turbo q85): %.2f ms, %zu bytes; PNG (libspng): %.2f ms, "
-            "%zu bytes\n",
-            Median(jpeg), jb, Median(png), pb);
+            "| volume | size | quality | path | median ms scene to bytes | encode ms | bytes "
+            "|\n|---|---|---|---|---|---|---|\n");
+        for (const Case& c : cases) {
+            for (Quality q : {Quality::kInteractive, Quality::kStill}) {
+                Scene s;
+                s.volume = c.vol;
+                s.tf = ClinicalTf(*c.vol);
+                s.camera = DefaultCamera(*c.vol);
+                Azimuth(s.camera, 30);
+                s.settings.quality = q;
+                s.width = 1920;
+                s.height = 1080;
+                const char* qn = q == Quality::kStill ? "still" : "interactive";
+                std::size_t bytes = 0;
+                double enc = 0;
+                const double only = TimePath(*gpu, s, frames, Path::kRenderOnly, 85, &bytes, &enc);
+                std::printf(
+                    "| %s | 1920x1080 | %s | Render() to host RGBA, no encode | %.2f | | "
+                    "|\n",
+                    c.name.c_str(), qn, only);
+                const double host =
+                    TimePath(*gpu, s, frames, Path::kRenderThenHostJpeg, 85, &bytes, &enc);
+                std::printf(
+                    "| %s | 1920x1080 | %s | baseline: Render() + libjpeg-turbo q85 | "
+                    "%.2f | %.2f | %zu |\n",
+                    c.name.c_str(), qn, host, enc, bytes);
+                const double dev =
+                    TimePath(*gpu, s, frames, Path::kEncodedOnDevice, 85, &bytes, &enc);
+                std::printf(
+                    "| %s | 1920x1080 | %s | RenderEncoded() q85 (%s) | %.2f | %.2f | %zu "
+                    "|\n",
+                    c.name.c_str(), qn, gpu->JpegEncoder().c_str(), dev, enc, bytes);
+            }
+        }
+        {
+            Scene s;
+            s.volume = colin;
+            s.tf = ClinicalTf(*colin);
+            s.camera = DefaultCamera(*colin);
+            s.width = 1920;
+            s.height = 1080;
+            const Image img = gpu->Render(s);
+            std::vector<double> png;
+            std::size_t pb = 0;
+            for (int f = 0; f < 10; ++f) {
+                auto a = Clock::now();
+                pb = EncodePng(img).size();
+                png.push_back(Ms(a, Clock::now()));
+            }
+            std::printf("\nPNG (libspng) 1920x1080 still on the host: %.2f ms, %zu bytes\n",
+                        Median(png), pb);
+        }
+
+        // Concurrent sessions: T threads, each turning its own camera, through RenderEncoded()
+        // (interactive JPEG, 1080p, Colin27): aggregate frames per second against one thread.
+        std::printf(
+            "\n| sessions (threads) | frames | wall s | aggregate fps | per-session fps "
+            "|\n|---|---|---|---|---|\n");
+        for (int threads : {1, 2, 4, 8}) {
+            const int per = std::max(20, frames * 4);
+            std::vector<std::thread> pool;
+            const auto a = Clock::now();
+            for (int t = 0; t < threads; ++t) {
+                pool.emplace_back([&, t] {
+                    Scene s;
+                    s.volume = colin;
+                    s.tf = ClinicalTf(*colin);
+                    s.camera = DefaultCamera(*colin);
+                    Azimuth(s.camera, 10.0 * t);
+                    s.settings.quality = Quality::kInteractive;
+                    s.width = 1920;
+                    s.height = 1080;
+                    for (int f = 0; f < per; ++f) {
+                        Azimuth(s.camera, 1.0);
+                        gpu->RenderEncoded(s, {false, 85});
+                    }
+                });
+            }
+            for (auto& th : pool) th.join();
+            const double sec = Ms(a, Clock::now()) / 1000.0;
+            std::printf("| %d | %d | %.3f | %.0f | %.0f |\n", threads, threads * per, sec,
+                        threads * per / sec, per / sec);
+        }
+
+        // Isosurface meshes: the GPU extractor against the CPU extractor (all cores) in the
+        // same run, same options.
+        std::printf(
+            "\n| volume | iso | triangles | GPU total ms | classify | scan | emit | download | "
+            "normals (host) | GPU scratch MiB | CPU ms (%u threads) |\n"
+            "|---|---|---|---|---|---|---|---|---|---|---|\n",
+            std::max(1u, std::thread::hardware_concurrency()));
+        for (const Case& c : cases) {
+            const auto range = c.vol->ValueRange();
+            mesh::ExtractOptions o;
+            o.iso_value = c.vol == colin ? 40.0 : range[0] + 0.5 * (range[1] - range[0]);
+            o.threads = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
+            cuda::GpuMeshTimings t;
+            gpu->ExtractIsosurfaceTimed(c.vol, o, &t);  // warm-up
+            std::vector<double> total;
+            mesh::Mesh m;
+            for (int f = 0; f < 5; ++f) {
+                m = gpu->ExtractIsosurfaceTimed(c.vol, o, &t);
+                total.push_back(t.total_ms);
+            }
+            std::vector<double> cpu;
+            for (int f = 0; f < 3; ++f) {
+                const auto a = Clock::now();
+                const mesh::Mesh mc = mesh::ExtractIsosurface(*c.vol, o);
+                cpu.push_back(Ms(a, Clock::now()));
+                if (mc.triangles.size() != m.triangles.size()) {
+                    std::printf("MISMATCH: CPU %zu triangles, GPU %zu\n", mc.triangles.size(),
+                                m.triangles.size());
+                }
+            }
+            std::printf(
+                "| %s | %.1f | %zu | %.1f | %.2f | %.2f | %.2f | %.2f | %.1f | %.0f | %.1f "
+                "|\n",
+                c.name.c_str(), o.iso_value, m.triangles.size(), Median(total), t.classify_ms,
+                t.scan_ms, t.emit_ms, t.download_ms, t.normals_ms,
+                static_cast<double>(t.device_bytes) / 1048576.0, Median(cpu));
+        }
         const auto ms = gpu->MemoryStats();
         std::printf(
             "Device memory: %.1f MiB held by %d volumes, budget %.0f MiB, device %.0f MiB total\n",

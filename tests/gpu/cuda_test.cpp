@@ -7,11 +7,13 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <thread>
 
 #include "cuda/cuda_renderer.h"
 #include "renderer/cpu_renderer.h"
 #include "renderer/error.h"
 #include "renderer/io/reader.h"
+#include "renderer/mesh/mesh.h"
 #include "tests/test_util.h"
 
 namespace surlens {
@@ -142,6 +144,22 @@ TEST(CudaAgreement, FeaturesMatchTheCpu) {
     s = ColinScene(BlendMode::kComposite, "MR-Default");
     s.settings.quality = Quality::kInteractive;
     check(s, "interactive quality");
+    // Pre-integrated classification with a smooth TF and with a sharp one (CT-Soft-Tissue's
+    // 7-unit opacity step, placed on this MR's values), at both levels.
+    for (Quality q : {Quality::kStill, Quality::kInteractive}) {
+        s = ColinScene(BlendMode::kComposite, "MR-Default");
+        s.settings.quality = q;
+        s.settings.preintegration = Preintegration::kOn;
+        check(s, q == Quality::kStill ? "pre-integration on, still"
+                                      : "pre-integration on, interactive");
+        s.tf = MakePreset("CT-Soft-Tissue", ComputeHistogram(*s.volume));
+        s.tf.Shift(100 - s.tf.VisibleRange()[0]);
+        check(s, q == Quality::kStill ? "sharp TF, pre-integrated, still"
+                                      : "sharp TF, pre-integrated, interactive");
+        s.settings.preintegration = Preintegration::kOff;
+        check(s, q == Quality::kStill ? "sharp TF, post-classified, still"
+                                      : "sharp TF, post-classified, interactive");
+    }
     s.settings.quality = Quality::kReference;
     s.width = s.height = 128;
     check(s, "reference quality (double)");
@@ -208,6 +226,230 @@ TEST(CudaBackend, DeterministicAndClosedForm) {
     const double expected = 255.0 * (1 - std::pow(0.95, 32.0));
     for (std::size_t p = 0; p < img.PixelCount(); ++p)
         ASSERT_NEAR(img.rgba[p * 4 + 3], expected, 1.0);
+}
+
+TEST(CudaBackend, SkipGridVisibilityIsBuiltOnTheGpu) {
+    REQUIRE_GPU();
+    CpuRenderer cpu;
+    auto gpu = cuda::CreateCudaRenderer();
+    for (BlendMode mode : {BlendMode::kComposite, BlendMode::kIsosurface}) {
+        Scene s = ColinScene(mode, "MR-Default");
+        s.tf.Shift(30);  // another TF than the other tests: the grid follows it
+        RenderStats cs, gs;
+        const Image a = cpu.Render(s, &cs), b = gpu->Render(s, &gs);
+        std::printf(
+            "%s: skip-grid visibility on the GPU %.4f ms; skipped %llu of %llu samples "
+            "(CPU skipped %llu); PSNR %.2f dB\n",
+            BlendModeName(mode), gs.skip_grid_ms, static_cast<unsigned long long>(gs.skipped),
+            static_cast<unsigned long long>(gs.samples + gs.skipped),
+            static_cast<unsigned long long>(cs.skipped), Psnr(a, b));
+        EXPECT_GT(gs.skip_grid_ms, 0.0);
+        EXPECT_GT(gs.skipped, 0u);
+        EXPECT_GE(Psnr(a, b), 45.0);
+    }
+}
+
+TEST(CudaBackend, JpegOnTheGpuMatchesTheHostEncoder) {
+    REQUIRE_GPU();
+    auto gpu = cuda::CreateCudaRenderer();
+    std::printf("JPEG encoder: %s\n", gpu->JpegEncoder().c_str());
+    for (Quality q : {Quality::kInteractive, Quality::kStill}) {
+        Scene s = ColinScene(BlendMode::kComposite, "MR-Default");
+        s.settings.quality = q;
+        s.width = 640;
+        s.height = 480;
+        const Image lossless = gpu->Render(s);
+        for (int quality : {85, 95}) {
+            RenderStats st;
+            const EncodedFrame f = gpu->RenderEncoded(s, {false, quality}, &st);
+            const EncodedFrame host = EncodeOnHost(lossless, {false, quality});
+            const Image decoded = DecodeJpeg(f.bytes.data(), f.bytes.size());
+            ASSERT_EQ(decoded.width, 640);
+            ASSERT_EQ(decoded.height, 480);
+            const double p_gpu = Psnr(lossless, decoded);
+            const double p_host = Psnr(lossless, DecodeJpeg(host.bytes.data(), host.bytes.size()));
+            std::printf(
+                "%s q%d: %s %zu bytes %.3f ms, PSNR %.2f dB vs lossless; host %zu bytes "
+                "%.3f ms, %.2f dB\n",
+                q == Quality::kStill ? "still" : "interactive", quality, f.encoder.c_str(),
+                f.bytes.size(), f.encode_ms, p_gpu, host.bytes.size(), host.encode_ms, p_host);
+            EXPECT_FALSE(f.png);
+            // Same quality setting and chroma rule: within 1.5 dB of the host encoder.
+            EXPECT_GE(p_gpu, p_host - 1.5);
+            EXPECT_GE(p_gpu, 34.0);
+        }
+    }
+    // PNG stills still go through the host's lossless encoder, pixel for pixel.
+    Scene s = ColinScene(BlendMode::kComposite, "MR-Default");
+    const EncodedFrame png = gpu->RenderEncoded(s, {true, 85});
+    const Image decoded = DecodePng(png.bytes.data(), png.bytes.size());
+    const Image direct = gpu->Render(s);
+    ASSERT_EQ(decoded.rgba.size(), direct.rgba.size());
+    std::size_t differ = 0;  // RGB: the PNG of a frame carries no alpha
+    for (std::size_t i = 0; i < direct.rgba.size(); ++i) {
+        if (i % 4 != 3 && decoded.rgba[i] != direct.rgba[i]) ++differ;
+    }
+    EXPECT_EQ(differ, 0u);
+}
+
+// Canonical form of a mesh: triangles as sorted position triples (rotated to start at the
+// smallest vertex, orientation kept), for comparing extractors that number vertices differently.
+std::vector<std::array<float, 9>> Canonical(const mesh::Mesh& m) {
+    std::vector<std::array<float, 9>> out;
+    out.reserve(m.triangles.size());
+    for (const auto& t : m.triangles) {
+        std::array<mesh::Vec3f, 3> p = {m.positions[t[0]], m.positions[t[1]], m.positions[t[2]]};
+        const int first = static_cast<int>(std::min_element(p.begin(), p.end()) - p.begin());
+        std::rotate(p.begin(), p.begin() + first, p.end());
+        out.push_back(
+            {p[0][0], p[0][1], p[0][2], p[1][0], p[1][1], p[1][2], p[2][0], p[2][1], p[2][2]});
+    }
+    std::sort(out.begin(), out.end());
+    return out;
+}
+
+void ExpectSameMesh(const mesh::Mesh& cpu, const mesh::Mesh& gpu, const char* what) {
+    const mesh::MeshStats a = mesh::ComputeStats(cpu), b = mesh::ComputeStats(gpu);
+    std::printf(
+        "%s: CPU %llu triangles %.3f mm2 %.3f mm3; GPU %llu triangles %.3f mm2 %.3f mm3, "
+        "watertight %d\n",
+        what, static_cast<unsigned long long>(a.triangles), a.area_mm2, a.volume_mm3,
+        static_cast<unsigned long long>(b.triangles), b.area_mm2, b.volume_mm3,
+        b.Watertight() ? 1 : 0);
+    EXPECT_EQ(a.triangles, b.triangles) << what;
+    EXPECT_EQ(a.vertices, b.vertices) << what;
+    EXPECT_EQ(a.Watertight(), b.Watertight()) << what;
+    EXPECT_NEAR(a.area_mm2, b.area_mm2, 1e-6 * a.area_mm2) << what;
+    EXPECT_NEAR(a.volume_mm3, b.volume_mm3, 1e-6 * std::abs(a.volume_mm3)) << what;
+    const auto ca = Canonical(cpu), cb = Canonical(gpu);
+    ASSERT_EQ(ca.size(), cb.size());
+    std::size_t differ = 0;
+    float worst = 0;
+    for (std::size_t i = 0; i < ca.size(); ++i) {
+        for (int k = 0; k < 9; ++k) worst = std::max(worst, std::abs(ca[i][k] - cb[i][k]));
+        if (ca[i] != cb[i]) ++differ;
+    }
+    std::printf("%s: %zu of %zu triangles differ in any coordinate, worst %.3g mm\n", what, differ,
+                ca.size(), static_cast<double>(worst));
+    EXPECT_LE(worst, 1e-4f) << what;
+}
+
+TEST(CudaMesh, SameSurfaceAsTheCpuExtractor) {
+    REQUIRE_GPU();
+    auto gpu = cuda::CreateCudaRenderer();
+    const auto colin = Colin();
+    mesh::ExtractOptions o;
+    o.iso_value = 60;
+    cuda::GpuMeshTimings t;
+    const mesh::Mesh g = gpu->ExtractIsosurfaceTimed(colin, o, &t);
+    ASSERT_TRUE(t.on_gpu);
+    std::printf(
+        "Colin27 ch2 iso 60 on the GPU: total %.2f ms (classify %.2f, scan %.2f, emit "
+        "%.2f, download %.2f, normals %.2f), %llu MiB scratch\n",
+        t.total_ms, t.classify_ms, t.scan_ms, t.emit_ms, t.download_ms, t.normals_ms,
+        static_cast<unsigned long long>(t.device_bytes >> 20));
+    const mesh::Mesh c = mesh::ExtractIsosurface(*colin, o);
+    ExpectSameMesh(c, g, "Colin27 iso 60");
+    // Normals: unit, and the CPU's up to summation order (matched through sorted positions).
+    ASSERT_EQ(g.normals.size(), g.positions.size());
+    std::vector<std::pair<mesh::Vec3f, mesh::Vec3f>> ca, cg;
+    for (std::size_t i = 0; i < c.positions.size(); ++i)
+        ca.push_back({c.positions[i], c.normals[i]});
+    for (std::size_t i = 0; i < g.positions.size(); ++i)
+        cg.push_back({g.positions[i], g.normals[i]});
+    std::sort(ca.begin(), ca.end());
+    std::sort(cg.begin(), cg.end());
+    ASSERT_EQ(ca.size(), cg.size());
+    double worst = 0;
+    std::size_t off = 0;  // vertices whose faces nearly cancel amplify the summation order
+    for (std::size_t i = 0; i < ca.size(); ++i) {
+        ASSERT_EQ(ca[i].first, cg[i].first);
+        double d = 0;
+        for (int k = 0; k < 3; ++k) {
+            d = std::max(d, static_cast<double>(std::abs(ca[i].second[k] - cg[i].second[k])));
+        }
+        worst = std::max(worst, d);
+        if (d > 1e-4) ++off;
+    }
+    std::printf("normals: worst component difference CPU vs GPU %.3g; %zu of %zu over 1e-4\n",
+                worst, off, ca.size());
+    EXPECT_LE(off, ca.size() / 10000);
+    // Deterministic.
+    const mesh::Mesh g2 = gpu->ExtractIsosurface(colin, o);
+    EXPECT_EQ(g2.positions, g.positions);
+    EXPECT_EQ(g2.normals, g.normals);
+    EXPECT_EQ(g2.triangles, g.triangles);
+    // A crop box, and every scalar type (f64 goes through f32 on the GPU).
+    o.crop = mesh::CropBox{{20, 30, 10}, {150, 160, 120}};
+    ExpectSameMesh(mesh::ExtractIsosurface(*colin, o), gpu->ExtractIsosurface(colin, o),
+                   "Colin27 iso 60, crop box");
+    for (ScalarType type : {ScalarType::kU8, ScalarType::kI8, ScalarType::kU16, ScalarType::kI16,
+                            ScalarType::kU32, ScalarType::kI32, ScalarType::kF32}) {
+        auto v = Phantom(type);
+        v->spacing = {0.8, 0.9, 1.7};
+        v->axes = {{{-1, 0, 0}, {0, 1, 0}, {0, 0, 1}}};  // a mirrored axis: winding flips
+        const auto range = v->ValueRange();
+        mesh::ExtractOptions po;
+        po.iso_value = range[0] + 0.55 * (range[1] - range[0]);
+        ExpectSameMesh(mesh::ExtractIsosurface(*v, po), gpu->ExtractIsosurface(v, po),
+                       ScalarTypeName(type));
+    }
+}
+
+TEST(CudaMesh, ErrorsAreTheCpuErrors) {
+    REQUIRE_GPU();
+    auto gpu = cuda::CreateCudaRenderer();
+    const auto colin = Colin();
+    mesh::ExtractOptions o;
+    o.iso_value = 1e9;  // outside the range
+    try {
+        gpu->ExtractIsosurface(colin, o);
+        FAIL() << "no error";
+    } catch (const Error& e) {
+        EXPECT_EQ(e.code(), ErrorCode::kInvalidArgument);
+        EXPECT_NE(std::string(e.what()).find("outside the data range"), std::string::npos);
+    }
+    o.iso_value = 60;
+    o.max_triangles = 1000;
+    try {
+        gpu->ExtractIsosurface(colin, o);
+        FAIL() << "no error";
+    } catch (const Error& e) {
+        EXPECT_EQ(e.code(), ErrorCode::kResourceExhausted);
+    }
+    // The renderer keeps serving afterwards.
+    o.max_triangles = 200'000'000;
+    EXPECT_GT(gpu->ExtractIsosurface(colin, o).triangles.size(), 1000u);
+}
+
+TEST(CudaBackend, ConcurrentSessionsGetTheirOwnFrames) {
+    REQUIRE_GPU();
+    auto gpu = cuda::CreateCudaRenderer();
+    // Four sessions with different cameras and modes render at once, repeatedly; every frame must
+    // equal the frame the same scene gives alone.
+    std::vector<Scene> scenes;
+    std::vector<Image> alone;
+    for (int t = 0; t < 4; ++t) {
+        Scene s = ColinScene(t % 2 ? BlendMode::kMip : BlendMode::kComposite,
+                             t % 2 ? "MR-MIP" : "MR-Default");
+        Azimuth(s.camera, 40.0 * t);
+        s.settings.quality = t < 2 ? Quality::kInteractive : Quality::kStill;
+        scenes.push_back(s);
+        alone.push_back(gpu->Render(s));
+    }
+    std::vector<int> mismatches(4, 0);
+    std::vector<std::thread> pool;
+    for (int t = 0; t < 4; ++t) {
+        pool.emplace_back([&, t] {
+            for (int f = 0; f < 25; ++f) {
+                if (gpu->Render(scenes[static_cast<std::size_t>(t)]).rgba !=
+                    alone[static_cast<std::size_t>(t)].rgba)
+                    ++mismatches[static_cast<std::size_t>(t)];
+            }
+        });
+    }
+    for (auto& th : pool) th.join();
+    for (int t = 0; t < 4; ++t) EXPECT_EQ(mismatches[static_cast<std::size_t>(t)], 0) << t;
 }
 
 TEST(CudaBackend, MemoryBudgetEvictsAndRefusesClearly) {

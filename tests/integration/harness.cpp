@@ -15,6 +15,7 @@
 #include <boost/beast/http.hpp>
 #include <boost/beast/ssl.hpp>
 #include <boost/beast/websocket.hpp>
+#include <cstdlib>
 #include <cstring>
 #include <deque>
 #include <fstream>
@@ -34,10 +35,25 @@ namespace net = boost::asio;
 using tcp = net::ip::tcp;
 using Clock = std::chrono::steady_clock;
 
-fs::path DataDir() { return fs::path(SURLENS_DATA_DIR); }
+// Build-time paths, each overridable from the environment so that the binaries run on another
+// machine (the GPU machine gets a copy of the binaries, not of the build tree).
+namespace {
+std::string EnvOr(const char* name, const char* fallback) {
+    const char* v = std::getenv(name);
+    return v && *v ? v : fallback;
+}
+fs::path ScratchRoot() {
+    return fs::path(EnvOr("SURLENS_TEST_SCRATCH", SURLENS_BINARY_DIR "/test-scratch")) /
+           "integration";
+}
+}  // namespace
+
+fs::path DataDir() { return fs::path(EnvOr("SURLENS_DATA_DIR", SURLENS_DATA_DIR)); }
+
+std::string ServerBin() { return EnvOr("SURLENS_TEST_SERVER_BIN", SURLENS_SERVER_BIN); }
 
 fs::path Scratch(const std::string& name) {
-    const fs::path dir = fs::path(SURLENS_BINARY_DIR) / "test-scratch" / "integration" / name;
+    const fs::path dir = ScratchRoot() / name;
     std::error_code ec;
     fs::remove_all(dir, ec);
     fs::create_directories(dir);
@@ -53,7 +69,7 @@ std::string ReadFile(const fs::path& p) {
 // Daemon
 
 Daemon::Daemon(const std::string& name, DaemonOptions o) : name_(name) {
-    scratch_ = fs::path(SURLENS_BINARY_DIR) / "test-scratch" / "integration" / name;
+    scratch_ = ScratchRoot() / name;
     std::error_code ec;
     fs::create_directories(scratch_, ec);
     state_dir_ = o.state_dir.empty() ? scratch_ / "state" : o.state_dir;
@@ -71,7 +87,7 @@ Daemon::~Daemon() {
 }
 
 void Daemon::Spawn(const DaemonOptions& o) {
-    std::vector<std::string> args = {SURLENS_SERVER_BIN, "--state-dir", state_dir_.string()};
+    std::vector<std::string> args = {ServerBin(), "--state-dir", state_dir_.string()};
     std::map<std::string, std::string> env;
     for (char** e = environ; *e; ++e) {
         const std::string kv = *e;
@@ -111,8 +127,7 @@ void Daemon::Spawn(const DaemonOptions& o) {
     posix_spawn_file_actions_destroy(&fa);
     if (rc != 0) {
         pid_ = -1;
-        throw std::runtime_error(std::string("cannot start ") + SURLENS_SERVER_BIN + ": " +
-                                 std::strerror(rc));
+        throw std::runtime_error("cannot start " + ServerBin() + ": " + std::strerror(rc));
     }
 }
 

@@ -23,6 +23,8 @@ using namespace std::chrono_literals;
 
 // The data folder scripts/setup.sh fills, and a fresh scratch folder per test.
 fs::path DataDir();
+// The daemon binary under test (SURLENS_TEST_SERVER_BIN overrides the build's).
+std::string ServerBin();
 fs::path Scratch(const std::string& name);  // name: usually the test's name
 
 struct DaemonOptions {

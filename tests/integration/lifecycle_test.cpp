@@ -27,8 +27,7 @@ std::string TestName() {
 // Runs the binary with arguments, returns {exit status, stdout+stderr}.
 std::pair<int, std::string> RunBinary(const std::string& args) {
     const fs::path out = Scratch(TestName()) / "out.txt";
-    const std::string cmd =
-        std::string("'") + SURLENS_SERVER_BIN + "' " + args + " >'" + out.string() + "' 2>&1";
+    const std::string cmd = "'" + ServerBin() + "' " + args + " >'" + out.string() + "' 2>&1";
     const int rc = std::system(cmd.c_str());
     return {WIFEXITED(rc) ? WEXITSTATUS(rc) : -1, ReadFile(out)};
 }
