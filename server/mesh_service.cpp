@@ -2,6 +2,7 @@
 // the state folder's temporary folder, streamed back in 1 MiB chunks (read one at a time, so a
 // large mesh never sits in memory twice).
 #include <fstream>
+#include <optional>
 
 #include "server/grpc_util.h"
 #include "server/mesh_job.h"
@@ -72,24 +73,31 @@ class MeshReactor final : public grpc::ServerWriteReactor<pb::MeshChunk> {
             status = core_.Count(StatusOf(std::current_exception()));
         }
         slot.Release();  // the mesh is made; streaming it back needs no mesh worker
-        std::lock_guard<std::mutex> lock(mutex_);
-        if (!status.ok() || cancelled_) {
-            FinishLocked(cancelled_ ? ApiStatus{grpc::StatusCode::CANCELLED, "cancelled."}
-                                    : status);
-            return;
+        // This runs on a mesh worker, not in a gRPC reaction: once Finish is called, OnDone may
+        // delete the reactor on another thread, so Finish is called after the lock is released.
+        std::optional<ApiStatus> finish;
+        {
+            std::lock_guard<std::mutex> lock(mutex_);
+            if (!status.ok() || cancelled_) {
+                finish = cancelled_ ? ApiStatus{grpc::StatusCode::CANCELLED, "cancelled."} : status;
+            } else {
+                file_ = std::move(file);
+                in_.open(file_.path, std::ios::binary);
+                if (!in_) {
+                    finish = core_.Count({grpc::StatusCode::INTERNAL,
+                                          "the mesh file could not be read back on the daemon."});
+                } else {
+                    first_ = true;
+                    triangles_ = file_.stats.triangles;
+                    area_ = file_.stats.area_mm2;
+                    volume_ = file_.stats.volume_mm3;
+                    WriteNextLocked();  // the first chunk always writes: no Finish here
+                }
+            }
+            if (finish && finished_) finish.reset();
+            if (finish) finished_ = true;
         }
-        file_ = std::move(file);
-        in_.open(file_.path, std::ios::binary);
-        if (!in_) {
-            FinishLocked(core_.Count({grpc::StatusCode::INTERNAL,
-                                      "the mesh file could not be read back on the daemon."}));
-            return;
-        }
-        first_ = true;
-        triangles_ = file_.stats.triangles;
-        area_ = file_.stats.area_mm2;
-        volume_ = file_.stats.volume_mm3;
-        WriteNextLocked();
+        if (finish) Finish(finish->ToGrpc());
     }
 
     void WriteNextLocked() {
