@@ -309,6 +309,18 @@ Scene SceneFromProto(const pb::Scene& p, VolumeStore& store, const FrameLimits& 
         rs.clip_planes.push_back({FromProto(cp.point()), FromProto(cp.normal())});
     }
     rs.stereo_anaglyph = ps.stereo_anaglyph();
+    switch (ps.preintegration()) {
+        case pb::PREINTEGRATION_ON:
+            rs.preintegration = Preintegration::kOn;
+            break;
+        case pb::PREINTEGRATION_OFF:
+            rs.preintegration = Preintegration::kOff;
+            break;
+        default:
+            rs.preintegration = Preintegration::kAuto;
+            break;
+    }
+    rs.hardware_trilinear = ps.trilinear() != pb::TRILINEAR_SOFTWARE;
     if (ps.has_highlight()) {
         const auto& h = ps.highlight();
         rs.highlight = Highlight{h.lo(), h.hi(), h.r(), h.g(), h.b(), h.opacity()};

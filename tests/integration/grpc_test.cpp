@@ -303,6 +303,44 @@ TEST(Grpc, RenderReturnsAPngOfTheRequestedSizeWithStats) {
     EXPECT_EQ(f.format(), pb::IMAGE_FORMAT_PNG);
 }
 
+TEST(Grpc, PreintegrationAndTrilinearSettingsReachTheRenderer) {
+    Daemon d(TestName());
+    const pb::VolumeInfo info = LoadOrDie(*d.Volumes(), kCh2);
+    auto render = d.Renders();
+    // A sharp TF: opacity jumps from 0 to 0.9 within one unit of the T1's values.
+    pb::RenderRequest req;
+    *req.mutable_scene() = SmallScene(info.id(), 96, 96);
+    pb::TransferFunction* tf = req.mutable_scene()->mutable_transfer_function();
+    for (double x : {0.0, 255.0}) {
+        pb::ColourPoint* c = tf->add_colour();
+        c->set_x(x);
+        c->set_r(1);
+        c->set_g(0.9);
+        c->set_b(0.8);
+    }
+    const double steps[][2] = {{0, 0}, {80, 0}, {81, 0.9}, {82, 0}, {255, 0}};
+    for (const auto& p : steps) {
+        pb::OpacityPoint* o = tf->add_opacity();
+        o->set_x(p[0]);
+        o->set_a(p[1]);
+    }
+    auto frame = [&](pb::Preintegration pre, pb::Trilinear tri) {
+        req.mutable_scene()->mutable_settings()->set_preintegration(pre);
+        req.mutable_scene()->mutable_settings()->set_trilinear(tri);
+        pb::Frame f;
+        const grpc::Status s = render->Render(Ctx(60s).get(), req, &f);
+        EXPECT_TRUE(s.ok()) << s.error_message();
+        return f.image();
+    };
+    const std::string on = frame(pb::PREINTEGRATION_ON, pb::TRILINEAR_SOFTWARE);
+    const std::string off = frame(pb::PREINTEGRATION_OFF, pb::TRILINEAR_SOFTWARE);
+    const std::string automatic = frame(pb::PREINTEGRATION_UNSPECIFIED, pb::TRILINEAR_SOFTWARE);
+    EXPECT_NE(on, off) << "pre-integration must change a sharp TF's frame";
+    EXPECT_EQ(automatic, on) << "auto pre-integrates a sharp TF";
+    // Hardware trilinear exists on the GPU only; either way the frame renders.
+    EXPECT_FALSE(frame(pb::PREINTEGRATION_ON, pb::TRILINEAR_HARDWARE).empty());
+}
+
 TEST(Grpc, RenderErrorsNameTheField) {
     Daemon d(TestName());
     const pb::VolumeInfo info = LoadOrDie(*d.Volumes(), kCh2);
