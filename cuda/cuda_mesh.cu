@@ -19,6 +19,7 @@
 #include <mutex>
 #include <string>
 
+#include "cuda/cuda_check.h"
 #include "cuda/cuda_mesh.h"
 #include "renderer/error.h"
 #include "renderer/mesh/marching_tables.h"
@@ -45,14 +46,7 @@ struct Lattice {
     int flip;        // the map's determinant is negative: reverse the winding
 };
 
-void Check(cudaError_t e, const char* what) {
-    if (e != cudaSuccess) {
-        cudaGetLastError();
-        const ErrorCode code =
-            e == cudaErrorMemoryAllocation ? ErrorCode::kResourceExhausted : ErrorCode::kInternal;
-        Fail(code, std::string("CUDA mesh extraction: ") + what + ": " + cudaGetErrorString(e));
-    }
-}
+void Check(cudaError_t e, const char* what) { CheckCuda(e, "CUDA mesh extraction", what); }
 
 // Real value of lattice sample (gx, gy, gz); NaN for padding and non-finite data.
 template <typename Texel>

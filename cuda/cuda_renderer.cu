@@ -18,6 +18,7 @@
 #include <mutex>
 #include <vector>
 
+#include "cuda/cuda_check.h"
 #include "cuda/cuda_mesh.h"
 #include "cuda/cuda_renderer.h"
 #include "cuda/nvjpeg.h"
@@ -30,13 +31,7 @@ namespace surlens::cuda {
 
 namespace {
 
-void Check(cudaError_t e, const char* what) {
-    if (e != cudaSuccess) {
-        const ErrorCode code =
-            e == cudaErrorMemoryAllocation ? ErrorCode::kResourceExhausted : ErrorCode::kInternal;
-        Fail(code, std::string("CUDA: ") + what + ": " + cudaGetErrorString(e));
-    }
-}
+void Check(cudaError_t e, const char* what) { CheckCuda(e, "CUDA", what); }
 
 // Samplers over a 3-D texture. Index coordinates have voxel centres at integers; textures at +0.5.
 template <typename T>
@@ -738,15 +733,7 @@ class CudaRenderer final : public CudaRendererApi {
         FrameContext& c = *f.main.ctx;
         int w = 0, h = 0;
         if (scene.settings.stereo_anaglyph) {
-            double sep = scene.settings.eye_separation_mm;
-            if (!(sep > 0)) {
-                const Vec3d& a = scene.camera.position;
-                const Vec3d& b = scene.camera.focal_point;
-                sep = std::sqrt((a[0] - b[0]) * (a[0] - b[0]) + (a[1] - b[1]) * (a[1] - b[1]) +
-                                (a[2] - b[2]) * (a[2] - b[2])) /
-                      30.0;
-            }
-            const auto eyes = StereoEyes(scene.camera, sep);
+            const auto eyes = StereoEyes(scene.camera, scene.settings.eye_separation_mm);
             f.other = ContextLease(this);
             RenderEye(scene, eyes.first, f, c, &w, &h);
             RenderEye(scene, eyes.second, f, *f.other.ctx, &w, &h);

@@ -116,6 +116,7 @@ void Dolly(Camera& c, double factor) {
 }
 
 std::pair<Camera, Camera> StereoEyes(const Camera& c, double separation_mm) {
+    if (!(separation_mm > 0)) separation_mm = Norm(Sub(c.focal_point, c.position)) / 30.0;
     Vec3d f, r, u;
     ViewBasis(c, &f, &r, &u);
     Camera left = c, right = c;

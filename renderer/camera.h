@@ -41,7 +41,8 @@ void Pan(Camera& c, double dx_mm, double dy_mm);
 void Dolly(Camera& c, double factor);
 
 // Left and right eye cameras for stereo, eyes separated by `separation_mm`, converging at the focal
-// point (toe-in, as VTK does for anaglyph).
+// point (toe-in, as VTK does for anaglyph). A separation that is not positive means the default:
+// 1/30 of the distance from the eye to the focal point.
 std::pair<Camera, Camera> StereoEyes(const Camera& c, double separation_mm);
 
 // Unit vectors of the view: forward (eye to focal point), right, up (orthonormal).

@@ -171,17 +171,7 @@ Image CpuRenderer::Render(const Scene& scene, RenderStats* stats) {
     const auto start = std::chrono::steady_clock::now();
     Image img;
     if (scene.settings.stereo_anaglyph) {
-        Vec3d f, r, u;
-        ViewBasis(scene.camera, &f, &r, &u);
-        double sep = scene.settings.eye_separation_mm;
-        if (!(sep > 0)) {
-            const Vec3d& a = scene.camera.position;
-            const Vec3d& b = scene.camera.focal_point;
-            sep = std::sqrt((a[0] - b[0]) * (a[0] - b[0]) + (a[1] - b[1]) * (a[1] - b[1]) +
-                            (a[2] - b[2]) * (a[2] - b[2])) /
-                  30.0;
-        }
-        const auto eyes = StereoEyes(scene.camera, sep);
+        const auto eyes = StereoEyes(scene.camera, scene.settings.eye_separation_mm);
         const Image left = ToImage(RenderEye(scene, eyes.first, stats));
         const Image right = ToImage(RenderEye(scene, eyes.second, stats));
         img = Image(left.width, left.height);
