@@ -208,6 +208,19 @@ SURLENS_HD SURLENS_INLINE V3<T> Shade(V3<T> colour, V3<T> grad, V3<T> to_light, 
     return V3<T>{colour.x * k + spec, colour.y * k + spec, colour.z * k + spec};
 }
 
+// The overlay label's colour at p blended over rgb by the label's opacity (label 0: none).
+template <typename T, class L>
+SURLENS_HD SURLENS_INLINE V3<T> OverlayLabel(const FrameParams<T>& P, const L& labels, V3<T> p,
+                                             V3<T> rgb) {
+    const int label = static_cast<int>(labels.Nearest(p));
+    if (!(label > 0 && label < P.labels.count)) return rgb;
+    const V4<float> lc = P.labels.rgba[label];
+    const T w = static_cast<T>(lc.w);
+    return V3<T>{rgb.x + (static_cast<T>(lc.x) - rgb.x) * w,
+                 rgb.y + (static_cast<T>(lc.y) - rgb.y) * w,
+                 rgb.z + (static_cast<T>(lc.z) - rgb.z) * w};
+}
+
 // Index of the skip-grid block holding index-space point p (clamped).
 template <typename T>
 SURLENS_HD SURLENS_INLINE int SkipBlock(const SkipGridView& g, V3<T> p, int* bx, int* by, int* bz) {
@@ -498,16 +511,7 @@ SURLENS_HD RayResult<T> MarchRay(const FrameParams<T>& P, const S& vol, const L&
                                   mean[part], ratio, gscale, stop, &rgb, &where);
                 if (!(as > T(0))) continue;
                 if (between && !P.grad_opacity.a) at = o + d * (t - step * (T(1) - where));
-                if (P.label_mode == kLabelsOverlay) {
-                    const int label = static_cast<int>(labels.Nearest(at));
-                    if (label > 0 && label < P.labels.count) {
-                        const V4<float> lc = P.labels.rgba[label];
-                        const T w = static_cast<T>(lc.w);
-                        rgb = V3<T>{rgb.x + (static_cast<T>(lc.x) - rgb.x) * w,
-                                    rgb.y + (static_cast<T>(lc.y) - rgb.y) * w,
-                                    rgb.z + (static_cast<T>(lc.z) - rgb.z) * w};
-                    }
-                }
+                if (P.label_mode == kLabelsOverlay) rgb = OverlayLabel(P, labels, at, rgb);
                 if (P.shade) {
                     if (!P.grad_opacity.a) g = Gradient(vol, P.geom.world_to_index, at);
                     rgb = Shade(rgb, g, to_light, to_eye, P.material, P.flat_gradient);
@@ -539,16 +543,7 @@ SURLENS_HD RayResult<T> MarchRay(const FrameParams<T>& P, const S& vol, const L&
             T a = c.w;
             if (!(a > T(0))) continue;
             V3<T> rgb{c.x, c.y, c.z};
-            if (P.label_mode == kLabelsOverlay) {
-                const int label = static_cast<int>(labels.Nearest(p));
-                if (label > 0 && label < P.labels.count) {
-                    const V4<float> lc = P.labels.rgba[label];
-                    const T w = static_cast<T>(lc.w);
-                    rgb = V3<T>{rgb.x + (static_cast<T>(lc.x) - rgb.x) * w,
-                                rgb.y + (static_cast<T>(lc.y) - rgb.y) * w,
-                                rgb.z + (static_cast<T>(lc.z) - rgb.z) * w};
-                }
-            }
+            if (P.label_mode == kLabelsOverlay) rgb = OverlayLabel(P, labels, p, rgb);
             if (P.shade || P.grad_opacity.a) {
                 const V3<T> g = Gradient(vol, P.geom.world_to_index, p);
                 if (P.grad_opacity.a) {
