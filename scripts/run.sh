@@ -5,5 +5,6 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 SURLENS_SETUP_BROWSER=0 scripts/setup.sh
-scripts/build.sh
+# Only what it runs: the daemon and the CLI (the viewer is plain files served from web-client/).
+scripts/build.sh surlens-server surlens-render
 exec build/server/surlens-server "$@"

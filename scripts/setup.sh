@@ -8,14 +8,14 @@ SUDO=""
 if [ "$(id -u)" != 0 ]; then SUDO="sudo"; fi
 
 PACKAGES=(
-  build-essential cmake pkg-config ninja-build git ca-certificates
+  build-essential cmake pkg-config ninja-build ccache git ca-certificates
   zlib1g-dev libspng-dev libturbojpeg0-dev libtiff-dev
   libdcmtk-dev dcmtk orthanc orthanc-dicomweb iproute2 util-linux
   libgrpc++-dev libprotobuf-dev protobuf-compiler protobuf-compiler-grpc
   libboost1.81-dev
   libgtest-dev libgmock-dev libbenchmark-dev
   clang libclang-rt-14-dev
-  python3 python3-pydicom python3-numpy python3-pil
+  python3 python3-pydicom python3-numpy python3-pil openssl
   admesh python3-vtk9 xvfb xauth
 )
 if [ "${SURLENS_SETUP_BROWSER:-1}" = 1 ]; then

@@ -8,7 +8,15 @@ import os from 'node:os';
 import path from 'node:path';
 import { fileURLToPath } from 'node:url';
 
-import { chromium } from 'playwright-core';
+// playwright-core comes from npm (`npm ci` at the repository root; scripts/test.sh runs it).
+async function loadPlaywright() {
+    try {
+        return await import('playwright-core');
+    } catch (err) {
+        throw new Error(`playwright-core is missing (${err.code || err.message}): run 'npm ci' at ` +
+            'the repository root (scripts/test.sh does)');
+    }
+}
 
 export const REPO = path.resolve(path.dirname(fileURLToPath(import.meta.url)), '..', '..');
 export const SERVER_BIN = path.resolve(REPO, process.env.SURLENS_SERVER_BIN || 'build/server/surlens-server');
@@ -106,6 +114,11 @@ export class Daemon {
 }
 
 export async function launchBrowser({ width = 1200, height = 760 } = {}) {
+    if (!fs.existsSync(CHROMIUM)) {
+        throw new Error(`Chromium is missing at ${CHROMIUM}: install the Debian package 'chromium' ` +
+            '(scripts/setup.sh installs it), or set SURLENS_CHROMIUM');
+    }
+    const { chromium } = await loadPlaywright();
     const userDataDir = fs.mkdtempSync(path.join(os.tmpdir(), 'surlens-chromium-'));
     const context = await chromium.launchPersistentContext(userDataDir, {
         executablePath: CHROMIUM,

@@ -24,6 +24,8 @@
 #include <stdexcept>
 #include <thread>
 
+#include "tests/prerequisites.h"
+
 extern char** environ;
 
 namespace surlens::itest {
@@ -585,7 +587,10 @@ std::optional<double> MetricValue(const std::string& text, const std::string& sa
 }
 
 bool MakeSelfSignedCert(const fs::path& cert, const fs::path& key) {
-    if (std::system("command -v openssl >/dev/null 2>&1") != 0) return false;
+    if (auto have = test::Have({test::kOpenssl}); !have) {
+        ADD_FAILURE() << have.message();
+        return false;
+    }
     const std::string cmd =
         "openssl req -x509 -newkey rsa:2048 -nodes -days 2 -subj /CN=localhost "
         "-addext subjectAltName=DNS:localhost,IP:127.0.0.1 -keyout '" +

@@ -23,6 +23,7 @@
 #include "renderer/error.h"
 #include "renderer/io/reader.h"
 #include "renderer/mesh/command.h"
+#include "tests/prerequisites.h"
 #include "tests/test_util.h"
 
 namespace surlens::mesh {
@@ -695,6 +696,10 @@ struct AdmeshReport {
 
 AdmeshReport RunAdmesh(const std::filesystem::path& stl) {
     AdmeshReport r;
+    if (auto have = test::Have({test::kAdmesh}); !have) {
+        ADD_FAILURE() << have.message();
+        return r;
+    }
     const std::string cmd = "admesh '" + stl.string() + "' 2>&1";
     FILE* pipe = popen(cmd.c_str(), "r");
     if (!pipe) {

@@ -19,6 +19,7 @@
 #include "renderer/io/reader.h"
 #include "renderer/io/source.h"
 #include "tests/ch2_raw.h"
+#include "tests/prerequisites.h"
 #include "tests/test_util.h"
 
 namespace surlens {
@@ -62,6 +63,7 @@ class MetaImageFiles : public ::testing::Test {
     static void SetUpTestSuite() {
         // One folder per process: ctest runs each test case as its own process, in parallel.
         dir_ = new fs::path(test::ScratchDir("metaimage_py_" + std::to_string(getpid())));
+        ASSERT_TRUE(test::Have({test::kPython, test::kNumpy}));
         const std::string cmd =
             "/usr/bin/python3 '" SURLENS_SOURCE_DIR "/tests/fixtures/convert_volume.py' '" +
             test::DataPath("mricron/ch2.nii.gz").string() + "' '" + dir_->string() + "' --mha";

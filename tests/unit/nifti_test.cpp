@@ -29,6 +29,7 @@
 #include "renderer/io/reader.h"
 #include "renderer/io/source.h"
 #include "renderer/volume.h"
+#include "tests/prerequisites.h"
 #include "tests/test_util.h"
 
 namespace surlens::io {
@@ -397,6 +398,9 @@ TEST(NiftiLimits, HugeClaimsFailFastWithoutAllocating) {
 // Real files, against what python + numpy read from them.
 
 std::map<std::string, std::vector<std::string>> PythonFacts(const fs::path& file) {
+    if (auto have = test::Have({test::kPython, test::kNumpy}); !have) {
+        throw std::runtime_error(have.message());
+    }
     const std::string cmd = "/usr/bin/python3 '" SURLENS_SOURCE_DIR
                             "/tests/fixtures/nifti_expect.py' '" +
                             file.string() + "'";

@@ -20,6 +20,7 @@
 #include "renderer/io/reader.h"
 #include "renderer/io/source.h"
 #include "tests/ch2_raw.h"
+#include "tests/prerequisites.h"
 #include "tests/test_util.h"
 
 namespace surlens {
@@ -467,6 +468,7 @@ TEST_F(StackTest, MixedFormatsOfOneSizeStack) {
 // Written by hand in convert_volume.py: 16-bit PNG (big-endian samples per the PNG spec) and
 // big-endian ("MM") uncompressed TIFF, names Slice1..Slice20, and a notes.txt to ignore.
 TEST_F(StackTest, HandWrittenPng16AndBigEndianTiff) {
+    ASSERT_TRUE(test::Have({test::kPython, test::kNumpy}));
     const std::string cmd =
         "/usr/bin/python3 '" SURLENS_SOURCE_DIR "/tests/fixtures/convert_volume.py' '" +
         test::DataPath("mricron/ch2.nii.gz").string() + "' '" + dir_.string() + "' --stack";

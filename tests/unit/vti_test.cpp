@@ -20,6 +20,7 @@
 #include "renderer/io/reader.h"
 #include "renderer/io/source.h"
 #include "tests/ch2_raw.h"
+#include "tests/prerequisites.h"
 #include "tests/test_util.h"
 
 namespace surlens {
@@ -68,6 +69,10 @@ class VtiFiles : public ::testing::Test {
     void Generate(const std::string& flag) {
         dir_ = test::ScratchDir("vti_py" + flag.substr(1) + "_" + std::to_string(getpid()));
         // --vtk needs python3-vtk9: VTK itself writes those files.
+        ASSERT_TRUE(test::Have({test::kPython, test::kNumpy}));
+        if (flag == "--vtk") {
+            ASSERT_TRUE(test::Have({test::kVtkPython}));
+        }
         const std::string cmd =
             "/usr/bin/python3 '" SURLENS_SOURCE_DIR "/tests/fixtures/convert_volume.py' '" +
             test::DataPath("mricron/ch2.nii.gz").string() + "' '" + dir_.string() + "' " + flag;
