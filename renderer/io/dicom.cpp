@@ -50,6 +50,7 @@
 #include <numbers>
 #include <set>
 #include <string>
+#include <tuple>
 #include <type_traits>
 #include <utility>
 #include <vector>
@@ -1370,9 +1371,10 @@ std::string SeriesSummary(const Scan& scan, const std::vector<std::size_t>& objs
            (o.series_description.empty() ? std::string("no description") : o.series_description);
 }
 
-}  // namespace
-
-Volume ReadDicomSeries(const fs::path& path, const ReadOptions& options) {
+// The header pass over a file or a folder: every object's records, and warnings about what was
+// skipped. Throws when nothing there is a DICOM image.
+Scan ScanDicom(const fs::path& path, const ReadOptions& options,
+               std::vector<std::string>* warnings_out) {
     InitDcmtk();
     std::error_code ec;
     if (!fs::exists(path, ec)) {
@@ -1381,11 +1383,11 @@ Volume ReadDicomSeries(const fs::path& path, const ReadOptions& options) {
     Scan scan;
     scan.root = path;
     scan.folder = fs::is_directory(path, ec);
+    std::vector<std::string>& warnings = *warnings_out;
     if (!scan.folder && !fs::is_regular_file(path, ec)) {
         Fail(ErrorCode::kInvalidArgument,
              path.string() + ": neither a folder nor a regular file; nothing to read as DICOM.");
     }
-    std::vector<std::string> warnings;
 
     try {
         if (scan.folder) {
@@ -1480,14 +1482,97 @@ Volume ReadDicomSeries(const fs::path& path, const ReadOptions& options) {
     if (scan.non_dicom > 0) {
         warnings.push_back("ignored " + std::to_string(scan.non_dicom) + " non-DICOM file(s).");
     }
+    return scan;
+}
 
-    // Series: objects grouped by SeriesInstanceUID (objects are in path order), copies of one
-    // SOP instance dropped, frames grouped into stacks; a series ranks by its largest stack.
+// Series: objects grouped by SeriesInstanceUID (objects are in path order), copies of one SOP
+// instance dropped, frames grouped into stacks.
+std::map<std::string, SeriesEntry> GroupSeries(const Scan& scan) {
     std::map<std::string, SeriesEntry> series;
     for (std::size_t n = 0; n < scan.objects.size(); ++n) {
         series[scan.objects[n].series_uid].objects.push_back(n);
     }
     for (auto& [uid, entry] : series) BuildSeries(scan, &entry);
+    return series;
+}
+
+// Voxels of a series' largest stack.
+std::uint64_t StackVoxels(const Scan& scan, const SeriesEntry& e) {
+    if (e.stacks.empty()) return 0;
+    const FrameInfo& rep = scan.frames[static_cast<std::size_t>(e.stacks[e.best_stack].front())];
+    const ObjectInfo& o = scan.objects[rep.object];
+    return std::uint64_t{o.rows} * o.cols * e.BestSize();
+}
+
+// Dose grids, segmentations and other derived grids are not what a reader opens first.
+bool DerivedGrid(const Scan& scan, const SeriesEntry& e) {
+    const std::string& m = scan.objects[e.objects.front()].modality;
+    return m == "RTDOSE" || m == "SEG" || m == "REG" || m == "RTSTRUCT";
+}
+
+// The series loaded when none is named: among the loadable ones, image series before derived
+// grids, then the most slices, then the most voxels, then the most frames. Empty when none loads.
+std::string PreferredSeries(const Scan& scan, const std::map<std::string, SeriesEntry>& series) {
+    const SeriesEntry* best = nullptr;
+    std::string best_uid;
+    auto key = [&](const SeriesEntry& e) {
+        return std::make_tuple(!DerivedGrid(scan, e), e.BestSize(), StackVoxels(scan, e), e.frames);
+    };
+    for (const auto& [uid, entry] : series) {
+        if (entry.stacks.empty()) continue;
+        if (best == nullptr || key(entry) > key(*best)) {
+            best = &entry;
+            best_uid = uid;
+        }
+    }
+    return best_uid;
+}
+
+}  // namespace
+
+std::vector<DicomSeriesInfo> ListDicomSeries(const fs::path& path, const ReadOptions& options) {
+    std::vector<std::string> warnings;
+    const Scan scan = ScanDicom(path, options, &warnings);
+    const auto series = GroupSeries(scan);
+    const std::string preferred = PreferredSeries(scan, series);
+    std::vector<DicomSeriesInfo> out;
+    for (const auto& [uid, entry] : series) {
+        const ObjectInfo& o = scan.objects[entry.objects.front()];
+        DicomSeriesInfo info;
+        info.uid = uid;
+        info.description = o.series_description;
+        info.modality = o.modality;
+        info.images = static_cast<std::int64_t>(entry.objects.size() - entry.copies);
+        info.loadable = !entry.stacks.empty();
+        if (info.loadable) {
+            const auto& stack = entry.stacks[entry.best_stack];
+            const FrameInfo& rep = scan.frames[static_cast<std::size_t>(stack.front())];
+            const ObjectInfo& ro = scan.objects[rep.object];
+            // The slices the load would give (duplicate positions merged, missing ones filled).
+            std::vector<std::string> ignored;
+            const Layout layout = Arrange(scan, stack, 0, uid, &ignored);
+            info.dims = {ro.cols, ro.rows, static_cast<std::int64_t>(layout.slot_frame.size())};
+        } else {
+            info.problem = entry.first_unloadable;
+        }
+        info.preferred = uid == preferred;
+        out.push_back(std::move(info));
+    }
+    // The preferred first, then by size, as a chooser lists them.
+    std::stable_sort(out.begin(), out.end(),
+                     [](const DicomSeriesInfo& a, const DicomSeriesInfo& b) {
+                         const auto va = a.dims[0] * a.dims[1] * a.dims[2],
+                                    vb = b.dims[0] * b.dims[1] * b.dims[2];
+                         return std::make_tuple(a.preferred, a.loadable, a.dims[2], va) >
+                                std::make_tuple(b.preferred, b.loadable, b.dims[2], vb);
+                     });
+    return out;
+}
+
+Volume ReadDicomSeries(const fs::path& path, const ReadOptions& options) {
+    std::vector<std::string> warnings;
+    const Scan scan = ScanDicom(path, options, &warnings);
+    std::map<std::string, SeriesEntry> series = GroupSeries(scan);
 
     std::string chosen_uid;
     if (!options.series_uid.empty()) {
@@ -1511,16 +1596,8 @@ Volume ReadDicomSeries(const fs::path& path, const ReadOptions& options) {
         }
         chosen_uid = it->first;
     } else {
-        const SeriesEntry* best = nullptr;
-        for (const auto& [uid, entry] : series) {
-            if (entry.stacks.empty()) continue;
-            if (best == nullptr || entry.BestSize() > best->BestSize() ||
-                (entry.BestSize() == best->BestSize() && entry.frames > best->frames)) {
-                best = &entry;
-                chosen_uid = uid;
-            }
-        }
-        if (best == nullptr) {
+        chosen_uid = PreferredSeries(scan, series);
+        if (chosen_uid.empty()) {
             // Nothing loadable: report the problem of the largest series.
             std::size_t most = 0;
             for (const auto& [uid, entry] : series) {

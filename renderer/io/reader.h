@@ -5,6 +5,7 @@
 #include <filesystem>
 #include <optional>
 #include <string>
+#include <vector>
 
 #include "renderer/volume.h"
 
@@ -46,6 +47,21 @@ Volume ReadRaw(const std::filesystem::path& path, const RawHeader& header,
                const ReadOptions& options);
 Volume ReadImageStack(const std::filesystem::path& folder, const StackOptions& stack,
                       const ReadOptions& options);
+
+// One series of a DICOM file or folder, as a chooser lists it.
+struct DicomSeriesInfo {
+    std::string uid;  // SeriesInstanceUID (empty when the files lack one)
+    std::string description, modality;
+    std::int64_t images = 0;  // image objects (files), copies of one instance counted once
+    Dims3 dims{0, 0, 0};      // of the stack that loads: columns, rows, slices
+    bool loadable = false;    // false: `problem` says why
+    std::string problem;
+    bool preferred = false;  // what ReadDicomSeries loads when no series is named
+};
+// Every image series under `path` (a DICOM file or folder), the preferred first: image series
+// before derived grids (RT dose, segmentations), then the most slices, then the most voxels.
+std::vector<DicomSeriesInfo> ListDicomSeries(const std::filesystem::path& path,
+                                             const ReadOptions& options = {});
 
 // True if `folder` holds 2-D images (png, jpg, jpeg, tif, tiff) and no DICOM files.
 bool LooksLikeImageStack(const std::filesystem::path& folder);

@@ -20,6 +20,7 @@
 #include "renderer/error.h"
 #include "renderer/io/reader.h"
 #include "renderer/volume.h"
+#include "tests/prerequisites.h"
 #include "tests/test_util.h"
 
 namespace surlens::io {
@@ -42,6 +43,7 @@ std::vector<std::uint8_t> ReadBytes(const fs::path& path) {
 ::testing::AssertionResult Generate(const std::string& name, const std::vector<std::string>& cases,
                                     fs::path* out) {
     *out = ScratchDir("dicom_" + name);
+    if (auto have = test::Have({test::kPython, test::kNumpy, test::kPydicom}); !have) return have;
     std::string cmd = std::string(kPython) + " " +
                       Quote(fs::path(SURLENS_SOURCE_DIR) / "tests/fixtures/make_dicom_series.py") +
                       " " + Quote(SURLENS_DATA_DIR) + " " + Quote(*out);
@@ -202,6 +204,8 @@ for key in ["ImagePositionPatient", "ImageOrientationPatient", "PixelSpacing",
 
 PyDicom ReadWithPydicom(const fs::path& file) {
     const fs::path dir = ScratchDir("dicom_pydicom_" + file.stem().string());
+    // pydicom decodes compressed pixel data through Pillow.
+    EXPECT_TRUE(test::Have({test::kPython, test::kNumpy, test::kPydicom, test::kPillow}));
     {
         std::ofstream script(dir / "read.py");
         script << kPydicomScript;
@@ -334,9 +338,7 @@ TEST(DicomFiles, LosslessJpegAndJpegLsRoundTrip) {
     // value 1 and others) and JPEG-LS versions of CT_small and MR_small, which pydicom's data
     // lacks; decoded, they must equal the uncompressed originals (themselves checked against
     // pydicom above).
-    if (!fs::exists("/usr/bin/dcmcjpeg") || !fs::exists("/usr/bin/dcmcjpls")) {
-        GTEST_SKIP() << "dcmtk command-line tools not installed";
-    }
+    ASSERT_TRUE(test::Have({test::kDcmtkTools}));
     const fs::path dir = ScratchDir("dicom_lossless");
     for (const char* name : {"CT_small", "MR_small"}) {
         const fs::path src = DataPath(std::string("pydicom/") + name + ".dcm");
@@ -569,6 +571,53 @@ TEST_F(DicomSeries, TwoSeriesPickLargestOrByUid) {
     options.series_uid = "1.2.3.4.5";
     ExpectError(out_ / "two_series", ErrorCode::kNotFound,
                 {"no series 1.2.3.4.5", eb.Str("uid"), "SECOND SERIES"}, options);
+}
+
+TEST_F(DicomSeries, TwoSeriesAreListedForAChooser) {
+    // Its own scratch folder: ctest runs TwoSeriesPickLargestOrByUid at the same time.
+    Load("two_series_chooser", {"two_series"});
+    const Expectation ea = LoadExpectation(out_ / "two_series.txt");
+    const Expectation eb = LoadExpectation(out_ / "two_series_B.txt");
+    const auto list = ListDicomSeries(out_ / "two_series");
+    ASSERT_EQ(list.size(), 2u);
+    EXPECT_EQ(list[0].uid, ea.Str("uid"));
+    EXPECT_TRUE(list[0].preferred);
+    EXPECT_EQ(list[0].description, "T1 AXIAL");
+    EXPECT_EQ(list[0].modality, "MR");
+    EXPECT_EQ(list[0].images, 40);
+    EXPECT_EQ(list[0].dims, (Dims3{96, 112, 40}));
+    EXPECT_EQ(list[1].uid, eb.Str("uid"));
+    EXPECT_FALSE(list[1].preferred);
+    EXPECT_EQ(list[1].description, "SECOND SERIES");
+    EXPECT_EQ(list[1].images, 24);
+    EXPECT_EQ(list[1].dims, (Dims3{64, 64, 24}));
+    EXPECT_TRUE(list[1].loadable);
+}
+
+// pydicom's test files are one folder of many series, among them a multi-frame RT dose grid with
+// more frames than any image series has slices: a reader opening the folder wants an image
+// series, and the chooser lists every series.
+TEST(DicomFiles, MixedFolderPrefersAnImageSeriesOverADoseGrid) {
+    const fs::path folder = DataPath("pydicom");
+    const auto list = ListDicomSeries(folder);
+    ASSERT_GT(list.size(), 5u);
+    ASSERT_TRUE(list[0].preferred);
+    EXPECT_NE(list[0].modality, "RTDOSE");
+    std::size_t preferred = 0, doses = 0;
+    for (const auto& s : list) {
+        preferred += s.preferred;
+        doses += s.modality == "RTDOSE";
+        if (!s.loadable) {
+            EXPECT_FALSE(s.problem.empty()) << s.uid;
+        }
+    }
+    EXPECT_EQ(preferred, 1u);
+    EXPECT_GE(doses, 1u);
+    const Volume v = ReadDicomSeries(folder, {});
+    EXPECT_EQ(v.modality, list[0].modality);
+    EXPECT_EQ(v.dims, list[0].dims);
+    // The others are named in the warnings.
+    EXPECT_TRUE(HasWarning(v, "skipped series")) << Joined(v.warnings);
 }
 
 TEST_F(DicomSeries, MissingSliceIsFilledAndWarned) {
