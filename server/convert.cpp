@@ -177,6 +177,17 @@ void ToProto(const Histogram& h, pb::Histogram* out) {
     for (auto c : h.counts) out->add_counts(c);
 }
 
+void ToProto(const io::DicomSeriesInfo& s, pb::DicomSeriesInfo* out) {
+    out->set_series_uid(s.uid);
+    out->set_description(s.description);
+    out->set_modality(s.modality);
+    out->set_images(s.images);
+    for (int a = 0; a < 3; ++a) out->add_dims(s.dims[a]);
+    out->set_loadable(s.loadable);
+    out->set_problem(s.problem);
+    out->set_preferred(s.preferred);
+}
+
 void ToProto(const VolumeEntry& e, bool with_histogram, pb::VolumeInfo* out) {
     const Volume& h = e.header;
     out->set_id(e.id);

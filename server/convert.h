@@ -5,6 +5,7 @@
 #include <memory>
 #include <string>
 
+#include "renderer/io/reader.h"
 #include "renderer/mesh/mesh.h"
 #include "renderer/renderer.h"
 #include "renderer/slice.h"
@@ -26,6 +27,7 @@ pb::ScalarType ToProto(ScalarType t);
 void ToProto(const Histogram& h, pb::Histogram* out);
 // The histogram is filled only when `with_histogram` (GetVolume).
 void ToProto(const VolumeEntry& e, bool with_histogram, pb::VolumeInfo* out);
+void ToProto(const io::DicomSeriesInfo& s, pb::DicomSeriesInfo* out);
 
 // Quality: UNSPECIFIED means still.
 Quality FromProto(pb::Quality q);

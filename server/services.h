@@ -30,6 +30,9 @@ class VolumeServiceImpl final : public pb::VolumeService::CallbackService {
     grpc::ServerUnaryReactor* DeleteVolume(grpc::CallbackServerContext* ctx,
                                            const pb::DeleteVolumeRequest* req,
                                            pb::DeleteVolumeResponse* resp) override;
+    grpc::ServerUnaryReactor* ListSeries(grpc::CallbackServerContext* ctx,
+                                         const pb::ListSeriesRequest* req,
+                                         pb::ListSeriesResponse* resp) override;
 
   private:
     Core& core_;

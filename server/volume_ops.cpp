@@ -73,6 +73,18 @@ std::shared_ptr<const VolumeEntry> LoadFromDataRoot(Core& core, const pb::LoadVo
     return Store(core, std::move(v), name, progress);
 }
 
+void ListSeriesInDataRoot(Core& core, const pb::ListSeriesRequest& req,
+                          pb::ListSeriesResponse* out) {
+    const fs::path path = core.roots.Resolve(req.path());
+    std::vector<io::DicomSeriesInfo> list;
+    try {
+        list = io::ListDicomSeries(path, OptionsFor(core));
+    } catch (const Error& e) {
+        Rethrow(e, path, req.path());
+    }
+    for (const auto& s : list) ToProto(s, out->add_series());
+}
+
 std::shared_ptr<const VolumeEntry> LoadUploadedFile(Core& core, const fs::path& file,
                                                     const std::string& name) {
     Volume v;

@@ -19,6 +19,10 @@ using ProgressFn = std::function<void(double fraction, const char* stage)>;
 std::shared_ptr<const VolumeEntry> LoadFromDataRoot(Core& core, const pb::LoadVolumeRequest& req,
                                                     const ProgressFn& progress = {});
 
+// The DICOM series of the request's path inside the data roots (NOT_FOUND otherwise).
+void ListSeriesInDataRoot(Core& core, const pb::ListSeriesRequest& req,
+                          pb::ListSeriesResponse* out);
+
 // Reads an uploaded file (a temporary file; its extension picks the reader) and stores it under
 // `name`. Messages name `name`, not the temporary file.
 std::shared_ptr<const VolumeEntry> LoadUploadedFile(Core& core, const std::filesystem::path& file,

@@ -203,6 +203,7 @@ grpc::ServerUnaryReactor* VolumeServiceImpl::ListVolumes(grpc::CallbackServerCon
         return reactor;
     }
     for (const auto& e : core_.store.List()) ToProto(*e, false, resp->add_volumes());
+    for (auto& w : core_.store.Notices()) resp->add_warnings(std::move(w));
     reactor->Finish(grpc::Status::OK);
     return reactor;
 }
@@ -242,6 +243,28 @@ grpc::ServerUnaryReactor* VolumeServiceImpl::DeleteVolume(grpc::CallbackServerCo
     } catch (...) {
         FinishWithCurrentException(core_, reactor);
     }
+    return reactor;
+}
+
+grpc::ServerUnaryReactor* VolumeServiceImpl::ListSeries(grpc::CallbackServerContext* ctx,
+                                                        const pb::ListSeriesRequest* req,
+                                                        pb::ListSeriesResponse* resp) {
+    auto* reactor = ctx->DefaultReactor();
+    const ApiStatus s = AdmitCall(core_, ctx);
+    if (!s.ok()) {
+        reactor->Finish(s.ToGrpc());
+        return reactor;
+    }
+    // Reading every header of a folder is slow: on the job pool, like a load.
+    const bool queued = core_.job_pool.Submit([this, reactor, req, resp] {
+        try {
+            ListSeriesInDataRoot(core_, *req, resp);
+            reactor->Finish(grpc::Status::OK);
+        } catch (...) {
+            FinishWithCurrentException(core_, reactor);
+        }
+    });
+    if (!queued) reactor->Finish(core_.Count(kBusy).ToGrpc());
     return reactor;
 }
 

@@ -13,6 +13,7 @@
 #include <sstream>
 
 #include "renderer/error.h"
+#include "server/json.h"
 
 namespace surlens::server {
 
@@ -212,6 +213,7 @@ bool LooksLikeId(const std::string& id) {
 VolumeStore::VolumeStore(fs::path state_dir, std::uint64_t cache_bytes, ReadLimits limits)
     : volumes_dir_(state_dir / "volumes"),
       tmp_dir_(state_dir / "tmp"),
+      quarantine_dir_(state_dir / "quarantine"),
       cache_budget_(cache_bytes),
       limits_(limits) {}
 
@@ -242,11 +244,8 @@ std::size_t VolumeStore::Open(std::vector<std::string>* problems) {
             auto entry = ReadEntry(dir);
             found[entry->id] = std::move(entry);
         } catch (const Error& e) {
-            if (problems) {
-                problems->push_back("volume " + name + " dropped from the catalogue: " + e.what());
-            }
-            std::error_code rm;
-            fs::remove_all(dir, rm);
+            const std::string notice = Quarantine(dir, name, e.what());
+            if (problems) problems->push_back(notice);
         }
     }
     std::lock_guard<std::mutex> lock(mutex_);
@@ -268,7 +267,7 @@ std::shared_ptr<const VolumeEntry> VolumeStore::ReadEntry(const fs::path& dir) c
     if (!in) Fail(ErrorCode::kInvalidArgument, what + ": cannot be read.");
 
     json::error_code jec;
-    json::value root = json::parse(text, jec);
+    json::value root = ParseJsonExact(text, jec);
     if (jec || !root.is_object()) Fail(ErrorCode::kInvalidArgument, what + ": not a JSON object.");
     const Reader r{root.get_object(), what};
     if (r.String("format") != kFormat || r.Int("version") != kVersion) {
@@ -541,13 +540,19 @@ std::shared_ptr<const Volume> VolumeStore::Get(const std::string& id) {
     std::shared_ptr<const Volume> v;
     try {
         v = ReadVoxels(*entry);
-    } catch (const Error&) {
-        // A damaged copy is dropped, so loading the file again restores it.
-        std::cerr << "surlens-server: volume " << id << ": stored copy damaged; removed\n";
-        Remove(id);
-        Fail(ErrorCode::kNotFound, "volume " + id +
-                                       ": its stored copy was damaged and has been removed; "
-                                       "load the file again.");
+    } catch (const Error& e) {
+        // Out of the catalogue, so loading the file again stores a fresh copy; the files are kept.
+        std::lock_guard<std::mutex> write(write_mutex_);
+        {
+            std::lock_guard<std::mutex> lock(mutex_);
+            if (!entries_.erase(id)) {
+                Fail(ErrorCode::kNotFound,
+                     "volume " + id + " was deleted while it was being read.");
+            }
+        }
+        const std::string notice = Quarantine(volumes_dir_ / id, id, e.what());
+        std::cerr << "surlens-server: warning: " << notice << "\n";
+        Fail(ErrorCode::kNotFound, notice);
     }
     std::lock_guard<std::mutex> lock(mutex_);
     if (!entries_.count(id)) {
@@ -575,6 +580,32 @@ bool VolumeStore::Remove(const std::string& id) {
     fs::rename(volumes_dir_ / id, doomed, ec);
     fs::remove_all(ec ? volumes_dir_ / id : doomed, ec);
     return true;
+}
+
+std::string VolumeStore::Quarantine(const fs::path& dir, const std::string& id,
+                                    const std::string& why) {
+    const std::string shown = LooksLikeId(id) ? id : SafeName(id).substr(0, 80);
+    const std::string name = shown + "-" + std::to_string(NowUnix()) + "-" + RandomSuffix();
+    std::error_code ec;
+    fs::create_directories(quarantine_dir_, ec);
+    if (!ec) fs::rename(dir, quarantine_dir_ / name, ec);
+    std::string notice = "volume " + shown + " failed its integrity check (" + why + ")";
+    if (ec) {
+        // Left where it is: never deleted. Open() quarantines it again at the next start.
+        notice += "; it could not be moved aside (" + ec.message() +
+                  ") and stays in the state folder, out of the catalogue; load the file again.";
+    } else {
+        notice += "; its files were kept in quarantine/" + name +
+                  " under the state folder; load the file again.";
+    }
+    std::lock_guard<std::mutex> lock(mutex_);
+    notices_.push_back(notice);
+    return notice;
+}
+
+std::vector<std::string> VolumeStore::Notices() const {
+    std::lock_guard<std::mutex> lock(mutex_);
+    return notices_;
 }
 
 std::size_t VolumeStore::Count() const {

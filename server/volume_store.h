@@ -7,8 +7,12 @@
 //     <state>/volumes/<id>/voxels.raw   the voxel bytes, little endian, i fastest
 // Catalogue entries are read at start-up; voxels are read on first use, validated (sizes and the
 // content id) like any file, and kept in memory within a byte budget (least recently used first
-// out). Every method is thread-safe; renders hold shared_ptr<const Volume>, so deleting or evicting
-// a volume never pulls it from under a frame.
+// out). An entry that fails a check is never deleted: its folder moves to
+//     <state>/quarantine/<id>-<unix time>/
+// with a warning in the log and in Notices() (ListVolumes), since losing a study is worse than
+// showing a warning; loading the file again stores a fresh copy. Every method is thread-safe;
+// renders hold shared_ptr<const Volume>, so deleting or evicting a volume never pulls it from under
+// a frame.
 #pragma once
 
 #include <array>
@@ -49,9 +53,10 @@ class VolumeStore {
     VolumeStore(const VolumeStore&) = delete;
     VolumeStore& operator=(const VolumeStore&) = delete;
 
-    // Creates the folders and reads the catalogue. Broken or half-written entries are removed and
-    // reported in `problems` (one sentence each, ids only). Throws kUnavailable when the state
-    // folder cannot be created or written.
+    // Creates the folders and reads the catalogue. Half-written entries of an interrupted Put are
+    // removed; entries that fail a check are quarantined. Both are reported in `problems` (one
+    // sentence each, ids only). Throws kUnavailable when the state folder cannot be created or
+    // written.
     std::size_t Open(std::vector<std::string>* problems);
 
     struct PutResult {
@@ -70,6 +75,9 @@ class VolumeStore {
     bool Remove(const std::string& id);
     std::size_t Count() const;
     std::uint64_t CachedBytes() const;
+    // Entries quarantined since Open (one sentence each, naming the id and the folder under the
+    // state folder, never an absolute path), oldest first.
+    std::vector<std::string> Notices() const;
 
     // A folder for temporary files (uploads, meshes) on the same file system as the store.
     const std::filesystem::path& TempDir() const { return tmp_dir_; }
@@ -79,8 +87,12 @@ class VolumeStore {
     std::shared_ptr<const Volume> ReadVoxels(const VolumeEntry& entry) const;
     void WriteEntry(const VolumeEntry& entry, const Volume& v) const;
     void CacheLocked(const std::string& id, std::shared_ptr<const Volume> v);
+    // Moves `dir` (an entry's folder) into the quarantine folder and records why; returns the
+    // notice. The caller has already taken the entry out of the catalogue.
+    std::string Quarantine(const std::filesystem::path& dir, const std::string& id,
+                           const std::string& why);
 
-    std::filesystem::path volumes_dir_, tmp_dir_;
+    std::filesystem::path volumes_dir_, tmp_dir_, quarantine_dir_;
     std::uint64_t cache_budget_;
     ReadLimits limits_;
 
@@ -93,6 +105,7 @@ class VolumeStore {
     std::map<std::string, Cached> cache_;
     std::list<std::string> lru_;  // front: most recently used
     std::uint64_t cached_bytes_ = 0;
+    std::vector<std::string> notices_;
 
     std::mutex write_mutex_;  // one writer (Put/Remove on disk) at a time
     std::mutex load_mutex_;   // one voxel load from disk at a time

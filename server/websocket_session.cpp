@@ -186,6 +186,7 @@ void WebSocketSession<Stream>::Handle(const std::string& text) {
             for (const auto& e : core_.store.List()) {
                 ToProto(*e, false, out.mutable_volumes()->add_volumes());
             }
+            for (auto& w : core_.store.Notices()) out.mutable_volumes()->add_warnings(std::move(w));
             SendMessage(out);
             return;
         }
@@ -200,12 +201,35 @@ void WebSocketSession<Stream>::Handle(const std::string& text) {
             return;
         }
         case pb::ClientMessage::kLoadVolume:
-            StartLoad(m.load_volume());
+            StartJob("loadVolume", [req = m.load_volume()](Core& core, const JobPost& post) {
+                auto entry = LoadFromDataRoot(core, req, [&post](double f, const char* stage) {
+                    if (std::string(stage) == "done") return;
+                    pb::ServerMessage p;
+                    p.mutable_progress()->set_fraction(f);
+                    p.mutable_progress()->set_stage(stage);
+                    post(std::move(p), false);
+                });
+                pb::ServerMessage done;
+                done.mutable_progress()->set_fraction(1.0);
+                done.mutable_progress()->set_stage("done");
+                ToProto(*entry, false, done.mutable_progress()->mutable_volume());
+                post(std::move(done), false);
+                pb::ServerMessage info;
+                ToProto(*entry, true, info.mutable_volume());
+                post(std::move(info), true);
+            });
+            return;
+        case pb::ClientMessage::kListSeries:
+            StartJob("listSeries", [req = m.list_series()](Core& core, const JobPost& post) {
+                pb::ServerMessage out;
+                ListSeriesInDataRoot(core, req, out.mutable_series());
+                post(std::move(out), true);
+            });
             return;
         default:
             SendError(core_.Count({grpc::StatusCode::INVALID_ARGUMENT,
                                    "message: empty; send one of hello, update, slice, "
-                                   "listVolumes, getVolume, loadVolume."}));
+                                   "listVolumes, getVolume, loadVolume, listSeries."}));
             return;
     }
 }
@@ -259,17 +283,18 @@ std::shared_ptr<ViewScheduler> WebSocketSession<Stream>::SchedulerFor(const std:
 }
 
 template <class Stream>
-void WebSocketSession<Stream>::StartLoad(const pb::LoadVolumeRequest& req) {
+void WebSocketSession<Stream>::StartJob(const char* what,
+                                        std::function<void(Core&, const JobPost&)> job) {
     if (loads_running_ >= kMaxLoadsPerSession) {
-        SendError(core_.Count(
-            {grpc::StatusCode::RESOURCE_EXHAUSTED, "loadVolume: this session already loads " +
-                                                       std::to_string(kMaxLoadsPerSession) +
-                                                       " volumes; wait for one to finish."}));
+        SendError(core_.Count({grpc::StatusCode::RESOURCE_EXHAUSTED,
+                               std::string(what) + ": this session already runs " +
+                                   std::to_string(kMaxLoadsPerSession) +
+                                   " loads or listings; wait for one to finish."}));
         return;
     }
     std::weak_ptr<WsSessionBase> weak = weak_from_this();
     auto executor = ws_.get_executor();
-    auto post = [weak, executor](pb::ServerMessage m, bool finished) {
+    JobPost post = [weak, executor](pb::ServerMessage m, bool finished) {
         net::post(executor, [weak, m = std::move(m), finished] {
             auto base = weak.lock();
             if (!base) return;
@@ -283,23 +308,9 @@ void WebSocketSession<Stream>::StartLoad(const pb::LoadVolumeRequest& req) {
         });
     };
     Core* core = &core_;
-    const bool queued = core_.job_pool.Submit([core, req, post] {
+    const bool queued = core_.job_pool.Submit([core, job = std::move(job), post] {
         try {
-            auto entry = LoadFromDataRoot(*core, req, [&post](double f, const char* stage) {
-                if (std::string(stage) == "done") return;
-                pb::ServerMessage m;
-                m.mutable_progress()->set_fraction(f);
-                m.mutable_progress()->set_stage(stage);
-                post(std::move(m), false);
-            });
-            pb::ServerMessage done;
-            done.mutable_progress()->set_fraction(1.0);
-            done.mutable_progress()->set_stage("done");
-            ToProto(*entry, false, done.mutable_progress()->mutable_volume());
-            post(std::move(done), false);
-            pb::ServerMessage info;
-            ToProto(*entry, true, info.mutable_volume());
-            post(std::move(info), true);
+            job(*core, post);
         } catch (...) {
             const ApiStatus s = core->Count(StatusOf(std::current_exception()));
             pb::ServerMessage m;

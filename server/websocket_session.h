@@ -9,6 +9,7 @@
 #include <boost/beast/http.hpp>
 #include <boost/beast/websocket.hpp>
 #include <deque>
+#include <functional>
 #include <map>
 #include <memory>
 #include <string>
@@ -56,7 +57,11 @@ class WebSocketSession final : public WsSessionBase {
     void DoClose();
     void End();  // stop schedulers, release the session slot
     std::shared_ptr<ViewScheduler> SchedulerFor(const std::string& pane, bool create);
-    void StartLoad(const pb::LoadVolumeRequest& req);
+    // A slow request (a load, a folder's series) on the job pool: `job` posts its messages with
+    // `post(message, finished)`, finished = true on the last one; an exception becomes an error
+    // message. At most kMaxLoadsPerSession run per session.
+    using JobPost = std::function<void(pb::ServerMessage, bool finished)>;
+    void StartJob(const char* what, std::function<void(Core&, const JobPost&)> job);
 
     beast::websocket::stream<Stream> ws_;
     beast::flat_buffer buffer_;

@@ -20,6 +20,17 @@ foreach(src ${SURLENS_UNIT_TESTS})
   surlens_add_test(${name} ${src})
 endforeach()
 
+# Daemon pieces in process (no daemon started): every tests/server/NAME_test.cpp links the server
+# library. CTest label "unit".
+if(TARGET surlens_server_lib)
+  file(GLOB SURLENS_SERVER_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/server/*_test.cpp)
+  foreach(src ${SURLENS_SERVER_TESTS})
+    get_filename_component(name ${src} NAME_WE)
+    surlens_add_test(server_${name} ${src})
+    target_link_libraries(server_${name} PRIVATE SurLens::server)
+  endforeach()
+endif()
+
 # GPU tests: CTest label "gpu", built with the CUDA backend; without a device they skip, loudly.
 if(TARGET surlens_cuda)
   file(GLOB SURLENS_GPU_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/gpu/*_test.cpp)

@@ -260,7 +260,7 @@ TEST(Lifecycle, TlsForGrpcAndHttps) {
     EXPECT_EQ(parsed->header.width(), 40);
 }
 
-TEST(Lifecycle, VolumesSurviveACrashAndBrokenEntriesAreDropped) {
+TEST(Lifecycle, VolumesSurviveACrashAndBrokenEntriesAreQuarantined) {
     const fs::path state = Scratch(TestName()) / "state";
     std::string id, label_id;
     {
@@ -286,8 +286,19 @@ TEST(Lifecycle, VolumesSurviveACrashAndBrokenEntriesAreDropped) {
     ASSERT_EQ(list.volumes_size(), 1);
     EXPECT_EQ(list.volumes(0).id(), id);
     EXPECT_EQ(list.volumes(0).dims(0), 181);
-    EXPECT_NE(d.Log().find("volume " + label_id + " dropped"), std::string::npos) << d.Log();
+    // Out of the catalogue, never deleted: kept aside, with a warning in the log and the list.
+    EXPECT_NE(d.Log().find("volume " + label_id + " failed its integrity check"), std::string::npos)
+        << d.Log();
+    ASSERT_EQ(list.warnings_size(), 1);
+    EXPECT_NE(list.warnings(0).find(label_id), std::string::npos) << list.warnings(0);
+    EXPECT_EQ(list.warnings(0).find(state.string()), std::string::npos) << list.warnings(0);
     EXPECT_FALSE(fs::exists(state / "volumes" / label_id));
+    std::size_t kept = 0;
+    for (const auto& e : fs::directory_iterator(state / "quarantine")) {
+        kept += e.path().filename().string().rfind(label_id, 0) == 0 &&
+                fs::exists(e.path() / "voxels.raw");
+    }
+    EXPECT_EQ(kept, 1u);
     // The voxels come back from the store (validated against the id) and render.
     pb::RenderRequest req;
     *req.mutable_scene() = SmallScene(id, 40, 40);
@@ -298,7 +309,7 @@ TEST(Lifecycle, VolumesSurviveACrashAndBrokenEntriesAreDropped) {
     // Loading the file again finds it stored (same id, nothing new).
     EXPECT_EQ(LoadOrDie(*stub, kCh2).id(), id);
 
-    // Voxels damaged on disk: detected on first use, dropped, NOT_FOUND with what to do.
+    // Voxels damaged on disk: detected on first use, quarantined, NOT_FOUND with what to do.
     d.Kill();
     {
         std::fstream raw(state / "volumes" / id / "voxels.raw",
