@@ -10,6 +10,7 @@ import path from 'node:path';
 import { after, before, describe, it } from 'node:test';
 
 import { Daemon, freePort, launchBrowser, screenshotDir, waitFor } from './helpers.mjs';
+import { roundIso } from '../../web-client/js/mesh.js';
 
 const TOKEN = 'e2e-mesh-token';
 const shots = screenshotDir();
@@ -63,7 +64,9 @@ describe('Download surface', { timeout: 170000 }, () => {
     it('starts from the view threshold and follows it until edited', async () => {
         const viewIso = await page.evaluate(() => window.__surlens.state.iso);
         assert.ok(Number.isFinite(viewIso), 'the view has no iso threshold');
-        assert.equal(Number(await page.inputValue('#mesh-iso')), Number(viewIso.toPrecision(6)));
+        // Rounded to a thousandth of the data range (0..254: one decimal), not 79.4655.
+        assert.equal(Number(await page.inputValue('#mesh-iso')), roundIso(viewIso, 0, 254));
+        assert.ok(Math.abs(roundIso(viewIso, 0, 254) - viewIso) <= 0.05);
         assert.match(await page.textContent('#mesh-hint'), /Data range 0 to 254/);
         // The view's isosurface threshold moves: the field follows.
         await page.evaluate(() => {
@@ -71,7 +74,7 @@ describe('Download surface', { timeout: 170000 }, () => {
             s.value = '150';
             s.dispatchEvent(new Event('input', { bubbles: true }));
         });
-        assert.equal(Number(await page.inputValue('#mesh-iso')), Number(Number(await page.inputValue('#iso')).toPrecision(6)));
+        assert.equal(Number(await page.inputValue('#mesh-iso')), roundIso(Number(await page.inputValue('#iso')), 0, 254));
         // Typed values stay, until "From view".
         await setField('mesh-iso', '200');
         await page.evaluate(() => {
@@ -81,7 +84,7 @@ describe('Download surface', { timeout: 170000 }, () => {
         });
         assert.equal(await page.inputValue('#mesh-iso'), '200');
         await page.click('#mesh-use-view');
-        assert.equal(Number(await page.inputValue('#mesh-iso')), Number(Number(await page.inputValue('#iso')).toPrecision(6)));
+        assert.equal(Number(await page.inputValue('#mesh-iso')), roundIso(Number(await page.inputValue('#iso')), 0, 254));
     });
 
     it('downloads a binary STL from the keyboard, with its statistics in the status line', async () => {

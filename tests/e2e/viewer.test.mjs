@@ -301,11 +301,12 @@ describe('SurLens web client', { timeout: 170000 }, () => {
         const sent = await page.evaluate(() => window.__surlens.debug.frames.axial);
         assert.equal(sent.format, 'IMAGE_FORMAT_PNG');
 
-        // The wheel moves the shared centre one voxel (1 mm) along the axial normal per notch.
+        // The wheel moves the shared centre one voxel (1 mm) along the axial normal per notch;
+        // wheel-up goes towards the head (superior, +z).
         const z0 = s1.centre[2];
         await page.mouse.move(cx, cy);
         for (let i = 0; i < 10; ++i) {
-            await page.mouse.wheel(0, 100);
+            await page.mouse.wheel(0, -100);
             await sleep(20);
         }
         await waitFor(page, (z) => Math.abs(window.__surlens.state.centre[2] - z - 10) < 1e-6, z0, 5000,
@@ -330,6 +331,7 @@ describe('SurLens web client', { timeout: 170000 }, () => {
 
     it('saves the still frame as a PNG of the frame size', async () => {
         const { frame } = await stillDigest(page);
+        await page.selectOption('#save-what', 'frame');
         const [download] = await Promise.all([
             page.waitForEvent('download', { timeout: 10000 }),
             page.click('#save'),
@@ -343,6 +345,7 @@ describe('SurLens web client', { timeout: 170000 }, () => {
         // The keyboard shortcut does the same.
         const [again] = await Promise.all([page.waitForEvent('download', { timeout: 10000 }), key('p')]);
         assert.deepEqual(pngSize(fs.readFileSync(await again.path())), size);
+        await page.selectOption('#save-what', 'layout');
     });
 
     it('applies the highlight range, crop box, clip plane and anaglyph', async (t) => {
@@ -421,7 +424,8 @@ describe('SurLens web client', { timeout: 170000 }, () => {
 
     it('reopens the same view from a copied link', async () => {
         await drag3d(10, 20, 6, 3);
-        await page.locator('#shift').fill('12');
+        await page.fill('#shift-value', '12');
+        await page.locator('#shift-value').dispatchEvent('change');
         await page.locator('#gradient').check();
         await stillDigest(page);
         const link = await page.evaluate(() => window.__surlens.viewLink());
@@ -444,7 +448,8 @@ describe('SurLens web client', { timeout: 170000 }, () => {
         } finally {
             await other.close();
         }
-        await page.locator('#shift').fill('0');
+        await page.fill('#shift-value', '0');
+        await page.locator('#shift-value').dispatchEvent('change');
         await page.locator('#gradient').uncheck();
         await stillDigest(page);
     });
@@ -483,6 +488,10 @@ describe('SurLens web client', { timeout: 170000 }, () => {
         const again = await stillDigest(page);
         assert.ok(Number(again.frame.updateId) > Number(before.frame.updateId), 'no frame from the restarted daemon');
         assert.deepEqual((await state()).camera, cam, 'the view changed across the reconnect');
+        assert.match(await page.textContent('#conn'), /^Connected/);
+        // "Connected again" is news for a few seconds, then the bar says "Connected".
+        await waitFor(page, () => document.getElementById('conn').textContent === 'Connected', undefined, 8000,
+            '"Connected again" to clear');
         const d = meanAbsDiff(before.digest, again.digest);
         assert.ok(d < SAME, `the same view should give the same image after the restart (diff ${d.toFixed(2)})`);
         for (const pane of ['axial', 'coronal', 'sagittal']) await sliceDigest(page, pane);

@@ -7,6 +7,7 @@ const BACKOFF_FIRST_MS = 250;
 const BACKOFF_MAX_MS = 5000;
 const LATENCY_SAMPLES = 1000;
 const STALL_MS = 20000;
+const HEARTBEAT_MS = 2000;
 
 // Splits one binary frame message into its header (a Frame without `image`) and image bytes.
 // Throws an Error naming the problem when the message is malformed.
@@ -52,7 +53,16 @@ export class Connection {
         this.reconnected = false;
         this.reconnects = 0;          // connections after the first one
         this.lastReceived = 0;
+        // Heartbeat: {"ping": {}} every HEARTBEAT_MS, answered at once by {"pong": {}} on the
+        // daemon's I/O thread (docs/PROTOCOL.md). Browsers do not expose WebSocket ping frames, so
+        // this is how the page tells a daemon that is alive but slow to render from one that is
+        // gone. 'unknown' until the first answer; 'no' for a daemon without it.
+        this.heartbeat = 'unknown';
+        this.heartbeatMs = HEARTBEAT_MS;
+        this.lastPong = 0;
+        this.pingsOut = 0;
         setInterval(() => this.watch(), 2000);
+        setInterval(() => this.ping(), HEARTBEAT_MS);
     }
 
     on(type, fn) {
@@ -108,12 +118,23 @@ export class Connection {
     // A link that died without a close (a cable pulled, a laptop asleep) never fires onclose in
     // time: when an update has waited STALL_MS with nothing at all received, start over.
     watch() {
-        if (!this.ws || !this.connected || this.pending.size === 0) return;
+        if (!this.ws || !this.connected) return;
         const now = performance.now();
+        // With a heartbeat, a silent socket is a dead one even when nothing else waits.
+        if (this.heartbeat === 'yes' && this.pingsOut > 0 && now - this.lastReceived > STALL_MS) {
+            this.lost(this.ws, 'no answer from the daemon');
+            return;
+        }
+        if (this.pending.size === 0) return;
         const oldest = Math.min(...this.pending.values());
         if (now - oldest > STALL_MS && now - this.lastReceived > STALL_MS) {
             this.lost(this.ws, 'no answer from the daemon');
         }
+    }
+
+    ping() {
+        if (!this.connected || this.heartbeat === 'no') return;
+        if (this.sendRaw({ ping: {} })) this.pingsOut += 1;
     }
 
     close() {
@@ -163,7 +184,21 @@ export class Connection {
                     this.everConnected = true;
                 }
                 this.attempt = 0;
+                if (first) {
+                    this.heartbeat = 'unknown';
+                    this.pingsOut = 0;
+                }
                 this.emit('hello', { hello: h, reconnected: this.reconnected });
+                if (first) this.ping();
+            } else if (msg.pong) {
+                this.heartbeat = 'yes';
+                this.pingsOut = Math.max(0, this.pingsOut - 1);
+                this.lastPong = performance.now();
+            } else if (msg.error && this.heartbeat === 'unknown' && this.pingsOut > 0 &&
+                       /^message: empty/.test(msg.error.message ?? '')) {
+                // A daemon without the heartbeat refuses the ping as an empty message: stop pinging.
+                this.heartbeat = 'no';
+                this.pingsOut = 0;
             } else if (msg.error) {
                 this.emit('error', msg.error);
             } else if (msg.volumes) {

@@ -9,13 +9,17 @@ import { histogramPercentile, knownPreset, presetShade, seedPoints } from './pre
 import {
     MODES, ORIENTATIONS, decodeHash, defaultState, encodeHash, hexToRgb, rgbToHex, sceneMessage,
 } from './state.js';
-import { SlicePane, TITLES, clampToBounds, slicePlane, sliceRequest, sliceStep } from './slices.js';
+import {
+    SlicePane, TITLES, clampToBounds, scrollDirection, slicePlane, sliceRequest, sliceStep,
+} from './slices.js';
 import { TfEditor, fmt } from './tf_editor.js';
 import { View3D } from './view3d.js';
 
 const $ = (id) => document.getElementById(id);
 const UPDATE_INTERVAL_MS = 16;     // at most one scene update per display frame
 const MAX_BUFFERED = 256 * 1024;   // hold interactive updates while the socket is backed up
+const OVERDUE_MS = 2000;           // an unanswered request older than this marks its pane stale
+const PROJECTION = new Set(['BLEND_MODE_MIP', 'BLEND_MODE_MINIP', 'BLEND_MODE_AVERAGE']);
 
 // ---- state ------------------------------------------------------------------------------------
 
@@ -31,6 +35,11 @@ const lastSeq = new Map();  // pane -> newest sequence drawn or being decoded
 const frameTimes = [];      // arrival times of 3-D frames (fps)
 const bitmaps = {};         // pane -> last decoded frame
 const bitmapSeq = {};       // pane -> sequence of that frame
+// What each request shows, by its updateId: the volume, and for slices the plane and the labels.
+// A frame is drawn with the labels of the request it answers, and dropped when that request was
+// for another volume, so no pane shows pixels its labels do not describe.
+const answers = new Map();  // updateId -> {pane, volumeId, plane?, left: [lines], right: [lines]}
+const waiting = {};         // pane -> {id: newest request sent, since: ms it has waited, 0 if none}
 const debug = {
     frames: {}, counts: {}, stills: 0, errors: [], hellos: 0, lastSliceId: {}, progress: [],
 };
@@ -92,8 +101,8 @@ function setOrientation(slot, orientation) {
 
 function applyPaneNames() {
     slicePanes.forEach((pane, slot) => {
+        if (pane.name !== state.panes[slot] || !pane.bitmap) pane.clear(info ? 'Loading…' : '');
         pane.name = state.panes[slot];
-        pane.bitmap = null;
         slotEls[slot].querySelector('select.orientation').value = pane.name;
         slotEls[slot].setAttribute('aria-label', `${TITLES[pane.name]} slice`);
         lastSeq.delete(pane.name);
@@ -206,6 +215,7 @@ function flushScene() {
     const scene = sceneMessage(state, info, info.histogram, c.width, c.height, 'QUALITY_INTERACTIVE');
     const id = conn.sendUpdate(scene);
     if (id) {
+        noteRequest('3d', id, { volumeId: scene.volumeId, left: [sceneLabel()], right: [] });
         debug.lastUpdateId = id;
         debug.lastScene = scene;
         debug.updatesSent = (debug.updatesSent ?? 0) + 1;
@@ -231,8 +241,6 @@ function updatePlanes() {
         const c = pane.canvas;
         pane.plane = slicePlane(pane.name, info, state.centre, state.camera, c.width, c.height);
         pane.crosshair = state.centre;
-        const along = pane.name === 'oblique' ? '' : sliceLabel(pane.name, state.centre);
-        pane.info = `${along}${state.window !== null ? `  W ${fmt(state.window)} L ${fmt(state.level)}` : ''}`;
     }
 }
 
@@ -240,6 +248,31 @@ function sliceLabel(name, p) {
     const v = name === 'axial' ? p[2] : name === 'coronal' ? p[1] : p[0];
     const l = name === 'axial' ? (v >= 0 ? 'S' : 'I') : name === 'coronal' ? (v >= 0 ? 'P' : 'A') : (v >= 0 ? 'L' : 'R');
     return `${l} ${Math.abs(v).toFixed(1)} mm`;
+}
+
+// The 3-D pane's label: what the frame shows (mode, and the preset or the iso-value).
+function sceneLabel() {
+    const mode = MODES.find((m) => m.value === state.mode)?.label ?? '';
+    if (state.mode === 'BLEND_MODE_ISO') return `${mode} ${fmt(state.iso)}`;
+    return `${mode} · ${state.preset}${state.points ? ' (edited)' : ''}`;
+}
+
+// A request went out: remember what its frame will show; the pane waits for it from now on.
+function noteRequest(pane, id, what) {
+    const now = performance.now();
+    answers.set(id, { ...what, pane, at: now });
+    const w = waiting[pane] ?? (waiting[pane] = { id: '', since: 0 });
+    w.id = id;
+    if (!w.since) w.since = now;
+}
+
+// A frame answers request `id` of `pane`: older requests of the pane are answered or superseded.
+function noteAnswer(pane, id) {
+    const w = waiting[pane];
+    if (w) w.since = BigInt(id) >= BigInt(w.id || '0') ? 0 : performance.now();
+    for (const [k, a] of answers) {
+        if (a.pane === pane && BigInt(k) < BigInt(id)) answers.delete(k);
+    }
 }
 
 function flushSlices() {
@@ -256,6 +289,12 @@ function flushSlices() {
         const id = conn.sendSlice(req);
         if (id) {
             sentSlices.set(pane.name, text);
+            const wl = windowLevel();
+            noteRequest(pane.name, id, {
+                volumeId: req.volumeId, plane: pane.plane,
+                left: pane.name === 'oblique' ? [] : [sliceLabel(pane.name, state.centre)],
+                right: wl ? [`W ${fmt(wl.window)}  L ${fmt(wl.level)}`] : [],
+            });
             debug.slicesSent = (debug.slicesSent ?? 0) + 1;
             debug.lastSliceId[pane.name] = id;
         }
@@ -302,22 +341,75 @@ function renderVolumeList() {
     }
 }
 
+// The parts of the view that belong to one volume: kept for each volume seen in this browser
+// session (sessionStorage), so switching back to a volume brings back its view.
+const VIEW_KEYS = ['camera', 'mode', 'preset', 'points', 'shift', 'shade', 'iso', 'highlight', 'crop',
+    'clip', 'centre', 'window', 'level', 'tfByFamily'];
+const MAX_REMEMBERED = 32;
+const viewMemory = (() => {
+    try {
+        const m = JSON.parse(sessionStorage.getItem('surlens-views') ?? '[]');
+        return new Map(Array.isArray(m) ? m.filter((e) => Array.isArray(e) && typeof e[0] === 'string') : []);
+    } catch {
+        return new Map();
+    }
+})();
+
+function rememberView() {
+    if (!state.volumeId || info?.id !== state.volumeId || !state.camera) return;
+    const v = {};
+    for (const k of VIEW_KEYS) v[k] = structuredClone(state[k]);
+    viewMemory.delete(state.volumeId);
+    viewMemory.set(state.volumeId, v);
+    while (viewMemory.size > MAX_REMEMBERED) viewMemory.delete(viewMemory.keys().next().value);
+    try {
+        sessionStorage.setItem('surlens-views', JSON.stringify([...viewMemory]));
+    } catch { /* storage full or off: the memory stays in this page */ }
+}
+
 function selectVolume(id, keepView) {
-    if (!keepView && id !== state.volumeId) {
-        // A new volume starts from its own defaults; the layout stays.
+    const switching = id !== state.volumeId;
+    if (switching) rememberView();
+    if (!keepView && switching) {
+        // A volume seen before gets its view back; a new one starts from its own defaults. The
+        // layout, the panes and the blend mode stay.
         const fresh = defaultState();
         Object.assign(state, {
             camera: null, points: null, centre: null, window: null, level: null, iso: null,
             shift: 0, shade: null, crop: fresh.crop, clip: fresh.clip,
             highlight: { ...fresh.highlight, colour: state.highlight.colour },
-            preset: '',
+            preset: '', tfByFamily: {},
         });
+        const saved = viewMemory.get(id);
+        if (saved) for (const k of VIEW_KEYS) if (saved[k] !== undefined) state[k] = structuredClone(saved[k]);
         lastStill = null;
+    }
+    if (info?.id !== id) {
+        // Until the new volume's frames come, no pane may show the old one's pixels.
+        info = null;
+        lastStill = null;
+        meshUi.setVolume(null);
+        const name = volumes.find((v) => v.id === id)?.name || 'the volume';
+        $('volume-title').textContent = `Loading ${name}…`;
+        clearPanes(`Loading ${name}…`);
     }
     state.volumeId = id;
     pendingVolumeId = id;
     renderVolumeList();
     conn.send({ getVolume: { id } });
+}
+
+// Blanks every pane with a notice, dropping its frame and what it waited for.
+function clearPanes(notice) {
+    for (const name of Object.keys(bitmaps)) {
+        delete bitmaps[name];
+        delete bitmapSeq[name];
+    }
+    for (const k of Object.keys(waiting)) delete waiting[k];
+    answers.clear();
+    view3d.clear(notice);
+    slicePanes.forEach((p) => p.clear(notice));
+    setBadge('loading');
 }
 
 function volumeArrived(v) {
@@ -344,13 +436,13 @@ function volumeArrived(v) {
         state.highlight.lo = histogramPercentile(hist, 0.7);
         state.highlight.hi = histogramPercentile(hist, 0.9);
     }
-    if (!state.preset || !(hello?.presets ?? []).includes(state.preset)) state.preset = defaultPreset(info);
+    if (!state.preset || !(hello?.presets ?? []).includes(state.preset)) state.preset = defaultPreset(info, state.mode);
+    presetPicker();
     $('volume-title').textContent = `${info.name || info.id} — ${describe(info)}`;
     for (const w of info.warnings ?? []) toast(`${info.name}: ${w}`);
     setRange('iso', lo, hi, state.iso);
     setRange('hl-lo', lo, hi, state.highlight.lo);
     setRange('hl-hi', lo, hi, state.highlight.hi);
-    setRange('shift', -(hi - lo), hi - lo, state.shift);
     meshUi.setVolume(info, state.iso);
     editor.setHistogram(hist);
     cropLegend();
@@ -359,12 +451,48 @@ function volumeArrived(v) {
     slicesChanged(true);
 }
 
-// The daemon's own choice (server DefaultPreset): CT-Bone for CT, MR-Default otherwise.
-function defaultPreset(v) {
+function isCt(v) {
+    return (v?.modality ?? '').toUpperCase() === 'CT' || Number(v?.valueRange?.[0] ?? 0) <= -500;
+}
+
+// The daemon's own choice (server DefaultPreset): CT-Bone for CT, MR-Default otherwise; the
+// projection modes (MIP, MinIP, average) take CT-MIP or MR-MIP, as the renderer's CLI does.
+function defaultPreset(v, mode = 'BLEND_MODE_DVR') {
     const list = hello?.presets ?? [];
-    const ct = (v.modality ?? '').toUpperCase() === 'CT' || Number(v.valueRange?.[0] ?? 0) <= -500;
-    const want = ct ? 'CT-Bone' : 'MR-Default';
+    const ct = isCt(v);
+    const want = PROJECTION.has(mode) ? (ct ? 'CT-MIP' : 'MR-MIP') : (ct ? 'CT-Bone' : 'MR-Default');
     return list.includes(want) ? want : (list[0] ?? want);
+}
+
+// The preset picker, grouped by the modality each preset is made for; the group that fits the
+// shown volume comes first, the others say what they are for. (A CT preset's fixed Hounsfield
+// thresholds on MR data give a solid box; MR presets are fitted to the volume's histogram.)
+function presetPicker() {
+    const select = $('preset');
+    const list = hello?.presets ?? [];
+    const ct = isCt(info);
+    const kind = (p) => (/^CT-/.test(p) ? 'CT' : /^MR-/.test(p) ? 'MR' : 'other');
+    const fits = (p) => kind(p) === 'other' || (kind(p) === 'CT') === ct;
+    const groups = [
+        { label: `Fit this ${ct ? 'CT' : 'volume'}`, items: list.filter(fits), fit: true },
+        { label: ct ? 'For MR volumes' : 'For CT volumes (Hounsfield units)', items: list.filter((p) => !fits(p)), fit: false },
+    ];
+    const dflt = info ? defaultPreset(info, state.mode) : '';
+    select.replaceChildren(...groups.filter((g) => g.items.length).map((g) => {
+        const og = document.createElement('optgroup');
+        og.label = g.label;
+        og.dataset.fits = String(g.fit);
+        for (const p of g.items) {
+            let text = p;
+            if (p === dflt) text += ' (default)';
+            else if (!g.fit) text += ` — for ${kind(p)}`;
+            const o = new Option(text, p);
+            o.dataset.fits = String(g.fit);
+            og.append(o);
+        }
+        return og;
+    }));
+    select.value = state.preset;
 }
 
 $('load-form').addEventListener('submit', (e) => {
@@ -441,6 +569,8 @@ function showSelectedPoint(p) {
 $('tf-colour').addEventListener('input', (e) => editor.setSelectedColour(hexToRgb(e.target.value)));
 $('tf-reset').addEventListener('click', () => {
     state.points = null;
+    state.shift = 0;
+    syncControls();
     syncEditor();
     sceneChanged();
 });
@@ -467,10 +597,41 @@ MODES.forEach((m) => {
     $('modes').append(b);
 });
 
+// DVR and the isosurface share one transfer function, the projections (MIP, MinIP, average)
+// another: each starts from its own default preset (MR-MIP or CT-MIP for the projections), and
+// switching back brings back what the other had, edits included.
+const family = (mode) => (PROJECTION.has(mode) ? 'projection' : 'dvr');
+const TF_KEYS = ['preset', 'points', 'shift', 'shade'];
+
 function setMode(mode) {
+    const from = family(state.mode);
+    const to = family(mode);
+    if (from !== to && info) {
+        const mine = {};
+        for (const k of TF_KEYS) mine[k] = structuredClone(state[k]);
+        state.tfByFamily = { ...state.tfByFamily, [from]: mine };
+        const next = state.tfByFamily[to] ?? { preset: defaultPreset(info, mode), points: null, shift: 0, shade: null };
+        for (const k of TF_KEYS) state[k] = structuredClone(next[k]);
+    }
     state.mode = mode;
+    presetPicker();
     syncControls();
     sceneChanged();
+}
+
+// What a mode can and cannot show, beside the mode buttons.
+function modeHint() {
+    const el = $('mode-hint');
+    let text = '';
+    if (state.mode === 'BLEND_MODE_MINIP') {
+        const cropped = state.crop.some((x, i) => x !== (i < 3 ? 0 : 1)) || state.clip.on;
+        text = 'MinIP shows the darkest value along each ray. '
+            + (cropped ? 'Keep the crop box or clip plane inside the tissue: any air in the box turns the ray black.'
+                : 'Through a whole head that is the air around it, so the view is black: crop the volume '
+                  + '(Crop and clip) to a slab inside the tissue. There is no slab mode yet.');
+    }
+    el.textContent = text;
+    el.hidden = !text;
 }
 
 function setRange(id, lo, hi, value) {
@@ -492,7 +653,35 @@ bindSlider('iso', (v) => {
     state.iso = v;
     meshUi.followIso(v);
 });
-bindSlider('shift', (v) => { state.shift = v; syncEditor(); });
+bindSlider('shift', (v) => { state.shift = sliderToShift(v); syncEditor(); });
+$('shift-value').addEventListener('change', (e) => {
+    const v = Number(e.target.value);
+    if (!Number.isFinite(v)) return;
+    const r = shiftRange();
+    state.shift = Math.min(r, Math.max(-r, v));
+    syncEditor();
+    syncControls();
+    sceneChanged();
+});
+
+// The Shift slider is finer near zero: its position u in -1..1 gives u·|u| of the data range, so
+// the middle half of its travel covers ±25 % of the range and a pixel near the centre moves the
+// preset by a fraction of a unit. The number field beside it takes exact values.
+function shiftRange() {
+    const h = info?.histogram;
+    return h ? Math.max(Number(h.hi) - Number(h.lo), 1e-6) : 1;
+}
+function sliderToShift(u) {
+    const r = shiftRange();
+    const v = u * Math.abs(u) * r;
+    // Rounded to the slider's resolution near that point, so the field shows a tidy number.
+    const step = 10 ** Math.floor(Math.log10(Math.max(r, 1e-9) / 2000));
+    return Math.round(v / step) * step;
+}
+function shiftToSlider(v) {
+    const x = Math.min(1, Math.max(-1, v / shiftRange()));
+    return Math.sign(x) * Math.sqrt(Math.abs(x));
+}
 bindSlider('hl-lo', (v) => { state.highlight.lo = v; });
 bindSlider('hl-hi', (v) => { state.highlight.hi = v; });
 bindSlider('clip-offset', (v) => { state.clip.offset = v; });
@@ -549,6 +738,7 @@ const cropInputs = [];
             if (end === 0) state.crop[idx] = Math.min(v, state.crop[idx + 3] - 0.01);
             else state.crop[idx] = Math.max(v, state.crop[idx - 3] + 0.01);
             input.value = String(state.crop[idx]);
+            modeHint();
             sceneChanged();
         });
         cropInputs[idx] = input;
@@ -576,8 +766,9 @@ function syncControls() {
     $('iso-row').hidden = state.mode !== 'BLEND_MODE_ISO';
     if (state.iso !== null) $('iso-out').textContent = fmt(state.iso);
     $('preset').value = state.preset;
-    $('shift').value = String(state.shift);
-    $('shift-out').textContent = fmt(state.shift);
+    $('shift').value = String(shiftToSlider(state.shift));
+    $('shift-value').value = String(Number(state.shift.toPrecision(6)));
+    modeHint();
     $('shade').checked = state.shade ?? presetShade(state.preset);
     $('gradient').checked = state.gradientOpacity;
     $('stereo').checked = state.stereo;
@@ -621,9 +812,10 @@ function windowLevelDrag(delta, start) {
 function scrollSlice(name, steps) {
     const pane = paneByName(name);
     if (!info || !pane?.plane) return;
-    const into = scale(pane.plane.towardsViewer, -1);
-    const step = sliceStep(info, into);
-    state.centre = clampToBounds(add(state.centre, scale(into, step * steps)), volumeBounds(info));
+    // Positive steps go up through the stack (superior, anterior, left; oblique: towards the viewer).
+    const dir = scrollDirection(pane.plane);
+    const step = sliceStep(info, dir);
+    state.centre = clampToBounds(add(state.centre, scale(dir, step * steps)), volumeBounds(info));
     slicesChanged();
 }
 
@@ -641,7 +833,16 @@ async function frameArrived({ header, image, latencyMs, bytes }) {
     if (!pane) return;
     const seq = Number(header.sequence ?? 0);
     if (seq < (lastSeq.get(name) ?? -1)) return;   // an older frame overtaken by a newer one
+    // The request this frame answers says what it shows. A frame of another volume than the one
+    // the page shows now, or of a request this page did not make, is never drawn.
+    const updateId = String(header.updateId ?? '');
+    const shown = answers.get(updateId);
+    if (!shown || shown.pane !== name || shown.volumeId !== state.volumeId) {
+        debug.dropped = (debug.dropped ?? 0) + 1;
+        return;
+    }
     lastSeq.set(name, seq);
+    noteAnswer(name, updateId);
     const quality = header.stats?.quality ?? 'QUALITY_STILL';
     const still = quality !== 'QUALITY_INTERACTIVE';
     const type = mimeOf(image);
@@ -661,6 +862,7 @@ async function frameArrived({ header, image, latencyMs, bytes }) {
         }
         frameTimes.push(performance.now());
         statusFrame(header, latencyMs, bytes, still);
+        shown3dQuality = still ? 'still' : 'interactive';
     }
     if (!type) {
         showError('Unreadable frame.', 'The daemon sent an image that is neither PNG nor JPEG.');
@@ -678,15 +880,24 @@ async function frameArrived({ header, image, latencyMs, bytes }) {
     }
     bitmaps[name] = bitmap;
     bitmapSeq[name] = seq;
-    pane.show(bitmap);
+    pane.show(bitmap, shown);
+    checkOverdue();
 }
 
 // ---- status line --------------------------------------------------------------------------------
 
-function statusFrame(header, latencyMs, bytes, still) {
+let shown3dQuality = '';
+
+// The 3-D pane's badge: the shown frame's quality, or why there is no current frame.
+function setBadge(kind) {
     const badge = $('badge');
-    badge.textContent = still ? 'still' : 'interactive';
-    badge.className = `badge ${still ? 'still' : 'interactive'}`;
+    const text = { stale: 'waiting for the server…', loading: 'loading' }[kind] ?? kind;
+    badge.textContent = text;
+    badge.className = `badge ${kind}`;
+}
+
+function statusFrame(header, latencyMs, bytes, still) {
+    if (!view3d.stale) setBadge(still ? 'still' : 'interactive');
     $('st-quality').textContent = still ? 'still' : 'interactive';
     $('st-size').textContent = `${header.width}×${header.height}, ${(bytes / 1024).toFixed(1)} KiB`;
     const s = header.stats ?? {};
@@ -698,6 +909,51 @@ function statusFrame(header, latencyMs, bytes, still) {
     }
 }
 
+// A pane whose newest request has waited longer than OVERDUE_MS is marked stale (dimmed, its
+// badge and a notice saying so) and the top bar says the page is waiting for the server, with the
+// heartbeat telling a silent daemon from a slow frame. Both clear when the answer comes.
+let overdueShown = false;
+function checkOverdue() {
+    const now = performance.now();
+    let oldest = 0;
+    const panes = [['3d', view3d, document.querySelector('.pane-3d')],
+        ...slicePanes.map((p, slot) => [p.name, p, slotEls[slot]])];
+    for (const [name, pane, el] of panes) {
+        const w = waiting[name];
+        const late = conn.connected && visible(name) && Boolean(w?.since) && now - w.since > OVERDUE_MS;
+        if (late) oldest = Math.max(oldest, now - w.since);
+        if (late !== pane.stale) {
+            pane.stale = late;
+            el.classList.toggle('stale', late);
+            pane.paint();
+        }
+        if (name === '3d') {
+            if (late) setBadge('stale');
+            else if (pane.loading) setBadge('loading');
+            else if (shown3dQuality) setBadge(shown3dQuality);
+        } else {
+            const badge = el.querySelector('.pane-state');
+            const text = late ? 'waiting for the server…' : pane.loading ? 'loading' : '';
+            if (badge.textContent !== text) {
+                badge.textContent = text;
+                badge.className = `badge pane-state ${late ? 'stale' : pane.loading ? 'loading' : ''}`;
+            }
+        }
+    }
+    if (oldest) {
+        const secs = Math.floor(oldest / 1000);
+        const alive = conn.heartbeat === 'yes' && now - conn.lastPong < 2 * conn.heartbeatMs + 500;
+        setConn(`Waiting for the server… (${alive ? `it answers, but no frame for ${secs} s`
+            : `no answer for ${secs} s`})`, 'warn', true);
+        overdueShown = true;
+    } else if (overdueShown) {
+        overdueShown = false;
+        renderConn();
+    }
+    debug.overdueMs = oldest;
+}
+setInterval(checkOverdue, 250);
+
 setInterval(() => {
     const now = performance.now();
     while (frameTimes.length && now - frameTimes[0] > 1000) frameTimes.shift();
@@ -706,10 +962,21 @@ setInterval(() => {
 
 // ---- connection events ------------------------------------------------------------------------
 
-function setConn(text, cls) {
+// The top bar's connection line. `transient` texts (waiting for an overdue answer) are shown over
+// the connection's own state, which comes back when they clear.
+let connBase = { text: 'Connecting…', cls: '' };
+let connAgainTimer = null;
+function setConn(text, cls, transient = false) {
+    if (!transient) {
+        connBase = { text, cls };
+        overdueShown = false;   // checkOverdue puts the waiting line back while it holds
+    }
     const el = $('conn');
     el.textContent = text;
     el.className = `conn ${cls}`;
+}
+function renderConn() {
+    setConn(connBase.text, connBase.cls);
 }
 
 conn.on('connecting', () => {
@@ -719,12 +986,18 @@ conn.on('hello', ({ hello: h, reconnected }) => {
     hello = h;
     debug.hellos += 1;
     setConn(`Connected${reconnected ? ' again' : ''}`, 'ok');
+    clearTimeout(connAgainTimer);
+    if (reconnected) {
+        connAgainTimer = setTimeout(() => {
+            if (conn.connected && connBase.text === 'Connected again') setConn('Connected', 'ok');
+        }, 4000);
+    }
     $('conn-retry').hidden = true;
     viewer.classList.remove('offline');
     $('st-backend').textContent = h.backend || '–';
-    const select = $('preset');
-    select.replaceChildren(...(h.presets ?? []).map((p) => new Option(p, p)));
+    presetPicker();
     lastSeq.clear();
+    for (const k of Object.keys(waiting)) delete waiting[k];
     for (const k of Object.keys(bitmapSeq)) delete bitmapSeq[k];
     sentSlices.clear();
     fetched = false;
@@ -795,6 +1068,9 @@ conn.on('frame', (f) => { void frameArrived(f); });
 conn.on('protocolError', ({ message }) => showError('Protocol error.', message));
 conn.on('error', (e) => {
     debug.errors.push(e);
+    // An error answers its request too: the pane no longer waits for a frame of it.
+    const asked = answers.get(String(e.updateId ?? ''));
+    if (asked && waiting[asked.pane]?.id === String(e.updateId)) waiting[asked.pane].since = 0;
     const code = e.code || 'ERROR';
     let advice = '';
     if (code === 'UNAUTHENTICATED' || code === 'PERMISSION_DENIED') {
@@ -855,21 +1131,78 @@ function toast(text) {
 
 // ---- view actions -------------------------------------------------------------------------------
 
-function savePng() {
-    if (!lastStill) {
-        toast('No still frame yet: wait until the view stops moving.');
-        return;
-    }
-    const blob = new Blob([lastStill.image], { type: 'image/png' });
+function download(blob, filename) {
     const a = document.createElement('a');
     a.href = URL.createObjectURL(blob);
-    const name = (info?.name || 'view').replace(/\.(nii|gz|nrrd|mha|mhd|vti)/g, '').replace(/[^\w.-]+/g, '_');
-    const stamp = new Date().toISOString().replace(/[:T]/g, '-').slice(0, 19);
-    a.download = `surlens-${name}-${stamp}.png`;
+    a.download = filename;
     document.body.append(a);
     a.click();
     a.remove();
     setTimeout(() => URL.revokeObjectURL(a.href), 10000);
+}
+
+function fileStem() {
+    const name = (info?.name || 'view').replace(/\.(nii|gz|nrrd|mha|mhd|vti)/g, '').replace(/[^\w.-]+/g, '_');
+    const stamp = new Date().toISOString().replace(/[:T]/g, '-').slice(0, 19);
+    return `surlens-${name}-${stamp}`;
+}
+
+// The whole layout as one picture: a title strip (volume, date), then every visible pane with its
+// header line and its canvas as shown, overlays included (letters, crosshair, position, W/L).
+function layoutCanvas() {
+    const vr = viewer.getBoundingClientRect();
+    const c3 = $('view3d');
+    const k = Math.max(1, c3.width / Math.max(1, c3.getBoundingClientRect().width));
+    const strip = Math.round(26 * k);
+    const out = document.createElement('canvas');
+    out.width = Math.round(vr.width * k);
+    out.height = Math.round(vr.height * k) + strip;
+    const ctx = out.getContext('2d');
+    ctx.fillStyle = '#000';
+    ctx.fillRect(0, 0, out.width, out.height);
+    const text = (t, x, y, size, colour) => {
+        ctx.font = `${Math.round(size * k)}px system-ui, sans-serif`;
+        ctx.fillStyle = colour;
+        ctx.textBaseline = 'middle';
+        ctx.textAlign = 'left';
+        ctx.fillText(t, x, y);
+    };
+    ctx.fillStyle = '#161a1f';
+    ctx.fillRect(0, 0, out.width, strip);
+    text(`SurLens · ${$('volume-title').textContent} · ${new Date().toLocaleString()}`, 8 * k, strip / 2, 14, '#e3e7ec');
+    document.querySelectorAll('.pane').forEach((el) => {
+        const pr = el.getBoundingClientRect();
+        if (pr.width === 0 || pr.height === 0) return;
+        const canvas = el.querySelector('canvas');
+        const cr = canvas.getBoundingClientRect();
+        const hr = el.querySelector('header').getBoundingClientRect();
+        const x = (pr.left - vr.left) * k;
+        ctx.fillStyle = '#161a1f';
+        ctx.fillRect(x, (hr.top - vr.top) * k + strip, hr.width * k, hr.height * k);
+        const title = el.dataset.pane === '3d' ? `3-D · ${$('badge').textContent}`
+            : `${TITLES[state.panes[Number(el.dataset.slot)]]} ${el.querySelector('.pane-state').textContent}`;
+        text(title.trim(), x + 6 * k, (hr.top - vr.top + hr.height / 2) * k + strip, 13, '#e3e7ec');
+        ctx.drawImage(canvas, (cr.left - vr.left) * k, (cr.top - vr.top) * k + strip, cr.width * k, cr.height * k);
+    });
+    return out;
+}
+
+// Save PNG: the whole layout with its labels (the default), or the 3-D still frame's bytes exactly
+// as the daemon sent them.
+function savePng() {
+    if ($('save-what').value === 'layout') {
+        const canvas = layoutCanvas();
+        canvas.toBlob((blob) => {
+            if (blob) download(blob, `${fileStem()}-layout.png`);
+            else toast('The layout could not be encoded as PNG.');
+        }, 'image/png');
+        return;
+    }
+    if (!lastStill) {
+        toast('No still frame yet: wait until the view stops moving.');
+        return;
+    }
+    download(new Blob([lastStill.image], { type: 'image/png' }), `${fileStem()}.png`);
 }
 
 function viewLink() {
@@ -967,6 +1300,21 @@ window.__surlens = {
     latencies: () => [...conn.latencies],
     digest,
     decodedSeq: (name) => bitmapSeq[name] ?? -1,
+    // What a pane shows now: the request its frame answers (volume, labels), its notice, whether
+    // it is stale, and the overlay boxes drawn (canvas px).
+    paneView: (name) => {
+        const pane = paneByName(name);
+        if (!pane) return null;
+        const c = pane.canvas;
+        return {
+            volumeId: pane.bitmap ? pane.shown?.volumeId ?? null : null,
+            left: pane.shown?.left ?? [], right: pane.shown?.right ?? [],
+            loading: pane.loading, stale: pane.stale,
+            boxes: pane.boxes.map((b) => ({ x: b.x, y: b.y, w: b.w, h: b.h, text: b.text })),
+            width: c.width, height: c.height,
+        };
+    },
+    layoutCanvas,
     viewLink,
     // CSS-pixel centres of the editor's handles, relative to the page.
     tfHandles: () => {

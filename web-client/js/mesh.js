@@ -17,7 +17,7 @@ export function meshRequest({ iso, format, smooth, decimate, largest }, range) {
     }
     const [lo, hi] = range;
     if (isoValue < lo || isoValue > hi) {
-        return { error: `The iso-value ${isoValue} is outside the data range ${lo} to ${hi}.` };
+        return { error: `The iso-value ${isoValue} is outside the data range ${tidy(lo)} to ${tidy(hi)}.` };
     }
     const passes = String(smooth).trim() === '' ? 0 : Number(smooth);
     if (!Number.isInteger(passes) || passes < 0 || passes > 1000) {
@@ -33,6 +33,25 @@ export function meshRequest({ iso, format, smooth, decimate, largest }, range) {
     }
     if (!MESH_FORMATS.some((f) => f.value === format)) return { error: 'Pick STL, PLY or OBJ.' };
     return { body };
+}
+
+// A data value as people write it: at most 6 significant digits, no binary-float tails
+// (0.7949999999999999 -> 0.795).
+export function tidy(x) {
+    return Number(Number(x).toPrecision(6));
+}
+
+// The view's threshold as a mesh iso-value: rounded to about a thousandth of the data range
+// (79.4655 over 0..254 -> 79.5), which is finer than any surface differs by, and names the file
+// with a short number.
+export function roundIso(x, lo, hi) {
+    const span = Math.abs(Number(hi) - Number(lo));
+    if (!Number.isFinite(Number(x))) return x;
+    if (!(span > 0)) return tidy(x);
+    const step = 10 ** Math.floor(Math.log10(span / 1000));
+    const v = Math.round(Number(x) / step) * step;
+    const digits = Math.max(0, -Math.floor(Math.log10(step)));
+    return Math.min(Number(hi), Math.max(Number(lo), Number(v.toFixed(digits))));
 }
 
 // The file name of a Content-Disposition header (attachment; filename="..."), or ''.
@@ -98,6 +117,12 @@ export class MeshDownload {
     setVolume(info, iso) {
         const { els } = this;
         const same = info && this.info && info.id === this.info.id;   // e.g. after a reconnect
+        if (!same && !this.busy) {
+            // Another volume: the last result was of the previous one.
+            this.show('');
+            this.last = null;
+            this.deps.status('–');
+        }
         this.info = info;
         els.go.disabled = !info || Boolean(this.busy);
         if (!info) {
@@ -108,7 +133,7 @@ export class MeshDownload {
         els.iso.min = String(lo);
         els.iso.max = String(hi);
         els.iso.step = 'any';
-        els.hint.textContent = `Data range ${lo} to ${hi}; the solid is every voxel ≥ the iso-value.`;
+        els.hint.textContent = `Data range ${tidy(lo)} to ${tidy(hi)}; the solid is every voxel ≥ the iso-value.`;
         if (!same) this.isoEdited = false;
         this.followIso(iso);
     }
@@ -116,7 +141,8 @@ export class MeshDownload {
     // The view's isosurface threshold moved: the field follows until the user edits it.
     followIso(iso) {
         if (this.isoEdited || iso === null || iso === undefined || !Number.isFinite(Number(iso))) return;
-        this.els.iso.value = String(Number(Number(iso).toPrecision(6)));
+        const [lo, hi] = this.range();
+        this.els.iso.value = String(roundIso(iso, lo, hi));
     }
 
     range() {

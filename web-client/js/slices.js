@@ -6,6 +6,9 @@ import { capture } from './pointer.js';
 import {
     add, cross, dot, scale, sub, unit, viewBasis, volumeAxes, volumeBounds, volumeSpacing,
 } from './camera.js';
+import {
+    drawBox, drawCornerLabels, drawLabel, drawNotice, labelFont, measureLabel,
+} from './overlay.js';
 import { toVec3 } from './state.js';
 
 const ENUM = {
@@ -73,6 +76,15 @@ export function sliceStep(info, n) {
     return bestDot > 0.99 ? sp[best] : Math.min(...sp);
 }
 
+// The patient direction that "up" (wheel away from the user, ↑, PageUp) moves a pane's plane in:
+// superior for axial, anterior for coronal, left for sagittal, towards the viewer for oblique.
+export function scrollDirection(plane) {
+    if (plane.orientation === 'axial') return [0, 0, 1];
+    if (plane.orientation === 'coronal') return [0, -1, 0];
+    if (plane.orientation === 'sagittal') return [1, 0, 0];
+    return plane.towardsViewer;
+}
+
 export function clampToBounds(p, b) {
     return p.map((x, a) => Math.min(b.hi[a], Math.max(b.lo[a], x)));
 }
@@ -109,7 +121,10 @@ export class SlicePane {
         this.plane = null;
         this.crosshair = null;
         this.bitmap = null;
-        this.info = '';
+        this.shown = null;      // the request the shown frame answers: {plane, left, right, ...}
+        this.loading = '';      // a notice while no frame matches the labels
+        this.stale = false;     // an answer is overdue
+        this.boxes = [];        // overlay boxes drawn last (canvas px), for the tests
         this.drag = null;
         this.listen();
     }
@@ -167,10 +182,11 @@ export class SlicePane {
         c.addEventListener('pointercancel', end);
         c.addEventListener('wheel', (e) => {
             e.preventDefault();
-            if (e.deltaY !== 0) this.cb.scroll(this.name, e.deltaY > 0 ? 1 : -1);
+            // Wheel up (away from the user) goes up through the stack: superior, anterior, left.
+            if (e.deltaY !== 0) this.cb.scroll(this.name, e.deltaY < 0 ? 1 : -1);
         }, { passive: false });
         c.addEventListener('keydown', (e) => {
-            const steps = { ArrowUp: -1, ArrowDown: 1, PageUp: -10, PageDown: 10 }[e.key];
+            const steps = { ArrowUp: 1, ArrowDown: -1, PageUp: 10, PageDown: -10 }[e.key];
             if (steps === undefined) return;
             e.preventDefault();
             e.stopPropagation();
@@ -178,25 +194,38 @@ export class SlicePane {
         });
     }
 
-    show(bitmap) {
+    // A decoded frame and the request it answers (what it shows: plane, position, window/level).
+    show(bitmap, shown) {
         this.bitmap = bitmap;
+        this.shown = shown;
+        this.loading = '';
         this.paint();
     }
 
-    // Frame, then the crosshair and the orientation letters on top.
+    // No frame of what the labels describe yet: a blank pane saying so.
+    clear(loading) {
+        this.bitmap = null;
+        this.shown = null;
+        this.loading = loading;
+        this.paint();
+    }
+
+    // Frame, then the crosshair, the orientation letters and the labels of the frame on top. The
+    // position and window/level are those of the request the frame answers, never newer ones.
     paint() {
         const c = this.canvas;
         const ctx = c.getContext('2d');
         ctx.fillStyle = '#000';
         ctx.fillRect(0, 0, c.width, c.height);
-        if (this.bitmap) ctx.drawImage(this.bitmap, 0, 0, c.width, c.height);
-        const p = this.plane;
-        if (!p) return;
-        const mm = p.fov / c.height;
+        this.boxes = [];
+        const shown = this.bitmap ? this.shown : null;
+        if (shown) ctx.drawImage(this.bitmap, 0, 0, c.width, c.height);
+        const p = shown?.plane ?? this.plane;
         const cssH = Math.max(1, c.getBoundingClientRect().height);
         const dpr = c.height / cssH;
-        const font = Math.round(Math.min(16, Math.max(12, cssH / 40)) * dpr);
-        if (this.crosshair) {
+        const font = labelFont(cssH, dpr);
+        if (p && shown && this.crosshair) {
+            const mm = p.fov / c.height;
             const d = sub(this.crosshair, p.centre);
             const x = c.width / 2 + dot(d, p.right) / mm;
             const y = c.height / 2 - dot(d, p.up) / mm;
@@ -210,19 +239,33 @@ export class SlicePane {
             ctx.moveTo(x, y + gap); ctx.lineTo(x, c.height);
             ctx.stroke();
         }
-        ctx.font = `${font}px system-ui, sans-serif`;
-        ctx.fillStyle = 'rgba(120, 200, 255, 0.95)';
-        ctx.textBaseline = 'middle';
-        ctx.textAlign = 'center';
-        ctx.fillText(letter(p.up), c.width / 2, font);
-        ctx.fillText(letter(scale(p.up, -1)), c.width / 2, c.height - font);
-        ctx.fillText(letter(scale(p.right, -1)), font, c.height / 2);
-        ctx.fillText(letter(p.right), c.width - font, c.height / 2);
-        if (this.info) {
-            ctx.textAlign = 'left';
-            ctx.textBaseline = 'bottom';
-            ctx.fillStyle = 'rgba(230, 230, 230, 0.9)';
-            ctx.fillText(this.info, 6 * dpr, c.height - 4 * dpr);
+        if (p) {
+            const m = Math.round(4 * dpr);
+            const blue = 'rgb(140, 210, 255)';
+            const opts = (ax, ay) => ({ ax, ay, font, dpr });
+            const top = drawLabel(ctx, letter(p.up), c.width / 2, m, opts(0.5, 0), blue);
+            const bottom = drawLabel(ctx, letter(scale(p.up, -1)), c.width / 2, c.height - m, opts(0.5, 1), blue);
+            this.boxes.push(top, bottom);
+            let low = c.height;
+            if (shown) {
+                const corner = drawCornerLabels(ctx, shown.left ?? [], shown.right ?? [],
+                    { font, dpr, avoid: bottom, colour: 'rgb(238, 238, 238)' });
+                this.boxes.push(...corner);
+                low = Math.min(low, ...corner.map((b) => b.y));
+            }
+            // The side letters sit at mid-height, or higher in a short pane: above the corner
+            // labels and below the top letter, never on them; in a pane too short for three rows
+            // they go to the top row's corners.
+            const side = (text, x, ax) => {
+                const b = measureLabel(ctx, text, x, c.height / 2, opts(ax, 0.5));
+                const lo = top.y + top.h + 1;
+                const hi = low - m - b.h;
+                b.y = hi >= lo ? Math.max(lo, Math.min(b.y, hi)) : top.y;
+                return drawBox(ctx, b, blue);
+            };
+            this.boxes.push(side(letter(scale(p.right, -1)), m, 0), side(letter(p.right), c.width - m, 1));
         }
+        if (this.loading) this.boxes.push(drawNotice(ctx, this.loading, font, dpr));
+        else if (this.stale && shown) this.boxes.push(drawNotice(ctx, 'Waiting for the server…', font, dpr));
     }
 }

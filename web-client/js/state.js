@@ -35,6 +35,7 @@ export function defaultState() {
         centre: null,                 // shared crosshair point, LPS mm
         window: null,                 // slice window/level, real units; null: from the histogram
         level: null,
+        tfByFamily: {},               // the other mode family's {preset, points, shift, shade}
     };
 }
 

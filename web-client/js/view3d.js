@@ -4,6 +4,7 @@
 
 import { capture } from './pointer.js';
 import { pan, trackball, zoom } from './camera.js';
+import { drawCornerLabels, drawNotice, labelFont } from './overlay.js';
 
 export class View3D {
     // callbacks: getCamera() -> camera, setCamera(camera) (while dragging), reset(),
@@ -14,6 +15,10 @@ export class View3D {
         this.pointers = new Map();   // pointerId -> {x, y}
         this.drag = null;            // {mode, x, y, camera, pinch?}
         this.bitmap = null;
+        this.shown = null;      // the update the shown frame answers: {volumeId, left, right}
+        this.loading = '';
+        this.stale = false;
+        this.boxes = [];
         this.listen();
     }
 
@@ -138,16 +143,37 @@ export class View3D {
         this.cb.setCamera(f());
     }
 
-    // Draws a decoded frame scaled to the canvas.
-    show(bitmap) {
+    // Draws a decoded frame scaled to the canvas, with the labels of the update it answers.
+    show(bitmap, shown) {
         this.bitmap = bitmap;
+        this.shown = shown;
+        this.loading = '';
+        this.paint();
+    }
+
+    // No frame of the shown volume yet: a blank pane saying so.
+    clear(loading) {
+        this.bitmap = null;
+        this.shown = null;
+        this.loading = loading;
         this.paint();
     }
 
     paint() {
-        const ctx = this.canvas.getContext('2d');
+        const c = this.canvas;
+        const ctx = c.getContext('2d');
         ctx.fillStyle = '#000';
-        ctx.fillRect(0, 0, this.canvas.width, this.canvas.height);
-        if (this.bitmap) ctx.drawImage(this.bitmap, 0, 0, this.canvas.width, this.canvas.height);
+        ctx.fillRect(0, 0, c.width, c.height);
+        this.boxes = [];
+        if (this.bitmap) ctx.drawImage(this.bitmap, 0, 0, c.width, c.height);
+        const cssH = Math.max(1, c.getBoundingClientRect().height);
+        const dpr = c.height / cssH;
+        const font = labelFont(cssH, dpr);
+        if (this.bitmap && this.shown) {
+            this.boxes.push(...drawCornerLabels(ctx, this.shown.left ?? [], this.shown.right ?? [],
+                { font, dpr, colour: 'rgb(238, 238, 238)' }));
+        }
+        if (this.loading) this.boxes.push(drawNotice(ctx, this.loading, font, dpr));
+        else if (this.stale && this.bitmap) this.boxes.push(drawNotice(ctx, 'Waiting for the server…', font, dpr));
     }
 }
