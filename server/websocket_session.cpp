@@ -29,6 +29,16 @@ std::string ToJson(const google::protobuf::Message& m) {
     return out;
 }
 
+// {"ping": {...}}: the page's heartbeat (browsers cannot see WebSocket ping frames). It parses
+// as a ClientMessage with no known field, so it is told apart by its first key.
+bool IsPing(const std::string& text) {
+    constexpr const char* kSpace = " \t\r\n";
+    std::size_t i = text.find_first_not_of(kSpace);
+    if (i == std::string::npos || text[i] != '{') return false;
+    i = text.find_first_not_of(kSpace, i + 1);
+    return i != std::string::npos && text.compare(i, 6, "\"ping\"") == 0;
+}
+
 }  // namespace
 
 std::string EncodeFrameMessage(pb::Frame frame) {
@@ -203,6 +213,11 @@ void WebSocketSession<Stream>::Handle(const std::string& text) {
             StartLoad(m.load_volume());
             return;
         default:
+            if (IsPing(text)) {
+                // Answered at once on this strand, whatever the render workers are doing.
+                Enqueue(Out{"{\"pong\":{}}", false, "", false});
+                return;
+            }
             SendError(core_.Count({grpc::StatusCode::INVALID_ARGUMENT,
                                    "message: empty; send one of hello, update, slice, "
                                    "listVolumes, getVolume, loadVolume."}));

@@ -176,6 +176,8 @@ describe('What a reader can trust', { timeout: 300000 }, () => {
         const before = await view('axial');
         const z0 = (await state()).centre[2];
         assert.match(await page.textContent('#conn'), /^Connected/);
+        // The daemon answers the page's heartbeat ({"ping": {}} -> {"pong": {}}).
+        assert.equal(await page.evaluate(() => window.__surlens.heartbeat), 'yes');
         const axial = await page.locator('.pane-slice[data-slot="0"] canvas').boundingBox();
         await page.mouse.move(axial.x + axial.width / 2, axial.y + axial.height / 2);
         daemon.proc.kill('SIGSTOP');
@@ -190,6 +192,8 @@ describe('What a reader can trust', { timeout: 300000 }, () => {
                 && /waiting for the server/i.test(document.getElementById('conn').textContent),
             undefined, 8000, 'the page to say it waits for the server');
             t.diagnostic(`marked stale ${Date.now() - stoppedAt} ms after SIGSTOP: "${await page.textContent('#conn')}"`);
+            // No pong either: the daemon itself is silent, not just one slow frame.
+            assert.match(await page.textContent('#conn'), /no answer for \d+ s/);
             const s = await state();
             const dz = await page.evaluate(() => Number(window.__surlens.info.spacing.z));
             assert.ok(Math.abs(s.centre[2] - z0 - 5 * dz) < 1e-6, `the wheel moved the requested slice by ${s.centre[2] - z0}`);

@@ -58,7 +58,6 @@ export class Connection {
         // this is how the page tells a daemon that is alive but slow to render from one that is
         // gone. 'unknown' until the first answer; 'no' for a daemon without it.
         this.heartbeat = 'unknown';
-        this.heartbeatMs = HEARTBEAT_MS;
         this.lastPong = 0;
         this.pingsOut = 0;
         setInterval(() => this.watch(), 2000);

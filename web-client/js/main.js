@@ -922,6 +922,7 @@ function checkOverdue() {
         const w = waiting[name];
         const late = conn.connected && visible(name) && Boolean(w?.since) && now - w.since > OVERDUE_MS;
         if (late) oldest = Math.max(oldest, now - w.since);
+        if (late && !pane.stale) conn.ping();   // is the daemon there at all? the pong says
         if (late !== pane.stale) {
             pane.stale = late;
             el.classList.toggle('stale', late);
@@ -942,7 +943,8 @@ function checkOverdue() {
     }
     if (oldest) {
         const secs = Math.floor(oldest / 1000);
-        const alive = conn.heartbeat === 'yes' && now - conn.lastPong < 2 * conn.heartbeatMs + 500;
+        // A pong that came after the oldest wait began: the daemon is there, the frame is slow.
+        const alive = conn.heartbeat === 'yes' && conn.lastPong > now - oldest;
         setConn(`Waiting for the server… (${alive ? `it answers, but no frame for ${secs} s`
             : `no answer for ${secs} s`})`, 'warn', true);
         overdueShown = true;
@@ -1289,6 +1291,7 @@ window.__surlens = {
     get hello() { return hello; },
     get connected() { return conn.connected; },
     get reconnects() { return conn.reconnects; },
+    get heartbeat() { return conn.heartbeat; },
     get lastStill() { return lastStill; },
     get interacting() { return interacting; },
     get mesh() { return meshUi.last; },
