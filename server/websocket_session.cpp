@@ -226,10 +226,17 @@ void WebSocketSession<Stream>::Handle(const std::string& text) {
                 post(std::move(out), true);
             });
             return;
+        case pb::ClientMessage::kPing: {
+            // Answered at once on this strand, whatever the render workers are doing.
+            pb::ServerMessage m;
+            m.mutable_pong();
+            Enqueue(Out{ServerMessageJson(m), false, "", false});
+            return;
+        }
         default:
             SendError(core_.Count({grpc::StatusCode::INVALID_ARGUMENT,
                                    "message: empty; send one of hello, update, slice, "
-                                   "listVolumes, getVolume, loadVolume, listSeries."}));
+                                   "listVolumes, getVolume, loadVolume, listSeries, ping."}));
             return;
     }
 }
