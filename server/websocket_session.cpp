@@ -228,9 +228,9 @@ void WebSocketSession<Stream>::Handle(const std::string& text) {
             return;
         case pb::ClientMessage::kPing: {
             // Answered at once on this strand, whatever the render workers are doing.
-            pb::ServerMessage m;
-            m.mutable_pong();
-            Enqueue(Out{ServerMessageJson(m), false, "", false});
+            pb::ServerMessage pong;
+            pong.mutable_pong();
+            Enqueue(Out{ServerMessageJson(pong), false, "", false});
             return;
         }
         default:

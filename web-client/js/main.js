@@ -502,17 +502,74 @@ $('load-form').addEventListener('submit', (e) => {
         showError('Nothing to load.', 'Type a file or DICOM folder path relative to a data root, e.g. mricron/ch2.nii.gz.');
         return;
     }
-    if (!conn.send({ loadVolume: { path } })) {
+    $('series-chooser').hidden = true;
+    startLoad({ path });
+});
+
+// Sends a load (a path, and for a DICOM folder of several series the chosen one's UID).
+function startLoad(request) {
+    if (!conn.send({ loadVolume: request })) {
         showError('Not connected.', 'The daemon is unreachable; loading will work once the connection is back.');
         return;
     }
-    loading = { path };
+    loading = { ...request };
     $('load-progress').hidden = false;
     $('load-bar').value = 0;
     $('load-stage').textContent = 'starting';
-});
+}
 
 let loading = null;
+
+// ---- a DICOM folder of several series: say so and offer each --------------------------------
+
+let seriesFolder = null;   // { path, chosen: seriesUid or '' (the daemon's default) }
+
+// A load that skipped other series (the daemon warns "skipped series ...") asks for the list.
+function offerOtherSeries(request, volume) {
+    if (!(volume.warnings ?? []).some((w) => /^skipped series/.test(w))) return;
+    seriesFolder = { path: request.path, chosen: request.seriesUid ?? '' };
+    conn.send({ listSeries: { path: request.path } });
+}
+
+function seriesArrived(list) {
+    if (!seriesFolder) return;
+    const folder = seriesFolder;
+    const chosen = folder.chosen || list.find((s) => s.preferred)?.seriesUid || '';
+    $('series-head').textContent = `${folder.path} holds ${list.length} series; ` +
+        `the ${folder.chosen ? 'chosen' : 'largest image'} series is open. Choose another:`;
+    $('series-list').replaceChildren(...list.map((s) => {
+        const li = document.createElement('li');
+        const b = document.createElement('button');
+        b.type = 'button';
+        b.dataset.uid = s.seriesUid;
+        b.dataset.modality = s.modality ?? '';
+        const name = document.createElement('span');
+        name.className = 'name';
+        name.textContent = s.description || '(no description)';
+        const meta = document.createElement('span');
+        meta.className = 'meta';
+        const size = (s.dims ?? []).length === 3 ? `${s.dims.join(' × ')}` : '';
+        const images = Number(s.images ?? 0);
+        meta.textContent = [s.modality || '?', size, `${images} image${images === 1 ? '' : 's'}`]
+            .filter(Boolean).join(' · ') + (s.seriesUid === chosen ? ' · open' : '');
+        b.append(name, meta);
+        b.setAttribute('aria-current', String(s.seriesUid === chosen));
+        if (!s.loadable) {
+            b.disabled = true;
+            b.title = s.problem || 'cannot be loaded';
+            meta.textContent += ` · not loadable: ${s.problem || 'unknown reason'}`;
+        }
+        b.addEventListener('click', () => {
+            folder.chosen = s.seriesUid;
+            startLoad({ path: folder.path, seriesUid: s.seriesUid });
+        });
+        li.append(b);
+        return li;
+    }));
+    $('series-chooser').hidden = false;
+}
+conn.on('series', (list) => seriesArrived(list));
+$('series-close').addEventListener('click', () => { $('series-chooser').hidden = true; });
 
 function progressArrived(p) {
     debug.progress.push({ fraction: p.fraction, stage: p.stage, volume: p.volume?.id ?? '' });
@@ -521,6 +578,7 @@ function progressArrived(p) {
     bar.value = Math.min(1, Math.max(0, Number(p.fraction ?? 0)));
     $('load-stage').textContent = `${p.stage || 'loading'} ${Math.round(bar.value * 100)} %`;
     if (p.volume) {
+        if (loading) offerOtherSeries(loading, p.volume);
         loading = null;
         setTimeout(() => { $('load-progress').hidden = true; }, 800);
         toast(`Loaded ${p.volume.name || p.volume.id}`);
@@ -1038,7 +1096,16 @@ conn.on('retrying', ({ delayMs, attempt }) => {
 });
 $('conn-retry').addEventListener('click', () => conn.retryNow());
 
-conn.on('volumes', (list) => {
+// Stored volumes the daemon found damaged and kept aside: said once each, never silently.
+const storeWarningsShown = new Set();
+conn.on('volumes', (answer) => {
+    const list = answer.volumes ?? [];
+    const fresh = (answer.warnings ?? []).filter((w) => !storeWarningsShown.has(w));
+    if (fresh.length) {
+        for (const w of fresh) storeWarningsShown.add(w);
+        // Each notice names the volume, where its files were kept and what to do.
+        showError('A stored volume failed its integrity check.', fresh.join(' '));
+    }
     volumes = list;
     renderVolumeList();
     if (pendingVolumeId && volumes.some((v) => v.id === pendingVolumeId)) return;
