@@ -83,6 +83,8 @@ describe('Download surface', { timeout: 170000 }, () => {
             s.dispatchEvent(new Event('input', { bubbles: true }));
         });
         assert.equal(await page.inputValue('#mesh-iso'), '200');
+        // A sensible budget by default: a full-resolution skin is millions of triangles.
+        assert.equal(await page.inputValue('#mesh-decimate'), '500000');
         await page.click('#mesh-use-view');
         assert.equal(Number(await page.inputValue('#mesh-iso')), roundIso(Number(await page.inputValue('#iso')), 0, 254));
     });
