@@ -18,6 +18,8 @@ target_compile_definitions(surlens_server_lib
 target_link_libraries(surlens_server_lib
   PUBLIC SurLens::backends SurLens::proto SurLens::grpc_reflection OpenSSL::SSL OpenSSL::Crypto Threads::Threads
   PRIVATE SurLens::warnings)
+# The DICOM storage node (dicom_scp.cpp, dicom_archive.cpp): DCMTK's network and data modules.
+target_link_libraries(surlens_server_lib PRIVATE DCMTK::dcmnet DCMTK::dcmdata)
 
 if(TARGET surlens_cuda)
   # /metrics reports the CUDA backend's device memory.
