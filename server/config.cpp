@@ -72,6 +72,22 @@ const std::vector<Flag>& Flags() {
         {"drain-timeout-s", "S",
          "on SIGTERM/SIGINT, how long running frames may take to finish (default 10)"},
         {"ports-file", "FILE", "write the bound ports as JSON to FILE once listening"},
+        {"dicom-port", "N",
+         "run a DICOM storage node (C-ECHO, C-STORE) on this port of --host (0 picks a free "
+         "port; default: off)"},
+        {"ae-title", "AE", "the DICOM node's AE title (default SURLENS)"},
+        {"dicom-peers", "FILE",
+         "the DICOM nodes that may send, one 'AE_TITLE HOST PORT' per line (see docs/PACS.md)"},
+        {"dicom-accept-any", nullptr,
+         "accept any calling AE title from any host (a lab setting; default: the peers file only)"},
+        {"dicom-quiet-s", "S",
+         "a received series becomes a volume once its senders are done and no instance came for "
+         "this long (default 3)"},
+        {"dicom-max-associations", "N", "DICOM associations served at once (default 8)"},
+        {"dicom-max-instance-bytes", "BYTES",
+         "largest DICOM instance received; a larger one ends its association (default 1G)"},
+        {"dicom-quota-bytes", "BYTES",
+         "bytes the received instances may occupy; more are answered A700 (default: no quota)"},
         {"help", nullptr, "print this help and exit"},
     };
     return flags;
@@ -232,6 +248,27 @@ void Apply(const std::string& name, const std::string& value, Config* c) {
         c->drain_timeout_s = ParseDouble(name, value, 0, 3600);
     } else if (name == "ports-file") {
         c->ports_file = value;
+    } else if (name == "dicom-port") {
+        c->dicom_port = ParsePort(name, value);
+    } else if (name == "ae-title") {
+        c->ae_title = value;
+        if (value.empty() || value.size() > 16 || value.find('\\') != std::string::npos ||
+            value.find_first_not_of(' ') == std::string::npos) {
+            throw BadValue("--ae-title: '" + value +
+                           "' is not an AE title (1 to 16 characters, no backslash).");
+        }
+    } else if (name == "dicom-peers") {
+        c->dicom_peers = value;
+    } else if (name == "dicom-accept-any") {
+        c->dicom_accept_any = true;
+    } else if (name == "dicom-quiet-s") {
+        c->dicom_quiet_s = ParseDouble(name, value, 0, 3600);
+    } else if (name == "dicom-max-associations") {
+        c->dicom_max_associations = static_cast<int>(ParseInt(name, value, 1, 1000));
+    } else if (name == "dicom-max-instance-bytes") {
+        c->dicom_max_instance_bytes = ParseBytes(name, value);
+    } else if (name == "dicom-quota-bytes") {
+        c->dicom_quota_bytes = ParseBytes(name, value);
     }
 }
 

@@ -44,6 +44,18 @@ struct Config {
     double drain_timeout_s = 10;
     std::filesystem::path ports_file;  // written with the bound ports once listening
 
+    // The DICOM storage node (C-ECHO and C-STORE SCP, server/dicom_scp.h): off while
+    // dicom_port < 0.
+    int dicom_port = -1;
+    std::string ae_title = "SURLENS";
+    std::filesystem::path dicom_peers;  // who may send: "AE_TITLE HOST PORT" lines
+    bool dicom_accept_any = false;      // any calling AE title (a lab, never a hospital network)
+    double dicom_quiet_s = 3;           // a series becomes a volume after this quiet time
+    int dicom_max_associations = 8;
+    std::uint64_t dicom_max_instance_bytes = 1ull << 30;
+    std::uint64_t dicom_quota_bytes = 0;  // bytes under <state>/dicom; 0: no quota
+    bool Dicom() const { return dicom_port >= 0; }
+
     bool Tls() const { return !tls_cert.empty(); }
 };
 

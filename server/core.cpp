@@ -23,6 +23,7 @@ Core::Core(Config c)
       limits{config.max_width, config.max_height},
       roots(config.data_roots, &root_problems),
       store(config.state_dir, config.cache_bytes, LimitsFor(config)),
+      dicom_archive(config.state_dir, store, config.max_volume_bytes, config.dicom_quota_bytes),
       renderer(MakeRenderer(config.backend, &backend_line)),
       render_pool("render", config.render_workers,
                   static_cast<std::size_t>(config.max_sessions) * 4 + 64),

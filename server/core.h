@@ -13,6 +13,7 @@
 #include "renderer/renderer.h"
 #include "server/config.h"
 #include "server/convert.h"
+#include "server/dicom_archive.h"
 #include "server/errors.h"
 #include "server/metrics.h"
 #include "server/paths.h"
@@ -36,7 +37,8 @@ class Core {
     std::vector<std::string> root_problems;  // filled by `roots` (declared first on purpose)
     DataRoots roots;
     VolumeStore store;
-    std::string backend_line;  // CreateRenderer's `why`
+    DicomArchive dicom_archive;  // received and retrieved DICOM instances (opened with the store)
+    std::string backend_line;    // CreateRenderer's `why`
     std::unique_ptr<Renderer> renderer;
     Metrics metrics;
 

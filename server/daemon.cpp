@@ -14,6 +14,7 @@
 #include <stdexcept>
 
 #include "server/core.h"
+#include "server/dicom_scp.h"
 #include "server/listener.h"
 #include "server/services.h"
 #include "server/shared_state.h"
@@ -51,10 +52,11 @@ net::ip::tcp::endpoint Resolve(net::io_context& io, const std::string& host, int
     return results.begin()->endpoint();
 }
 
-void WritePortsFile(const fs::path& path, int grpc_port, int http_port) {
+void WritePortsFile(const fs::path& path, int grpc_port, int http_port, int dicom_port) {
     boost::json::object o;
     o["grpc"] = grpc_port;
     o["http"] = http_port;
+    if (dicom_port >= 0) o["dicom"] = dicom_port;
     o["pid"] = static_cast<std::int64_t>(getpid());
     const fs::path tmp = path.string() + ".tmp";
     {
@@ -98,6 +100,11 @@ void Daemon::Start(std::ostream& out) {
         throw std::runtime_error(e.what());
     }
     for (const auto& p : problems) std::cerr << "surlens-server: warning: " << p << "\n";
+    try {
+        core.dicom_archive.Open();
+    } catch (const Error& e) {
+        throw std::runtime_error(e.what());
+    }
 
     std::string cert, key;
     if (config_.Tls()) {
@@ -165,7 +172,34 @@ void Daemon::Start(std::ostream& out) {
     for (int i = 0; i < config_.http_threads; ++i) {
         io_threads_.emplace_back([&core] { core.io.run(); });
     }
-    if (!config_.ports_file.empty()) WritePortsFile(config_.ports_file, grpc_port_, http_port_);
+    // The DICOM storage node.
+    std::string dicom_line;
+    if (config_.Dicom()) {
+        DicomScpOptions o;
+        o.host = config_.host;
+        o.port = config_.dicom_port;
+        o.ae_title = config_.ae_title;
+        if (!config_.dicom_peers.empty()) o.peers = ReadDicomPeers(config_.dicom_peers);
+        o.accept_any = config_.dicom_accept_any;
+        o.quiet_s = config_.dicom_quiet_s;
+        o.max_associations = config_.dicom_max_associations;
+        o.max_instance_bytes = config_.dicom_max_instance_bytes;
+        const std::size_t peers = o.peers.size();
+        dicom_ = std::make_unique<DicomScp>(std::move(o), core.dicom_archive, core.metrics);
+        dicom_->Start();
+        dicom_port_ = dicom_->Port();
+        dicom_line = "DICOM " + config_.ae_title + " on " + HostPort(config_.host, dicom_port_) +
+                     (config_.dicom_accept_any ? " (any calling AE accepted)"
+                                               : " (" + std::to_string(peers) + " peers may send)");
+        if (!config_.dicom_accept_any && peers == 0) {
+            std::cerr << "surlens-server: warning: --dicom-port without --dicom-peers: every "
+                         "association will be refused (give a peers file, or "
+                         "--dicom-accept-any in a lab).\n";
+        }
+    }
+    if (!config_.ports_file.empty()) {
+        WritePortsFile(config_.ports_file, grpc_port_, http_port_, dicom_port_);
+    }
 
     const char* scheme = config_.Tls() ? "https" : "http";
     const std::string url_host =
@@ -177,6 +211,7 @@ void Daemon::Start(std::ostream& out) {
         << "state: " << config_.state_dir.string() << " (" << volumes << " volumes)"
         << (core.TokenRequired() ? "; token required" : "") << "\n"
         << "open " << scheme << "://" << HostPort(url_host, http_port_) << "/\n";
+    if (!dicom_line.empty()) out << dicom_line << "\n";
     out.flush();
 
     if (config_.demo) {
@@ -207,6 +242,14 @@ bool Daemon::Drain(std::ostream& log) {
     core.draining = true;
     if (grpc_) grpc_->GetHealthCheckService()->SetServingStatus(false);
     if (listener_) listener_->Stop();
+    if (dicom_) {
+        // No new associations; the running ones get a few seconds to finish their instance.
+        const auto dicom_wait = std::chrono::milliseconds(
+            static_cast<long>(std::min(config_.drain_timeout_s, 5.0) * 1000));
+        if (!dicom_->Stop(dicom_wait)) {
+            log << "surlens-server: DICOM associations still running at shutdown were cut off\n";
+        }
+    }
     const auto wait = std::chrono::milliseconds(static_cast<long>(config_.drain_timeout_s * 1000));
     log << "surlens-server: draining (" << core.render_pool.Pending() << " frames running)\n";
     log.flush();

@@ -14,6 +14,7 @@
 namespace surlens::server {
 
 class Core;
+class DicomScp;
 class Listener;
 class SharedState;
 class VolumeServiceImpl;
@@ -33,6 +34,7 @@ class Daemon {
     void Start(std::ostream& out);
 
     int grpc_port() const { return grpc_port_; }
+    int dicom_port() const { return dicom_port_; }  // -1: off
     int http_port() const { return http_port_; }
 
     // Stops accepting sessions, lets running frames finish (at most --drain-timeout-s), closes
@@ -43,6 +45,7 @@ class Daemon {
   private:
     Config config_;
     std::unique_ptr<Core> core_;
+    std::unique_ptr<DicomScp> dicom_;
     std::unique_ptr<VolumeServiceImpl> volume_service_;
     std::unique_ptr<RenderServiceImpl> render_service_;
     std::unique_ptr<MeshServiceImpl> mesh_service_;
@@ -52,7 +55,7 @@ class Daemon {
     std::shared_ptr<Listener> listener_;
     std::unique_ptr<boost::asio::executor_work_guard<boost::asio::io_context::executor_type>> work_;
     std::vector<std::thread> io_threads_;
-    int grpc_port_ = 0, http_port_ = 0;
+    int grpc_port_ = 0, http_port_ = 0, dicom_port_ = -1;
     bool drained_ = false;
 };
 

@@ -74,6 +74,13 @@ std::string Metrics::Render(const Gauges& g) const {
              "surlens_mesh_job_ms_sum "
           << mesh_ms_sum_ << "\n"
           << "surlens_mesh_job_ms_count " << mesh_ms_count_ << "\n";
+        o << "# HELP surlens_dicom_refusals_total DICOM associations and instances refused, by "
+             "reason.\n"
+             "# TYPE surlens_dicom_refusals_total counter\n";
+        if (dicom_refusals_.empty()) o << "surlens_dicom_refusals_total{reason=\"quota\"} 0\n";
+        for (const auto& [reason, n] : dicom_refusals_) {
+            o << "surlens_dicom_refusals_total{reason=\"" << Escape(reason) << "\"} " << n << "\n";
+        }
         o << "# HELP surlens_errors_total Requests answered with an error, by status code.\n"
              "# TYPE surlens_errors_total counter\n";
         if (errors_.empty()) o << "surlens_errors_total{code=\"INTERNAL\"} 0\n";
@@ -108,6 +115,22 @@ std::string Metrics::Render(const Gauges& g) const {
          "# TYPE surlens_mesh_queue_jobs gauge\n"
          "surlens_mesh_queue_jobs "
       << g.mesh_queue << "\n";
+    o << "# HELP surlens_dicom_associations_total DICOM associations accepted.\n"
+         "# TYPE surlens_dicom_associations_total counter\n"
+         "surlens_dicom_associations_total "
+      << dicom_associations_.load() << "\n";
+    o << "# HELP surlens_dicom_instances_received_total DICOM instances stored (C-STORE).\n"
+         "# TYPE surlens_dicom_instances_received_total counter\n"
+         "surlens_dicom_instances_received_total "
+      << dicom_instances_.load() << "\n";
+    o << "# HELP surlens_dicom_received_bytes_total Bytes of the DICOM instances stored.\n"
+         "# TYPE surlens_dicom_received_bytes_total counter\n"
+         "surlens_dicom_received_bytes_total "
+      << dicom_bytes_.load() << "\n";
+    o << "# HELP surlens_dicom_series_assembled_total Received series turned into volumes.\n"
+         "# TYPE surlens_dicom_series_assembled_total counter\n"
+         "surlens_dicom_series_assembled_total "
+      << dicom_series_.load() << "\n";
     o << "# HELP surlens_sessions_active Interactive sessions (gRPC streams and WebSockets).\n"
          "# TYPE surlens_sessions_active gauge\n"
          "surlens_sessions_active "
@@ -129,6 +152,11 @@ std::string Metrics::Render(const Gauges& g) const {
          "surlens_gpu_memory_bytes "
       << g.gpu_memory_bytes << "\n";
     return o.str();
+}
+
+void Metrics::DicomRefused(const std::string& reason) {
+    std::lock_guard<std::mutex> lock(mutex_);
+    ++dicom_refusals_[reason];
 }
 
 }  // namespace surlens::server

@@ -25,6 +25,16 @@ class Metrics {
     // A mesh job that ran (refusals before it was queued count as errors only), from the HTTP
     // route or gRPC; `ms` from the start of the job to the file written.
     void MeshDone(bool http, bool ok, double ms, std::uint64_t triangles);
+    // The DICOM storage node: associations accepted, instances stored (new ones, with their
+    // bytes), refusals by reason (calling_ae, called_ae, host, busy, invalid, mismatch, quota,
+    // too_large, io, assembly, internal), series turned into volumes.
+    void DicomAssociation() { ++dicom_associations_; }
+    void DicomInstance(std::uint64_t bytes) {
+        ++dicom_instances_;
+        dicom_bytes_ += bytes;
+    }
+    void DicomRefused(const std::string& reason);
+    void DicomSeriesAssembled() { ++dicom_series_; }
 
     std::int64_t Sessions() const { return sessions_; }
     std::uint64_t Frames(Quality q) const { return frames_[static_cast<int>(q)]; }
@@ -52,6 +62,8 @@ class Metrics {
     std::atomic<std::uint64_t> coalesced_{0};
     std::array<std::atomic<std::uint64_t>, 4> mesh_jobs_{};  // [http][ok]
     std::atomic<std::uint64_t> mesh_triangles_{0};
+    std::atomic<std::uint64_t> dicom_associations_{0}, dicom_instances_{0}, dicom_bytes_{0},
+        dicom_series_{0};
 
     mutable std::mutex mutex_;                                         // histogram and error map
     std::array<std::uint64_t, kBuckets.size() + 1> render_buckets_{};  // last: +Inf
@@ -60,6 +72,7 @@ class Metrics {
     std::map<std::string, std::uint64_t> errors_;
     double mesh_ms_sum_ = 0;
     std::uint64_t mesh_ms_count_ = 0;
+    std::map<std::string, std::uint64_t> dicom_refusals_;
 };
 
 }  // namespace surlens::server
