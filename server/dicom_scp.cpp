@@ -164,12 +164,13 @@ struct DicomScp::Impl {
         p.last = SteadyClock::now();
         p.dirty = true;
     }
-    void AssociationEnded(const std::set<SeriesKey>& touched, bool released) {
+    void AssociationEnded(const std::set<SeriesKey>& touched, const std::set<SeriesKey>& incomplete,
+                          bool released) {
         std::lock_guard<std::mutex> lock(mutex);
         for (const auto& k : touched) {
             Pending& p = pending[k];
             if (p.open > 0) --p.open;
-            p.complete = released;
+            p.complete = released && !incomplete.count(k);
             p.last = SteadyClock::now();
         }
         cv.notify_all();
@@ -233,6 +234,7 @@ class StoreScp : public DcmThreadSCP {
     OFCondition Serve(T_ASC_Association* assoc) {
         released_ = aborted_ = accepted_ = cut_ = false;
         touched_.clear();
+        incomplete_.clear();
         instances_ = refused_ = 0;
         bytes_ = 0;
         calling_.clear();
@@ -247,7 +249,7 @@ class StoreScp : public DcmThreadSCP {
         }
         const auto t0 = SteadyClock::now();
         const OFCondition c = DcmThreadSCP::run(assoc);
-        impl_.AssociationEnded(touched_, released_ && !cut_);
+        impl_.AssociationEnded(touched_, incomplete_, released_ && !cut_);
         if (accepted_) {
             std::ostringstream m;
             m << "association from " << calling_ << " (" << peer_ << ") "
@@ -311,12 +313,15 @@ class StoreScp : public DcmThreadSCP {
         T_DIMSE_C_StoreRQ& rq = msg->msg.CStoreRQ;
         const fs::path tmp = impl_.archive.NewTempPath();
         const OFCondition c = receiveSTORERequest(rq, info.presentationContextID, tmp.c_str());
-        if (c.bad()) {
+        if (c.bad() || cut_) {
+            // A transfer error, or an instance over --dicom-max-instance-bytes (the connection
+            // is shut: the sender sees the association end).
             std::error_code ec;
             fs::remove(tmp, ec);
             if (cut_) {
                 ++refused_;
                 impl_.metrics.DicomRefused("too_large");
+                return DIMSE_RECEIVEFAILED;
             }
             return c;
         }
@@ -358,8 +363,12 @@ class StoreScp : public DcmThreadSCP {
                 impl_.metrics.DicomInstance(r.bytes);
             }
         } else {
-            if (refused_++ == 0) {
-                impl_.Log("instance from " + calling_ + " refused: " + r.message);
+            if (refused_++ < 10) impl_.Log("instance from " + calling_ + " refused: " + r.message);
+            // A refused instance of a known series leaves that series incomplete.
+            if (IsDicomUid(r.ids.study) && IsDicomUid(r.ids.series)) {
+                const SeriesKey key{r.ids.study, r.ids.series};
+                incomplete_.insert(key);
+                if (touched_.insert(key).second) impl_.SeriesOpened(key);
             }
             impl_.metrics.DicomRefused(reason);
             detail = std::make_unique<DcmDataset>();
@@ -379,7 +388,7 @@ class StoreScp : public DcmThreadSCP {
     DicomScp::Impl& impl_;
     int fd_ = -1;
     bool released_ = false, aborted_ = false, accepted_ = false, cut_ = false;
-    std::set<SeriesKey> touched_;
+    std::set<SeriesKey> touched_, incomplete_;  // series sent to; those with refused instances
     std::uint64_t instances_ = 0, refused_ = 0, bytes_ = 0;
     std::string calling_, peer_;
 };

@@ -16,8 +16,9 @@
 //   closed: DIMSE has no answer before the data set ends).
 // - A series becomes a volume once every association that sent to it has ended with a release
 //   and no instance arrived for --dicom-quiet-s; an instance arriving later assembles it again (a
-//   new volume id, since the content changed). A series whose last association was aborted stays
-//   in the archive unassembled until a sender completes it.
+//   new volume id, since the content changed). A series whose last association was aborted, or
+//   had one of its instances refused, stays in the archive unassembled until a sender completes
+//   it (an association that sends to it again and ends with a release, nothing refused).
 // Logs carry AE titles, addresses, counts and volume ids; never patient data or UIDs.
 #pragma once
 
