@@ -5,6 +5,7 @@
 #include <netinet/in.h>
 #include <netinet/tcp.h>
 #include <poll.h>
+#include <sys/ioctl.h>
 #include <sys/socket.h>
 #include <unistd.h>
 
@@ -399,42 +400,120 @@ class Pool : public DcmBaseSCPPool {
   public:
     explicit Pool(DicomScp::Impl& impl) : impl_(impl) {}
 
-    // Accepts on `listen_fd` (polled, so that Stop is seen within half a second) and hands each
-    // connection to DCMTK as an "external" socket, the way storescp's inetd mode does.
+    // Accepts on `listen_fd` and hands each connection to DCMTK as an "external" socket, the way
+    // storescp's inetd mode does, but only once its whole A-ASSOCIATE-RQ PDU has arrived: DCMTK
+    // reads the request on this thread, so a peer that connects and sends nothing (or half a
+    // PDU) would otherwise hold up every other sender for the ACSE timeout. Connections wait
+    // here, polled with SO_RCVLOWAT set to the bytes still missing, for at most the ACSE
+    // timeout; at most kMaxWaiting at once (a new one pushes out the oldest). Stop is seen
+    // within a fifth of a second.
     void Loop(T_ASC_Network* net, int listen_fd) {
         DcmSharedSCPConfig shared(getConfig());
+        const auto acse = std::chrono::seconds(impl_.o.acse_timeout_s);
+        std::vector<Waiting> waiting;
+        std::vector<pollfd> polled;
         while (!impl_.stop) {
-            pollfd p{listen_fd, POLLIN, 0};
-            if (::poll(&p, 1, 500) <= 0) continue;
-            const int fd = ::accept4(listen_fd, nullptr, nullptr, SOCK_CLOEXEC);
-            if (fd < 0) continue;
+            polled.assign(1, pollfd{listen_fd, POLLIN, 0});
+            for (const auto& w : waiting) polled.push_back(pollfd{w.fd, POLLIN | POLLRDHUP, 0});
+            const int n = ::poll(polled.data(), polled.size(), 200);
+            const auto now = SteadyClock::now();
+            std::vector<Waiting> still;
+            std::vector<int> ready;
+            for (std::size_t i = 0; i < waiting.size(); ++i) {
+                Waiting w = waiting[i];
+                const short ev = n > 0 ? polled[i + 1].revents : 0;
+                Peek k = ev ? PeekRequest(w.fd) : Peek::kWait;
+                // Hung up or failed with the request still incomplete.
+                if (k == Peek::kWait && (ev & (POLLRDHUP | POLLHUP | POLLERR))) k = Peek::kBad;
+                if (k == Peek::kReady) {
+                    ready.push_back(w.fd);
+                } else if (k == Peek::kBad || now - w.since > acse) {
+                    impl_.metrics.DicomRefused(k == Peek::kBad ? "protocol" : "timeout");
+                    ::close(w.fd);
+                } else {
+                    still.push_back(w);
+                }
+            }
+            waiting.swap(still);
+            if (n > 0 && (polled[0].revents & POLLIN)) {
+                const int fd = ::accept4(listen_fd, nullptr, nullptr, SOCK_CLOEXEC);
+                if (fd >= 0) {
+                    const int one = 1, header = kPduHeader;
+                    ::setsockopt(fd, IPPROTO_TCP, TCP_NODELAY, &one, sizeof one);
+                    ::setsockopt(fd, SOL_SOCKET, SO_RCVLOWAT, &header, sizeof header);
+                    if (waiting.size() >= kMaxWaiting) {
+                        impl_.metrics.DicomRefused("timeout");
+                        ::close(waiting.front().fd);
+                        waiting.erase(waiting.begin());
+                    }
+                    waiting.push_back(Waiting{fd, now});
+                }
+            }
+            for (const int fd : ready) Receive(net, fd, shared);
+        }
+        for (const auto& w : waiting) ::close(w.fd);
+    }
+
+  private:
+    static constexpr int kPduHeader = 6;  // PDU type, reserved, 32-bit big-endian length
+    static constexpr std::uint32_t kMaxRequestPdu = 65536;  // an A-ASSOCIATE-RQ is a few KB
+    static constexpr std::size_t kMaxWaiting = 64;
+    struct Waiting {
+        int fd;
+        SteadyClock::time_point since;
+    };
+    enum class Peek { kWait, kReady, kBad };
+
+    // Whether the whole A-ASSOCIATE-RQ PDU is in the socket's receive buffer; while not, sets
+    // SO_RCVLOWAT to what it needs so that poll wakes up only when it has come.
+    static Peek PeekRequest(int fd) {
+        unsigned char h[kPduHeader];
+        const ssize_t got = ::recv(fd, h, sizeof h, MSG_PEEK | MSG_DONTWAIT);
+        if (got == 0) return Peek::kBad;  // closed before asking
+        if (got < 0) return errno == EAGAIN || errno == EWOULDBLOCK ? Peek::kWait : Peek::kBad;
+        if (h[0] != 0x01) return Peek::kReady;  // not a request: DCMTK answers it (or aborts)
+        if (got < kPduHeader) return Peek::kWait;
+        const std::uint32_t len = (std::uint32_t{h[2]} << 24) | (std::uint32_t{h[3]} << 16) |
+                                  (std::uint32_t{h[4]} << 8) | std::uint32_t{h[5]};
+        if (len > kMaxRequestPdu) return Peek::kBad;
+        const int want = kPduHeader + static_cast<int>(len);
+        int avail = 0;
+        if (::ioctl(fd, FIONREAD, &avail) != 0) return Peek::kBad;
+        if (avail >= want) {
             const int one = 1;
-            ::setsockopt(fd, IPPROTO_TCP, TCP_NODELAY, &one, sizeof one);
-            T_ASC_Association* assoc = nullptr;
-            dcmExternalSocketHandle.set(fd);
-            OFCondition c =
-                ASC_receiveAssociation(net, &assoc, getConfig().getMaxReceivePDULength(), nullptr,
-                                       nullptr, OFFalse, DUL_NOBLOCK, impl_.o.acse_timeout_s);
-            dcmExternalSocketHandle.set(-1);
-            if (!assoc) {
-                ::close(fd);
-                continue;
-            }
-            if (c.bad()) {
-                dropAndDestroyAssociation(assoc);
-                continue;
-            }
-            c = runAssociation(assoc, shared);
-            if (c.bad()) {
-                const bool busy = c == NET_EC_SCPBusy;
-                impl_.metrics.DicomRefused(busy ? "busy" : "internal");
-                impl_.Log(busy ? "association refused: --dicom-max-associations (" +
-                                     std::to_string(impl_.o.max_associations) + ") already running"
-                               : std::string("association refused: ") + c.text());
-                rejectAssociation(assoc, busy ? ASC_REASON_SP_PRES_LOCALLIMITEXCEEDED
-                                              : ASC_REASON_SP_PRES_TEMPORARYCONGESTION);
-                dropAndDestroyAssociation(assoc);
-            }
+            ::setsockopt(fd, SOL_SOCKET, SO_RCVLOWAT, &one, sizeof one);
+            return Peek::kReady;
+        }
+        ::setsockopt(fd, SOL_SOCKET, SO_RCVLOWAT, &want, sizeof want);
+        return Peek::kWait;
+    }
+
+    // The association request is all there: DCMTK parses it at once, then a worker runs it.
+    void Receive(T_ASC_Network* net, int fd, const DcmSharedSCPConfig& shared) {
+        T_ASC_Association* assoc = nullptr;
+        dcmExternalSocketHandle.set(fd);
+        OFCondition c =
+            ASC_receiveAssociation(net, &assoc, getConfig().getMaxReceivePDULength(), nullptr,
+                                   nullptr, OFFalse, DUL_NOBLOCK, impl_.o.acse_timeout_s);
+        dcmExternalSocketHandle.set(-1);
+        if (!assoc) {
+            ::close(fd);
+            return;
+        }
+        if (c.bad()) {
+            dropAndDestroyAssociation(assoc);
+            return;
+        }
+        c = runAssociation(assoc, shared);
+        if (c.bad()) {
+            const bool busy = c == NET_EC_SCPBusy;
+            impl_.metrics.DicomRefused(busy ? "busy" : "internal");
+            impl_.Log(busy ? "association refused: --dicom-max-associations (" +
+                                 std::to_string(impl_.o.max_associations) + ") already running"
+                           : std::string("association refused: ") + c.text());
+            rejectAssociation(assoc, busy ? ASC_REASON_SP_PRES_LOCALLIMITEXCEEDED
+                                          : ASC_REASON_SP_PRES_TEMPORARYCONGESTION);
+            dropAndDestroyAssociation(assoc);
         }
     }
 

@@ -6,11 +6,13 @@
 // "The same volume" below means the same volume id: the id is the SHA-256 of the geometry, the
 // scalar type, the rescale and every voxel byte (server/volume_store.h), so equal ids are equal
 // geometry and voxels; dims, spacing and origin are compared as well to say what differs.
+#include <arpa/inet.h>
 #include <fcntl.h>
 #include <gtest/gtest.h>
 #include <openssl/evp.h>
 #include <signal.h>
 #include <spawn.h>
+#include <sys/socket.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -560,6 +562,98 @@ TEST(DicomScp, OversizedInstanceEndsTheAssociationAndIsNotStored) {
     // The daemon still serves.
     const Ran echo = Shell("echoscu -aec SURLENS 127.0.0.1 " + std::to_string(DicomPort(d)));
     EXPECT_EQ(echo.rc, 0) << echo.out;
+}
+
+// A raw TCP connection to the DICOM port (-1 on failure).
+int Connect(int port) {
+    const int fd = ::socket(AF_INET, SOCK_STREAM, 0);
+    sockaddr_in a{};
+    a.sin_family = AF_INET;
+    a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+    a.sin_port = htons(static_cast<std::uint16_t>(port));
+    if (fd >= 0 && ::connect(fd, reinterpret_cast<sockaddr*>(&a), sizeof a) == 0) return fd;
+    if (fd >= 0) ::close(fd);
+    return -1;
+}
+
+// Peers that connect and then send nothing, or half an association request, must not hold up
+// the others: DCMTK reads the request on the accepting thread, with a 10 s ACSE timeout each.
+TEST(DicomScp, SilentConnectionsDoNotHoldUpOtherSenders) {
+    REQUIRE_PROGRAM("echoscu", "dcmtk");
+    Daemon d(TestName(), Receiver(Scratch(TestName() + "-root"), {"--dicom-accept-any"}));
+    const int port = DicomPort(d);
+    std::vector<int> silent;
+    for (int i = 0; i < 4; ++i) {
+        const int fd = Connect(port);
+        ASSERT_GE(fd, 0);
+        silent.push_back(fd);
+    }
+    // An A-ASSOCIATE-RQ header announcing 200 bytes, then nothing more.
+    const unsigned char half[] = {0x01, 0x00, 0x00, 0x00, 0x00, 0xc8, 0x00, 0x01};
+    ASSERT_EQ(::send(silent[0], half, sizeof half, 0), static_cast<ssize_t>(sizeof half));
+    // A connection that hangs up halfway.
+    const int gone = Connect(port);
+    ASSERT_GE(gone, 0);
+    ASSERT_EQ(::send(gone, half, 3, 0), 3);
+    ::close(gone);
+    std::this_thread::sleep_for(100ms);
+    for (int i = 0; i < 3; ++i) {
+        const auto t0 = std::chrono::steady_clock::now();
+        const Ran echo = Shell("TCP_NODELAY=1 echoscu -to 5 -ta 5 -aec SURLENS 127.0.0.1 " +
+                               std::to_string(port));
+        const double s =
+            std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+        EXPECT_EQ(echo.rc, 0) << echo.out;
+        EXPECT_LT(s, 1.0) << "the echo waited behind the silent connections";
+    }
+    for (const int fd : silent) ::close(fd);
+    // The daemon still serves after they are gone.
+    EXPECT_EQ(Shell("echoscu -aec SURLENS 127.0.0.1 " + std::to_string(port)).rc, 0);
+    ExpectNoPatientData(d.Log());
+}
+
+// --dicom-max-associations: one more is rejected "local limit exceeded" while the others run,
+// and served once they are done.
+TEST(DicomScp, AssociationLimitRejectsTheOneTooMany) {
+    REQUIRE_PROGRAM("storescu", "dcmtk");
+    REQUIRE_PROGRAM("echoscu", "dcmtk");
+    REQUIRE_PYDICOM();
+    const fs::path series = Scratch(TestName() + "-series");
+    MakeSeries(series, "axial");
+    Daemon d(TestName(), Receiver(series, {"--dicom-accept-any", "--dicom-max-associations", "1"}));
+    const int port = DicomPort(d);
+    // Nagle's algorithm left on on the sender: ~40 ms per instance, so the association lasts
+    // more than a second.
+    const fs::path log = Scratch(TestName() + "-sender") / "storescu.log";
+    const std::string cmd = "(storescu -aec SURLENS +sd +r 127.0.0.1 " + std::to_string(port) +
+                            " '" + (series / "axial").string() + "' >'" + log.string() +
+                            "' 2>&1; echo $? >'" + log.string() + ".rc') &";
+    ASSERT_EQ(std::system(cmd.c_str()), 0);
+    const auto deadline = std::chrono::steady_clock::now() + 10s;
+    while (ArchivedFiles(d.state_dir()).empty() && std::chrono::steady_clock::now() < deadline) {
+        std::this_thread::sleep_for(5ms);
+    }
+    ASSERT_FALSE(ArchivedFiles(d.state_dir()).empty()) << d.Log();
+    const Ran busy = Shell("echoscu -aec SURLENS 127.0.0.1 " + std::to_string(port));
+    const bool still_sending = ArchivedFiles(d.state_dir()).size() < 40;
+    ASSERT_TRUE(still_sending) << "the sender finished before the second association: "
+                                  "nothing was tested";
+    EXPECT_NE(busy.rc, 0) << busy.out;
+    EXPECT_NE(busy.out.find("Local Limit Exceeded"), std::string::npos) << busy.out;
+    while (!fs::exists(log.string() + ".rc") && std::chrono::steady_clock::now() < deadline + 20s) {
+        std::this_thread::sleep_for(20ms);
+    }
+    EXPECT_EQ(ReadFile(log.string() + ".rc"), "0\n") << ReadFile(log);
+    EXPECT_EQ(ArchivedFiles(d.state_dir()).size(), 40u);
+    const std::string m = Metrics(d);
+    EXPECT_EQ(MetricValue(m, "surlens_dicom_refusals_total{reason=\"busy\"}").value_or(0), 1) << m;
+    EXPECT_NE(d.Log().find("--dicom-max-associations (1) already running"), std::string::npos)
+        << d.Log();
+    // The limit counts running associations: now there is room again.
+    std::this_thread::sleep_for(200ms);
+    const Ran echo = Shell("echoscu -aec SURLENS 127.0.0.1 " + std::to_string(port));
+    EXPECT_EQ(echo.rc, 0) << echo.out;
+    EXPECT_TRUE(WaitForNewVolume(d, {})) << d.Log();
 }
 
 TEST(DicomScp, KillDuringReceiveLeavesNothingHalfWritten) {
