@@ -35,9 +35,22 @@ inline constexpr Prerequisite kAdmesh{"admesh", "command -v admesh", "admesh"};
 inline constexpr Prerequisite kDcmtkTools{"DCMTK's command-line tools (dcmcjpeg, dcmcjpls)",
                                           "command -v dcmcjpeg && command -v dcmcjpls", "dcmtk"};
 inline constexpr Prerequisite kOpenssl{"the openssl command", "command -v openssl", "openssl"};
+// The DICOM network tools: senders (storescu, echoscu) and DCMTK's own receiver (storescp).
+inline constexpr Prerequisite kDcmtkNetwork{
+    "DCMTK's network tools (storescu, echoscu, storescp)",
+    "command -v storescu && command -v echoscu && command -v storescp", "dcmtk"};
+inline constexpr Prerequisite kDcmtkConvert{
+    "DCMTK's dcmconv, dcmcrle and dcmdump",
+    "command -v dcmconv && command -v dcmcrle && command -v dcmdump", "dcmtk"};
+inline constexpr Prerequisite kOrthanc{"Orthanc", "test -x /usr/sbin/Orthanc || command -v Orthanc",
+                                       "orthanc"};
+// Orthanc binds every interface: its tests run it in a private network namespace.
+inline constexpr Prerequisite kUnshare{"unshare", "command -v unshare", "util-linux"};
+inline constexpr Prerequisite kIproute{"the ip command", "command -v ip", "iproute2"};
 
 inline constexpr Prerequisite kAllPrerequisites[] = {
-    kPython, kNumpy, kPydicom, kPillow, kVtkPython, kAdmesh, kDcmtkTools, kOpenssl,
+    kPython,  kNumpy,        kPydicom,      kPillow,  kVtkPython, kAdmesh,  kDcmtkTools,
+    kOpenssl, kDcmtkNetwork, kDcmtkConvert, kOrthanc, kUnshare,   kIproute,
 };
 
 // Empty when `p` is there; otherwise one sentence naming the package to install.

@@ -28,6 +28,7 @@
 
 #include "renderer/io/reader.h"
 #include "tests/integration/harness.h"
+#include "tests/prerequisites.h"
 
 extern char** environ;
 
@@ -57,26 +58,16 @@ Ran Shell(const std::string& cmd) {
     return r;
 }
 
-bool Have(const std::string& program) {
-    return Shell("command -v '" + program + "' >/dev/null").rc == 0;
-}
-
-// Fails the test (returning from it) when a helper program is missing.
-#define REQUIRE_PROGRAM(program, package)                                                   \
-    do {                                                                                    \
-        if (!Have(program)) {                                                               \
-            FAIL() << (program) << " is missing: install the Debian package " << (package); \
-        }                                                                                   \
-    } while (0)
-
-#define REQUIRE_PYDICOM()                                                                     \
-    do {                                                                                      \
-        REQUIRE_PROGRAM("/usr/bin/python3", "python3");                                       \
-        if (Shell("/usr/bin/python3 -c 'import numpy, pydicom'").rc != 0) {                   \
-            FAIL() << "python3 cannot import numpy and pydicom: install the Debian packages " \
-                      "python3-numpy and python3-pydicom";                                    \
-        }                                                                                     \
-    } while (0)
+using test::Have;
+using test::kDcmtkConvert;
+using test::kDcmtkNetwork;
+using test::kDcmtkTools;
+using test::kIproute;
+using test::kNumpy;
+using test::kOrthanc;
+using test::kPydicom;
+using test::kPython;
+using test::kUnshare;
 
 const fs::path kFixtures = fs::path(SURLENS_SOURCE_DIR) / "tests" / "fixtures";
 
@@ -184,9 +175,7 @@ DaemonOptions Receiver(const fs::path& series_root, std::vector<std::string> ext
 // 1. storescu -> SurLens: the volume appears, equal to loading the folder from disk.
 
 TEST(DicomScp, StorescuSeriesBecomesTheVolumeOfTheFolder) {
-    REQUIRE_PROGRAM("storescu", "dcmtk");
-    REQUIRE_PROGRAM("echoscu", "dcmtk");
-    REQUIRE_PYDICOM();
+    ASSERT_TRUE(Have({kDcmtkNetwork, kPython, kNumpy, kPydicom}));
     const fs::path series = Scratch(TestName() + "-series");
     MakeSeries(series, "axial ct");
     Daemon d(TestName(), Receiver(series, {"--dicom-accept-any"}));
@@ -234,12 +223,7 @@ TEST(DicomScp, StorescuSeriesBecomesTheVolumeOfTheFolder) {
 // The usual transfer syntaxes: each lossless encoding of the same series gives the same volume
 // (one daemon each, since a second copy of an SOP instance is dropped as a duplicate).
 TEST(DicomScp, CompressedTransferSyntaxesGiveTheSameVolume) {
-    REQUIRE_PROGRAM("storescu", "dcmtk");
-    REQUIRE_PROGRAM("dcmcrle", "dcmtk");
-    REQUIRE_PROGRAM("dcmcjpls", "dcmtk");
-    REQUIRE_PROGRAM("dcmcjpeg", "dcmtk");
-    REQUIRE_PROGRAM("dcmconv", "dcmtk");
-    REQUIRE_PYDICOM();
+    ASSERT_TRUE(Have({kDcmtkNetwork, kDcmtkConvert, kDcmtkTools, kPython, kNumpy, kPydicom}));
     const fs::path series = Scratch(TestName() + "-series");
     MakeSeries(series, "ct");
     struct Variant {
@@ -288,7 +272,7 @@ TEST(DicomScp, CompressedTransferSyntaxesGiveTheSameVolume) {
 
 // pydicom's test files, one series each: the received volume equals the file loaded from disk.
 TEST(DicomScp, PydicomTestFilesBecomeTheirVolumes) {
-    REQUIRE_PROGRAM("storescu", "dcmtk");
+    ASSERT_TRUE(Have({kDcmtkNetwork}));
     const fs::path root = Scratch(TestName() + "-files");
     // Explicit LE CT, big endian MR, RLE MR, JPEG extended (12-bit), deflated.
     const std::vector<std::pair<std::string, std::string>> files = {
@@ -338,9 +322,7 @@ TEST(DicomScp, PydicomTestFilesBecomeTheirVolumes) {
 // Faults.
 
 TEST(DicomScp, UnknownCallingAeCalledAeAndHostAreRefused) {
-    REQUIRE_PROGRAM("storescu", "dcmtk");
-    REQUIRE_PROGRAM("echoscu", "dcmtk");
-    REQUIRE_PYDICOM();
+    ASSERT_TRUE(Have({kDcmtkNetwork, kPython, kNumpy, kPydicom}));
     const fs::path series = Scratch(TestName() + "-series");
     MakeSeries(series, "ct");
     {
@@ -395,8 +377,7 @@ TEST(DicomScp, BadPeersFileOrAeTitleStopsTheStart) {
 }
 
 TEST(DicomScp, MalformedInstancesAreRefusedAndTheRestKept) {
-    REQUIRE_PROGRAM("storescu", "dcmtk");
-    REQUIRE_PYDICOM();
+    ASSERT_TRUE(Have({kDcmtkNetwork, kPython, kNumpy, kPydicom}));
     const fs::path series = Scratch(TestName() + "-series");
     MakeSeries(series, "axial");
     const fs::path mixed = series / "mixed";
@@ -445,8 +426,7 @@ TEST(DicomScp, MalformedInstancesAreRefusedAndTheRestKept) {
 }
 
 TEST(DicomScp, AbortedAssociationLeavesTheSeriesUnlistedUntilCompleted) {
-    REQUIRE_PROGRAM("storescu", "dcmtk");
-    REQUIRE_PYDICOM();
+    ASSERT_TRUE(Have({kDcmtkNetwork, kPython, kNumpy, kPydicom}));
     const fs::path series = Scratch(TestName() + "-series");
     MakeSeries(series, "axial");
     const fs::path half = series / "half";
@@ -473,8 +453,7 @@ TEST(DicomScp, AbortedAssociationLeavesTheSeriesUnlistedUntilCompleted) {
 }
 
 TEST(DicomScp, LateInstancesAssembleTheSeriesAgain) {
-    REQUIRE_PROGRAM("storescu", "dcmtk");
-    REQUIRE_PYDICOM();
+    ASSERT_TRUE(Have({kDcmtkNetwork, kPython, kNumpy, kPydicom}));
     const fs::path series = Scratch(TestName() + "-series");
     MakeSeries(series, "axial");
     const fs::path first = series / "first", rest = series / "rest";
@@ -500,8 +479,7 @@ TEST(DicomScp, LateInstancesAssembleTheSeriesAgain) {
 }
 
 TEST(DicomScp, QuotaAnswersA700AndKeepsWhatWasStored) {
-    REQUIRE_PROGRAM("storescu", "dcmtk");
-    REQUIRE_PYDICOM();
+    ASSERT_TRUE(Have({kDcmtkNetwork, kPython, kNumpy, kPydicom}));
     const fs::path series = Scratch(TestName() + "-series");
     MakeSeries(series, "axial");
     const fs::path state = Scratch(TestName() + "-state");
@@ -545,8 +523,7 @@ TEST(DicomScp, QuotaAnswersA700AndKeepsWhatWasStored) {
 }
 
 TEST(DicomScp, OversizedInstanceEndsTheAssociationAndIsNotStored) {
-    REQUIRE_PROGRAM("storescu", "dcmtk");
-    REQUIRE_PYDICOM();
+    ASSERT_TRUE(Have({kDcmtkNetwork, kPython, kNumpy, kPydicom}));
     const fs::path series = Scratch(TestName() + "-series");
     MakeSeries(series, "axial");  // ~22 KB per instance
     Daemon d(TestName(),
@@ -579,7 +556,7 @@ int Connect(int port) {
 // Peers that connect and then send nothing, or half an association request, must not hold up
 // the others: DCMTK reads the request on the accepting thread, with a 10 s ACSE timeout each.
 TEST(DicomScp, SilentConnectionsDoNotHoldUpOtherSenders) {
-    REQUIRE_PROGRAM("echoscu", "dcmtk");
+    ASSERT_TRUE(Have({kDcmtkNetwork}));
     Daemon d(TestName(), Receiver(Scratch(TestName() + "-root"), {"--dicom-accept-any"}));
     const int port = DicomPort(d);
     std::vector<int> silent;
@@ -615,9 +592,7 @@ TEST(DicomScp, SilentConnectionsDoNotHoldUpOtherSenders) {
 // --dicom-max-associations: one more is rejected "local limit exceeded" while the others run,
 // and served once they are done.
 TEST(DicomScp, AssociationLimitRejectsTheOneTooMany) {
-    REQUIRE_PROGRAM("storescu", "dcmtk");
-    REQUIRE_PROGRAM("echoscu", "dcmtk");
-    REQUIRE_PYDICOM();
+    ASSERT_TRUE(Have({kDcmtkNetwork, kPython, kNumpy, kPydicom}));
     const fs::path series = Scratch(TestName() + "-series");
     MakeSeries(series, "axial");
     Daemon d(TestName(), Receiver(series, {"--dicom-accept-any", "--dicom-max-associations", "1"}));
@@ -657,8 +632,7 @@ TEST(DicomScp, AssociationLimitRejectsTheOneTooMany) {
 }
 
 TEST(DicomScp, KillDuringReceiveLeavesNothingHalfWritten) {
-    REQUIRE_PROGRAM("storescu", "dcmtk");
-    REQUIRE_PYDICOM();
+    ASSERT_TRUE(Have({kDcmtkNetwork, kPython, kNumpy, kPydicom}));
     const fs::path series = Scratch(TestName() + "-series");
     MakeSeries(series, "axial");
     const fs::path state = Scratch(TestName() + "-state");
@@ -718,10 +692,7 @@ std::string Base64(const std::string& s) {
 }
 
 TEST(DicomScpOrthanc, OrthancPushesTheStudy) {
-    REQUIRE_PROGRAM("unshare", "util-linux");
-    REQUIRE_PROGRAM("ip", "iproute2");
-    REQUIRE_PROGRAM("Orthanc", "orthanc");
-    REQUIRE_PYDICOM();
+    ASSERT_TRUE(Have({kUnshare, kIproute, kOrthanc, kPython, kNumpy, kPydicom}));
     const Ran probe = Shell("unshare -n true");
     ASSERT_EQ(probe.rc, 0) << "cannot make a network namespace (unshare -n needs root or user "
                               "namespaces): "
