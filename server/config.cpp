@@ -50,6 +50,16 @@ const std::vector<Flag>& Flags() {
          true},
         {"max-sessions", "N",
          "interactive sessions (gRPC streams + WebSockets) at once (default 64)"},
+        {"hello-timeout-s", "S",
+         "with a token set, how long a WebSocket that has not authenticated may wait before "
+         "sending hello; it holds no session slot meanwhile and is closed after (default 5)"},
+        {"max-sessions-per-address", "N",
+         "interactive sessions one client address may hold at once, so that one client cannot "
+         "take every slot (default 16)"},
+        {"max-uploads", "N", "UploadVolume streams received at once; more are refused (default 4)"},
+        {"max-upload-spool-bytes", "BYTES",
+         "upload bytes held on disk at once, all uploads together, while they arrive and are "
+         "read; an upload that would pass it is refused (default 16G)"},
         {"max-frame", "WxH", "largest frame a client may ask for (default 4096x4096)"},
         {"max-volume-bytes", "BYTES",
          "largest volume (voxel bytes) and largest upload; K, M, G suffixes (default 8G)"},
@@ -196,6 +206,14 @@ void Apply(const std::string& name, const std::string& value, Config* c) {
         c->allow_origins.push_back(value);
     } else if (name == "max-sessions") {
         c->max_sessions = static_cast<int>(ParseInt(name, value, 1, 100000));
+    } else if (name == "hello-timeout-s") {
+        c->hello_timeout_s = ParseDouble(name, value, 0.1, 3600);
+    } else if (name == "max-sessions-per-address") {
+        c->max_sessions_per_address = static_cast<int>(ParseInt(name, value, 1, 100000));
+    } else if (name == "max-uploads") {
+        c->max_uploads = static_cast<int>(ParseInt(name, value, 1, 100000));
+    } else if (name == "max-upload-spool-bytes") {
+        c->max_upload_spool_bytes = ParseBytes(name, value);
     } else if (name == "max-frame") {
         const auto x = value.find_first_of("xX");
         if (x == std::string::npos) throw BadValue("--max-frame: '" + value + "' is not WxH.");

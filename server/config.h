@@ -28,6 +28,11 @@ struct Config {
     std::filesystem::path tls_cert, tls_key;
     std::vector<std::string> allow_origins;
     int max_sessions = 64;
+    // Admission limits against one client holding the daemon (issue 13, security review).
+    double hello_timeout_s = 5;         // an unauthenticated WebSocket must send hello by then
+    int max_sessions_per_address = 16;  // sessions (gRPC streams + WebSockets) per client address
+    int max_uploads = 4;                              // UploadVolume streams at once
+    std::uint64_t max_upload_spool_bytes = 16ull << 30;  // upload bytes on disk at once, all uploads
     int max_width = 4096, max_height = 4096;
     std::uint64_t max_volume_bytes = 8ull << 30;      // voxel bytes of one volume and upload size
     std::uint64_t max_message_bytes = 64ull << 20;    // gRPC messages (upload chunks, requests)

@@ -7,6 +7,7 @@
 #include "renderer/camera.h"
 #include "renderer/error.h"
 #include "renderer/transfer_function.h"
+#include "server/errors.h"
 
 namespace surlens::server {
 
@@ -58,8 +59,7 @@ void CheckVolumeId(const char* field, const std::string& id, const VolumeStore& 
              std::string(field) + ": empty; give the id of a loaded volume (ListVolumes).");
     }
     if (!store.Find(id)) {
-        const std::string shown = id.size() > 80 ? id.substr(0, 80) + "..." : id;
-        Fail(ErrorCode::kNotFound, std::string(field) + ": volume '" + shown +
+        Fail(ErrorCode::kNotFound, std::string(field) + ": volume '" + Excerpt(id) +
                                        "' is not loaded; ListVolumes shows the ids, LoadVolume "
                                        "adds one.");
     }
@@ -100,7 +100,16 @@ TransferFunction TfFromProto(const pb::TransferFunction& p, const VolumeEntry& e
             "transfer_function: at most " + std::to_string(kMaxTfPoints) + " points per function.");
     }
     const std::string preset = p.preset().empty() ? DefaultPreset(e) : p.preset();
-    TransferFunction tf = MakePreset(preset, e.histogram);  // kNotFound lists the presets
+    TransferFunction tf;
+    try {
+        tf = MakePreset(preset, e.histogram);
+    } catch (const Error& x) {
+        if (x.code() != ErrorCode::kNotFound) throw;
+        std::string list;
+        for (const auto& n : PresetNames()) list += (list.empty() ? "" : ", ") + n;
+        Fail(ErrorCode::kNotFound, "transfer_function.preset: '" + Excerpt(preset) +
+                                       "' is not a preset; give one of " + list + ".");
+    }
     if (p.colour_size() > 0) {
         tf.name = "custom";
         tf.colour.clear();
@@ -248,7 +257,49 @@ pb::ImageFormat ToProto(const Encoding& e) {
     return e.png ? pb::IMAGE_FORMAT_PNG : pb::IMAGE_FORMAT_JPEG;
 }
 
+std::string EnumNames(const google::protobuf::EnumDescriptor& e) {
+    std::string names;
+    for (int i = 0; i < e.value_count(); ++i) {
+        names += (i ? ", " : "") + e.value(i)->name();
+    }
+    return names;
+}
+
+void CheckEnums(const google::protobuf::Message& m, const std::string& prefix) {
+    using google::protobuf::FieldDescriptor;
+    const auto* d = m.GetDescriptor();
+    const auto* r = m.GetReflection();
+    for (int i = 0; i < d->field_count(); ++i) {
+        const FieldDescriptor* f = d->field(i);
+        const std::string path = (prefix.empty() ? "" : prefix + ".") + f->name();
+        if (f->type() == FieldDescriptor::TYPE_ENUM) {
+            const auto* e = f->enum_type();
+            auto check = [&](int value) {
+                if (e->FindValueByNumber(value)) return;
+                Fail(ErrorCode::kInvalidArgument, path + ": " + std::to_string(value) +
+                                                      " is not a " + e->name() + "; give one of " +
+                                                      EnumNames(*e) + ".");
+            };
+            if (f->is_repeated()) {
+                for (int k = 0; k < r->FieldSize(m, f); ++k)
+                    check(r->GetRepeatedEnumValue(m, f, k));
+            } else {
+                check(r->GetEnumValue(m, f));
+            }
+        } else if (f->type() == FieldDescriptor::TYPE_MESSAGE) {
+            if (f->is_repeated()) {
+                for (int k = 0; k < r->FieldSize(m, f); ++k) {
+                    CheckEnums(r->GetRepeatedMessage(m, f, k), path);
+                }
+            } else if (r->HasField(m, f)) {
+                CheckEnums(r->GetMessage(m, f), path);
+            }
+        }
+    }
+}
+
 void CheckScene(const pb::Scene& scene, const VolumeStore& store, const FrameLimits& limits) {
+    CheckEnums(scene, "scene");
     CheckSize("scene", scene.width(), scene.height(), limits);
     CheckVolumeId("scene.volume_id", scene.volume_id(), store);
     if (!scene.labels_id().empty()) CheckVolumeId("scene.labels_id", scene.labels_id(), store);
@@ -345,6 +396,7 @@ void ToProto(const RenderStats& s, double encode_ms, double total_ms, pb::FrameS
 }
 
 void CheckSlice(const pb::SliceRequest& req, const VolumeStore& store, const FrameLimits& limits) {
+    CheckEnums(req, "slice");
     CheckSize("slice", req.width(), req.height(), limits);
     CheckVolumeId("slice.volume_id", req.volume_id(), store);
     if (!req.labels_id().empty()) CheckVolumeId("slice.labels_id", req.labels_id(), store);
@@ -466,6 +518,7 @@ void CheckMeshRequest(const pb::ExtractMeshRequest& req, const VolumeStore& stor
             "format: " + std::to_string(static_cast<int>(req.format())) +
                 " is not a mesh format; give MESH_FORMAT_STL, MESH_FORMAT_PLY or MESH_FORMAT_OBJ.");
     }
+    CheckEnums(req, "");
 }
 
 MeshJob MeshFromProto(const pb::ExtractMeshRequest& req, VolumeStore& store,

@@ -40,6 +40,13 @@ struct Encoding {
 Encoding EncodingFor(const pb::RenderSettings& s, Quality quality);
 pb::ImageFormat ToProto(const Encoding& e);
 
+// Every enum field set anywhere in `m` (recursively) against its enum's values: an unknown number
+// (proto3 keeps them, e.g. mode = 99) throws kInvalidArgument naming the field as
+// "<prefix>.field.path" and the valid names. CheckScene, CheckSlice and CheckMeshRequest call it.
+void CheckEnums(const google::protobuf::Message& m, const std::string& prefix);
+// The valid names of an enum, ", "-separated.
+std::string EnumNames(const google::protobuf::EnumDescriptor& e);
+
 // Checks what can be checked without touching voxels (viewport size against the limits, a volume
 // id that the catalogue knows); throws surlens::Error naming the field. Cheap enough for network
 // threads.

@@ -2,6 +2,8 @@
 
 #include <openssl/crypto.h>
 
+#include <boost/asio/ip/address.hpp>
+
 namespace surlens::server {
 
 namespace {
@@ -17,6 +19,16 @@ std::unique_ptr<Renderer> MakeRenderer(Backend b, std::string* why) {
 }
 
 }  // namespace
+
+std::string ClientAddressKey(std::string_view ip) {
+    boost::system::error_code ec;
+    auto a = boost::asio::ip::make_address(std::string(ip), ec);
+    if (ec) return std::string(ip);
+    if (a.is_v6() && a.to_v6().is_v4_mapped()) {
+        a = boost::asio::ip::make_address_v4(boost::asio::ip::v4_mapped, a.to_v6());
+    }
+    return a.to_string();
+}
 
 Core::Core(Config c)
     : config(std::move(c)),
@@ -91,35 +103,55 @@ Core::SessionSlot& Core::SessionSlot::operator=(SessionSlot&& o) noexcept {
     if (this != &o) {
         Release();
         core_ = o.core_;
+        address_ = std::move(o.address_);
         o.core_ = nullptr;
     }
     return *this;
 }
 
 void Core::SessionSlot::Release() {
-    if (core_) {
+    if (!core_) return;
+    {
+        std::lock_guard<std::mutex> lock(core_->sessions_mutex_);
         core_->sessions_--;
-        core_->metrics.SessionClosed();
-        core_ = nullptr;
+        auto it = core_->sessions_by_address_.find(address_);
+        if (it != core_->sessions_by_address_.end() && --it->second <= 0) {
+            core_->sessions_by_address_.erase(it);
+        }
     }
+    core_->metrics.SessionClosed();
+    core_ = nullptr;
 }
 
-Core::SessionSlot Core::AcquireSession() {
+Core::SessionSlot Core::AcquireSession(std::string_view address) {
     if (draining) {
         Refuse(grpc::StatusCode::UNAVAILABLE,
                "the daemon is shutting down; retry once it has restarted.");
     }
-    int n = sessions_.load();
-    for (;;) {
-        if (n >= config.max_sessions) {
+    {
+        std::lock_guard<std::mutex> lock(sessions_mutex_);
+        if (sessions_ >= config.max_sessions) {
             Refuse(grpc::StatusCode::RESOURCE_EXHAUSTED,
                    "the daemon already serves " + std::to_string(config.max_sessions) +
                        " interactive sessions (--max-sessions); close one or retry later.");
         }
-        if (sessions_.compare_exchange_weak(n, n + 1)) break;
+        auto it = sessions_by_address_.find(address);
+        const int mine = it == sessions_by_address_.end() ? 0 : it->second;
+        if (mine >= config.max_sessions_per_address) {
+            Refuse(grpc::StatusCode::RESOURCE_EXHAUSTED,
+                   "your address already holds " + std::to_string(mine) +
+                       " interactive sessions, this daemon's limit per client address "
+                       "(--max-sessions-per-address); close one first.");
+        }
+        sessions_++;
+        if (it == sessions_by_address_.end()) {
+            sessions_by_address_.emplace(std::string(address), 1);
+        } else {
+            it->second++;
+        }
     }
     metrics.SessionOpened();
-    return SessionSlot(this);
+    return SessionSlot(this, std::string(address));
 }
 
 }  // namespace surlens::server

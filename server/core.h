@@ -6,7 +6,9 @@
 #include <atomic>
 #include <boost/asio/io_context.hpp>
 #include <chrono>
+#include <map>
 #include <memory>
+#include <mutex>
 #include <string>
 #include <string_view>
 
@@ -22,6 +24,10 @@
 namespace surlens::server {
 
 using Clock = std::chrono::steady_clock;
+
+// The key one client address counts under for --max-sessions-per-address: the address in its
+// canonical text, IPv4-mapped IPv6 addresses as IPv4 ("::ffff:10.0.0.1" -> "10.0.0.1").
+std::string ClientAddressKey(std::string_view ip);
 
 class Core {
   public:
@@ -41,7 +47,10 @@ class Core {
     Metrics metrics;
 
   private:
-    std::atomic<int> sessions_{0};   // before io: sessions ending during io's destruction use it
+    // Before io: sessions ending during io's destruction use them.
+    std::mutex sessions_mutex_;
+    int sessions_ = 0;
+    std::map<std::string, int, std::less<>> sessions_by_address_;
     std::atomic<int> mesh_jobs_{0};  // queued or running on mesh_pool
 
   public:
@@ -52,6 +61,10 @@ class Core {
     TaskPool mesh_pool;  // meshes only, so that long extractions never hold up loads and uploads
 
     std::atomic<bool> draining{false};
+    // Uploads being received or read (--max-uploads) and their bytes on disk
+    // (--max-upload-spool-bytes); kept by volume_service.cpp's UploadReactor.
+    std::atomic<int> uploads{0};
+    std::atomic<std::uint64_t> upload_spool_bytes{0};
 
     bool TokenRequired() const { return !config.token.empty(); }
     // True when `authorization` is "Bearer <token>" (constant-time comparison) or no token is set.
@@ -65,12 +78,15 @@ class Core {
     // Counts an error for /metrics and returns it.
     ApiStatus Count(ApiStatus s);
 
-    // A slot among --max-sessions; RESOURCE_EXHAUSTED (or UNAVAILABLE while draining) when full.
+    // A slot among --max-sessions, of which one client address holds at most
+    // --max-sessions-per-address; RESOURCE_EXHAUSTED (or UNAVAILABLE while draining) when full.
     class SessionSlot {
       public:
         SessionSlot() = default;
-        explicit SessionSlot(Core* core) : core_(core) {}
-        SessionSlot(SessionSlot&& o) noexcept : core_(o.core_) { o.core_ = nullptr; }
+        SessionSlot(Core* core, std::string address) : core_(core), address_(std::move(address)) {}
+        SessionSlot(SessionSlot&& o) noexcept : core_(o.core_), address_(std::move(o.address_)) {
+            o.core_ = nullptr;
+        }
         SessionSlot& operator=(SessionSlot&& o) noexcept;
         SessionSlot(const SessionSlot&) = delete;
         SessionSlot& operator=(const SessionSlot&) = delete;
@@ -80,9 +96,11 @@ class Core {
 
       private:
         Core* core_ = nullptr;
+        std::string address_;
     };
-    // Throws ApiError when no slot is free.
-    SessionSlot AcquireSession();
+    // `address`: the client's IP address without the port ("" when unknown: counted together).
+    // Throws ApiError when no slot is free for it.
+    SessionSlot AcquireSession(std::string_view address);
 
     // One of the mesh_workers + max_mesh_queue places of mesh jobs, held from SubmitMesh until the
     // job releases it (once its mesh is made, before answering) or ends.

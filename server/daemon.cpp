@@ -159,6 +159,7 @@ void Daemon::Start(std::ostream& out) {
     listener_ = std::make_shared<Listener>(
         core.io, Resolve(core.io, config_.host, config_.http_port), state_);
     http_port_ = listener_->Port();
+    state_->SetOwnOrigins(config_.host, http_port_);
     listener_->Run();
     work_ = std::make_unique<net::executor_work_guard<net::io_context::executor_type>>(
         core.io.get_executor());

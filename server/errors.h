@@ -5,19 +5,31 @@
 
 #include <grpcpp/support/status.h>
 
+#include <cstddef>
 #include <exception>
 #include <string>
+#include <string_view>
 
 #include "renderer/error.h"
 
 namespace surlens::server {
+
+// A value the client sent, as an error message may echo it: at most `max_bytes` bytes (cut at a
+// UTF-8 character boundary, then "..."), with control characters, NUL and invalid UTF-8 shown as
+// '?'. Every echoed id, path, name or parser excerpt goes through this.
+std::string Excerpt(std::string_view value, std::size_t max_bytes = 80);
+
+// The longest message the daemon sends with an error (gRPC status, WebSocket error, HTTP JSON);
+// longer ones are cut by BoundedMessage, a last line of defence behind Excerpt.
+constexpr std::size_t kMaxErrorMessageBytes = 1024;
+std::string BoundedMessage(std::string_view message);
 
 struct ApiStatus {
     grpc::StatusCode code = grpc::StatusCode::OK;
     std::string message;
 
     bool ok() const { return code == grpc::StatusCode::OK; }
-    grpc::Status ToGrpc() const { return grpc::Status(code, message); }
+    grpc::Status ToGrpc() const { return grpc::Status(code, BoundedMessage(message)); }
 };
 
 // Thrown by server code for refusals that have no surlens::ErrorCode (UNAUTHENTICATED, ...).

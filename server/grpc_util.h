@@ -17,6 +17,10 @@ namespace surlens::server {
 // The call's "authorization" metadata ("" when absent).
 std::string_view AuthorizationOf(const grpc::CallbackServerContext* ctx);
 
+// The client's IP address without the port, from the peer string ("ipv4:127.0.0.1:5000" ->
+// "127.0.0.1", "ipv6:[::1]:5000" -> "::1"); the peer string itself for other transports.
+std::string PeerAddress(const grpc::CallbackServerContext* ctx);
+
 // OK, or UNAVAILABLE (draining) / UNAUTHENTICATED (counted in /metrics).
 ApiStatus AdmitCall(Core& core, const grpc::CallbackServerContext* ctx);
 

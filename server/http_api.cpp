@@ -61,7 +61,7 @@ http::status HttpStatusOf(grpc::StatusCode code) {
 std::string ErrorJson(const ApiStatus& s) {
     json::object o;
     o["code"] = StatusCodeName(s.code);
-    o["message"] = s.message;
+    o["message"] = BoundedMessage(s.message);
     return json::serialize(o);
 }
 
@@ -86,7 +86,7 @@ pb::ExtractMeshRequest ParseMeshRequest(std::string_view body, const std::string
         const std::string name(f->as_string());
         if (!pb::MeshFormat_Parse(name, &parsed)) {
             Refuse(grpc::StatusCode::INVALID_ARGUMENT,
-                   "format: \"" + (name.size() > 40 ? name.substr(0, 40) + "..." : name) +
+                   "format: \"" + Excerpt(name, 40) +
                        "\" is not one of MESH_FORMAT_STL, MESH_FORMAT_PLY, MESH_FORMAT_OBJ.");
         }
     }
@@ -95,8 +95,7 @@ pb::ExtractMeshRequest ParseMeshRequest(std::string_view body, const std::string
     opts.ignore_unknown_fields = false;
     const auto st = google::protobuf::util::JsonStringToMessage(std::string(body), &req, opts);
     if (!st.ok()) {
-        std::string why(st.message());
-        if (why.size() > 200) why = why.substr(0, 200) + "...";
+        const std::string why = Excerpt(std::string(st.message()), 200);
         Refuse(grpc::StatusCode::INVALID_ARGUMENT,
                "body: not an ExtractMeshRequest (" + why + ")." + kExample);
     }
@@ -132,6 +131,9 @@ void SetMeshHeaders(http::response_header<>& h, const MeshFile& file, const std:
     h.set("X-SurLens-Volume-Mm3", Num(file.stats.volume_mm3));
     h.set("X-SurLens-Watertight", file.stats.Watertight() ? "true" : "false");
     h.set("X-SurLens-Mesh-Ms", std::to_string(static_cast<long long>(file.ms)));
+    if (file.decimate_floor > 0) {
+        h.set("X-SurLens-Decimate-Floor", std::to_string(file.decimate_floor));
+    }
 }
 
 }  // namespace surlens::server

@@ -190,9 +190,7 @@ void HttpSession<Stream>::OnRead(beast::error_code ec, std::size_t) {
 template <class Stream>
 void HttpSession<Stream>::Upgrade() {
     http::request<http::string_body> req = parser_->release();
-    const std::string origin(req[http::field::origin]);
-    const std::string host(req[http::field::host]);
-    if (!state_->OriginAllowed(origin, host)) {
+    if (!state_->OriginAllowed(req[http::field::origin])) {
         state_->core().metrics.Error("PERMISSION_DENIED");
         auto res = Text(req, http::status::forbidden,
                         "WebSocket origin not allowed; the daemon's operator can add it with "
@@ -201,9 +199,12 @@ void HttpSession<Stream>::Upgrade() {
         return Send(std::move(res));
     }
     const bool authed = state_->core().TokenOk(req[http::field::authorization]);
+    beast::error_code rec;
+    const auto remote = beast::get_lowest_layer(stream_).socket().remote_endpoint(rec);
+    std::string address = rec ? "" : ClientAddressKey(remote.address().to_string());
     beast::get_lowest_layer(stream_).expires_never();  // the WebSocket has its own timeouts
     std::make_shared<WebSocketSession<Stream>>(std::move(stream_), state_)
-        ->Run(std::move(req), authed);
+        ->Run(std::move(req), authed, std::move(address));
 }
 
 template <class Stream>
@@ -233,7 +234,7 @@ void HttpSession<Stream>::Api(const std::string& path) {
     }
     // The same rules as the WebSocket: a browser page of another origin may not use the daemon
     // unless --allow-origin names it (clients that send no Origin are not browsers).
-    if (!state_->OriginAllowed(req[http::field::origin], req[http::field::host])) {
+    if (!state_->OriginAllowed(req[http::field::origin])) {
         return SendApiError(http::status::forbidden,
                             core.Count({grpc::StatusCode::PERMISSION_DENIED,
                                         "this page's origin may not use the daemon's API; the "

@@ -1,6 +1,7 @@
 #include "server/mesh_job.h"
 
 #include <cctype>
+#include <cerrno>
 #include <iostream>
 #include <random>
 #include <sstream>
@@ -58,7 +59,8 @@ MeshFile::MeshFile(MeshFile&& o) noexcept
       stats(o.stats),
       format(o.format),
       extension(std::move(o.extension)),
-      ms(o.ms) {
+      ms(o.ms),
+      decimate_floor(o.decimate_floor) {
     o.path.clear();
 }
 
@@ -72,6 +74,7 @@ MeshFile& MeshFile::operator=(MeshFile&& o) noexcept {
         format = o.format;
         extension = std::move(o.extension);
         ms = o.ms;
+        decimate_floor = o.decimate_floor;
     }
     return *this;
 }
@@ -115,11 +118,36 @@ MeshFile RunMeshJob(Core& core, const pb::ExtractMeshRequest& req, MeshApi api,
         }
         MeshFile f;
         f.stats = mesh::ComputeStats(m);
+        if (job.decimate_to > 0 && f.stats.triangles > job.decimate_to) {
+            f.decimate_floor = f.stats.triangles;
+        }
         f.format = job.format;
         f.extension = job.extension;
         f.path = core.store.TempDir() / (TempName() + job.extension);
-        mesh::WriteMesh(m, f.path);  // by the extension
-        f.bytes = static_cast<std::uint64_t>(fs::file_size(f.path));
+        try {
+            errno = 0;
+            mesh::WriteMesh(m, f.path);  // by the extension
+            f.bytes = static_cast<std::uint64_t>(fs::file_size(f.path));
+        } catch (const std::exception& x) {
+            // The writer's message names the daemon's temporary file: keep it in the log.
+            const int err = errno;
+            std::cerr << "surlens-server: mesh of volume " << req.volume_id()
+                      << ": writing failed: " << x.what() << "\n";
+            std::error_code ec;
+            const auto space = fs::space(core.store.TempDir(), ec);
+            const std::uint64_t need = f.stats.triangles * 50ull + (1ull << 20);
+            f.Remove();
+            if (err == ENOSPC || err == EDQUOT || err == EFBIG || (!ec && space.available < need)) {
+                Refuse(grpc::StatusCode::RESOURCE_EXHAUSTED,
+                       "the daemon's disk has no room for this mesh (" +
+                           std::to_string(f.stats.triangles) +
+                           " triangles); ask for fewer (decimate_to, a crop) or tell the "
+                           "daemon's operator that its state folder is full.");
+            }
+            Refuse(grpc::StatusCode::UNAVAILABLE,
+                   "the daemon could not write the mesh file (its state folder is not writable); "
+                   "tell the daemon's operator.");
+        }
         f.ms = MsSince(t0);
         core.metrics.MeshDone(http, true, f.ms, f.stats.triangles);
         std::cerr << "surlens-server: mesh of volume " << req.volume_id() << " ("

@@ -32,6 +32,11 @@ class MeshFile {
     mesh::MeshFormat format = mesh::MeshFormat::kStl;
     std::string extension;  // ".stl", ".ply", ".obj"
     double ms = 0;          // the whole job
+    // Set when decimate_to was asked for and not reached: the triangles the decimator stopped at.
+    // It never breaks the surface's topology, so each closed component keeps at least a
+    // tetrahedron's 4 triangles and each handle a few more (the floor); reported to clients as
+    // X-SurLens-Decimate-Floor (HTTP) and x-surlens-decimate-floor metadata (gRPC).
+    std::uint64_t decimate_floor = 0;
 };
 
 enum class MeshApi { kGrpc, kHttp };

@@ -17,7 +17,7 @@ constexpr std::size_t kChunkBytes = 1u << 20;
 class MeshReactor final : public grpc::ServerWriteReactor<pb::MeshChunk> {
   public:
     MeshReactor(Core& core, grpc::CallbackServerContext* ctx, const pb::ExtractMeshRequest* req)
-        : core_(core) {
+        : core_(core), ctx_(ctx) {
         const ApiStatus s = AdmitCall(core_, ctx);
         if (!s.ok()) {
             finished_ = true;
@@ -88,6 +88,11 @@ class MeshReactor final : public grpc::ServerWriteReactor<pb::MeshChunk> {
                                           "the mesh file could not be read back on the daemon."});
                 } else {
                     first_ = true;
+                    if (file_.decimate_floor > 0) {
+                        // Sent with the first chunk: decimate_to was not reached (mesh_job.h).
+                        ctx_->AddInitialMetadata("x-surlens-decimate-floor",
+                                                 std::to_string(file_.decimate_floor));
+                    }
                     triangles_ = file_.stats.triangles;
                     area_ = file_.stats.area_mm2;
                     volume_ = file_.stats.volume_mm3;
@@ -132,6 +137,7 @@ class MeshReactor final : public grpc::ServerWriteReactor<pb::MeshChunk> {
     }
 
     Core& core_;
+    grpc::CallbackServerContext* ctx_;
     std::mutex mutex_;
     pb::MeshChunk chunk_;
     MeshFile file_;

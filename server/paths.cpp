@@ -4,6 +4,7 @@
 #include <cctype>
 
 #include "renderer/error.h"
+#include "server/errors.h"
 
 namespace surlens::server {
 
@@ -45,8 +46,12 @@ fs::path DataRoots::Resolve(const std::string& request) const {
         Fail(ErrorCode::kInvalidArgument,
              "path: empty; give a file or folder relative to a data root.");
     }
-    const std::string shown = request.size() > 200 ? request.substr(0, 200) + "..." : request;
-    if (request.find('\0') == std::string::npos && request.size() <= 4096) {
+    if (request.find('\0') != std::string::npos) {
+        Fail(ErrorCode::kInvalidArgument,
+             "path: holds a NUL byte, which no file name may contain; send the path without it.");
+    }
+    const std::string shown = Excerpt(request, 200);
+    if (request.size() <= 4096) {
         const fs::path req(request);
         for (const auto& root : roots_) {
             const fs::path candidate = req.is_absolute() ? req : root / req;

@@ -19,7 +19,7 @@ class StreamReactor final : public grpc::ServerBidiReactor<pb::SceneUpdate, pb::
         ApiStatus s = AdmitCall(core_, ctx);
         if (s.ok()) {
             try {
-                slot_ = core_.AcquireSession();
+                slot_ = core_.AcquireSession(PeerAddress(ctx));
             } catch (...) {
                 s = core_.Count(StatusOf(std::current_exception()));
             }

@@ -8,6 +8,7 @@
 #include <mutex>
 #include <string>
 #include <unordered_map>
+#include <vector>
 
 #include "server/core.h"
 
@@ -33,9 +34,18 @@ class SharedState {
     std::size_t Sessions() const;
     void CloseAll();
 
-    // Whether a WebSocket handshake's Origin may connect: absent (non-browser clients), the
-    // daemon's own host (the Host header), or one of --allow-origin ("*" allows any).
-    bool OriginAllowed(std::string_view origin, std::string_view host) const;
+    // The origins the daemon serves itself, from the address it listens on and its bound HTTP
+    // port, with its own scheme (https with TLS, else http): for a loopback or wildcard address,
+    // localhost, 127.0.0.1 and [::1]; for a wildcard address, also every interface's address and
+    // the machine's host name. Called once, before the listener accepts.
+    void SetOwnOrigins(const std::string& listen_host, int http_port);
+
+    // Whether a browser request's Origin (WebSocket handshake, /api) may use the daemon: absent
+    // (non-browser clients), one of the daemon's own origins, or one of --allow-origin ("*"
+    // allows any). Compared as scheme, host and port (default ports filled in); the request's
+    // Host header plays no part (a DNS-rebinding page controls it).
+    bool OriginAllowed(std::string_view origin) const;
+    const std::vector<std::string>& OwnOrigins() const { return own_origins_; }
 
     std::string HealthJson() const;  // {"status":"ok","backend":...,"volumes":N,...}
     std::string MetricsText() const;
@@ -43,6 +53,9 @@ class SharedState {
   private:
     Core& core_;
     boost::asio::ssl::context* tls_;
+    std::vector<std::string> own_origins_;      // normalised: scheme://host:port
+    std::vector<std::string> allowed_origins_;  // --allow-origin, normalised where possible
+    bool any_origin_ = false;                   // --allow-origin '*'
     mutable std::mutex mutex_;
     std::unordered_map<WsSessionBase*, std::weak_ptr<WsSessionBase>> sessions_;
 };

@@ -1,10 +1,13 @@
 #include "server/volume_ops.h"
 
+#include <cctype>
 #include <iostream>
 #include <sstream>
 
 #include "renderer/error.h"
 #include "renderer/io/reader.h"
+#include "renderer/io/source.h"
+#include "server/errors.h"
 
 namespace surlens::server {
 
@@ -20,11 +23,17 @@ void ReplaceAll(std::string* s, const std::string& from, const std::string& to) 
     }
 }
 
-// Re-throws a reader's error with `shown` in place of the real path (and its folder).
-[[noreturn]] void Rethrow(const Error& e, const fs::path& real, const std::string& shown) {
+// Re-throws a reader's error with `shown` in place of the real path (and its folder), and
+// without `hidden_prefix` (a temporary file's unique prefix, e.g. "9fac95d40a7d8d04-").
+[[noreturn]] void Rethrow(const Error& e, const fs::path& real, const std::string& shown,
+                          const std::string& hidden_prefix = "") {
     std::string m = e.what();
     ReplaceAll(&m, real.string(), shown);
     ReplaceAll(&m, real.parent_path().string() + "/", "");
+    if (!hidden_prefix.empty()) {
+        ReplaceAll(&m, real.filename().string(), shown);
+        ReplaceAll(&m, hidden_prefix, "");
+    }
     Fail(e.code(), m);
 }
 
@@ -49,7 +58,64 @@ io::ReadOptions OptionsFor(const Core& core) {
     return o;
 }
 
+std::uint32_t U32(std::string_view b, std::size_t at, bool big_endian) {
+    std::uint32_t v = 0;
+    for (std::size_t i = 0; i < 4; ++i) {
+        const auto byte = static_cast<std::uint32_t>(static_cast<unsigned char>(b[at + i]));
+        v |= byte << (8 * (big_endian ? 3 - i : i));
+    }
+    return v;
+}
+
+bool TextHeader(std::string_view head) {
+    for (char ch : head) {
+        const auto c = static_cast<unsigned char>(ch);
+        if (c < 0x20 && c != '\n' && c != '\r' && c != '\t') return false;
+    }
+    return true;
+}
+
 }  // namespace
+
+void CheckUploadHead(const std::string& name, std::string_view head) {
+    const std::string ext = io::LowerExtension(fs::path(name));
+    const std::string shown = Excerpt(name, 80);
+    auto refuse = [&](const char* format) {
+        Fail(ErrorCode::kInvalidArgument, "upload '" + shown + "': the first bytes are not " +
+                                              format + "; check the file and its extension.");
+    };
+    const bool nifti = ext == "nii" || ext == "hdr";
+    const bool gz = ext == "nii.gz" || ext == "hdr.gz" || ext == "img.gz";
+    if (nifti) {
+        if (head.size() < 4) return;
+        const auto le = U32(head, 0, false), be = U32(head, 0, true);
+        if (le != 348 && le != 540 && be != 348 && be != 540) refuse("a NIfTI or Analyze header");
+    } else if (gz) {
+        if (head.size() >= 2 && (static_cast<unsigned char>(head[0]) != 0x1f ||
+                                 static_cast<unsigned char>(head[1]) != 0x8b)) {
+            refuse("gzip data (a .gz file starts with 1f 8b)");
+        }
+    } else if (ext == "dcm" || ext == "ima" || ext.empty()) {
+        if (head.size() < kUploadHeadBytes) return;
+        const bool preamble = head.substr(128, 4) == "DICM";
+        const auto g = static_cast<unsigned char>(head[0]);
+        const bool bare = (g == 0x02 || g == 0x08) && head[1] == 0;  // no preamble
+        if (!preamble && !bare) refuse("DICOM (no \"DICM\" at byte 128)");
+    } else if (ext == "mha" || ext == "mhd") {
+        if (!TextHeader(head.substr(0, std::min<std::size_t>(head.size(), 64)))) {
+            refuse("a MetaImage text header");
+        }
+    } else if (ext == "vti") {
+        std::size_t i = 0;
+        if (head.substr(0, 3) == "\xEF\xBB\xBF") i = 3;
+        while (i < head.size() && std::isspace(static_cast<unsigned char>(head[i]))) ++i;
+        if (i < head.size() && head[i] != '<') refuse("VTK XML");
+    } else if (ext != "img") {
+        Fail(ErrorCode::kInvalidArgument,
+             "upload '" + shown + "': no reader for '." + Excerpt(ext, 20) +
+                 "' files; upload .nii/.nii.gz/.hdr, .mha/.mhd, .vti or .dcm.");
+    }
+}
 
 std::shared_ptr<const VolumeEntry> LoadFromDataRoot(Core& core, const pb::LoadVolumeRequest& req,
                                                     const ProgressFn& progress) {
@@ -79,7 +145,10 @@ std::shared_ptr<const VolumeEntry> LoadUploadedFile(Core& core, const fs::path& 
     try {
         v = io::ReadVolume(file, OptionsFor(core));
     } catch (const Error& e) {
-        Rethrow(e, file, name);
+        // Upload spool names are "<unique hex>-<safe name>" (volume_service.cpp).
+        const std::string base = file.filename().string();
+        const auto dash = base.find('-');
+        Rethrow(e, file, name, dash == std::string::npos ? "" : base.substr(0, dash + 1));
     }
     return Store(core, std::move(v), name, {});
 }

@@ -6,6 +6,7 @@
 #include <functional>
 #include <memory>
 #include <string>
+#include <string_view>
 
 #include "server/core.h"
 
@@ -23,6 +24,16 @@ std::shared_ptr<const VolumeEntry> LoadFromDataRoot(Core& core, const pb::LoadVo
 // `name`. Messages name `name`, not the temporary file.
 std::shared_ptr<const VolumeEntry> LoadUploadedFile(Core& core, const std::filesystem::path& file,
                                                     const std::string& name);
+
+// The bytes of an upload's start that CheckUploadHead looks at.
+constexpr std::size_t kUploadHeadBytes = 132;
+// Whether the first kUploadHeadBytes of an upload named `name` (its extension picks the reader)
+// can be that format: NIfTI/Analyze's header size (348 or 540, either byte order), the gzip
+// magic of .nii.gz, DICOM's "DICM" at 128 (or a group 0002/0008 tag at 0), a text header for
+// .mha/.mhd and XML for .vti. Throws kInvalidArgument naming the upload and the format when they
+// cannot, or when the extension has no reader, so that an upload of other bytes is refused at
+// its first chunk rather than after it has been spooled whole.
+void CheckUploadHead(const std::string& name, std::string_view head);
 
 // Reads any file the operator named (--demo) and stores it.
 std::shared_ptr<const VolumeEntry> LoadLocalFile(Core& core, const std::filesystem::path& file);

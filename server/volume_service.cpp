@@ -35,6 +35,14 @@ class UploadReactor final : public grpc::ServerReadReactor<pb::UploadVolumeChunk
             Finish(s.ToGrpc());
             return;
         }
+        const int running = ++core_.uploads;
+        counted_ = true;
+        if (running > core_.config.max_uploads) {
+            Fail({grpc::StatusCode::RESOURCE_EXHAUSTED,
+                  "upload: the daemon already receives " + std::to_string(running - 1) +
+                      " uploads (--max-uploads); retry when one has finished."});
+            return;
+        }
         StartRead(&chunk_);
     }
 
@@ -50,7 +58,13 @@ class UploadReactor final : public grpc::ServerReadReactor<pb::UploadVolumeChunk
                       "reader, e.g. scan.nii.gz)."});
                 return;
             }
-            name_ = chunk_.file_name().substr(0, 255);
+            if (chunk_.file_name().find('\0') != std::string::npos) {
+                Fail({grpc::StatusCode::INVALID_ARGUMENT,
+                      "upload: file_name holds a NUL byte, which no file name may contain; send "
+                      "the name without it."});
+                return;
+            }
+            name_ = Excerpt(chunk_.file_name(), 255);
             path_ = core_.store.TempDir() / (UniquePrefix() + "-" + SafeFileName(name_));
             out_.open(path_, std::ios::binary | std::ios::trunc);
             if (!out_) {
@@ -61,11 +75,34 @@ class UploadReactor final : public grpc::ServerReadReactor<pb::UploadVolumeChunk
         }
         const std::string& data = chunk_.data();
         total_ += data.size();
+        if (!head_checked_) {
+            head_.append(data.substr(0, kUploadHeadBytes - std::min(head_.size(), kUploadHeadBytes)));
+            if (head_.size() >= kUploadHeadBytes) {
+                head_checked_ = true;
+                try {
+                    CheckUploadHead(name_, head_);
+                } catch (...) {
+                    Fail(StatusOf(std::current_exception()));
+                    return;
+                }
+            }
+        }
         if (total_ > core_.config.max_volume_bytes) {
             Fail({grpc::StatusCode::RESOURCE_EXHAUSTED,
                   "upload: the file is larger than this daemon's limit of " +
                       std::to_string(core_.config.max_volume_bytes) +
                       " bytes (--max-volume-bytes); upload a smaller volume."});
+            return;
+        }
+        // The spool bound: bytes of every upload on disk at once.
+        const std::uint64_t before = core_.upload_spool_bytes.fetch_add(data.size());
+        spooled_ += data.size();
+        if (before + data.size() > core_.config.max_upload_spool_bytes) {
+            Fail({grpc::StatusCode::RESOURCE_EXHAUSTED,
+                  "upload: the daemon holds " + std::to_string(before) +
+                      " bytes of uploads already and its limit is " +
+                      std::to_string(core_.config.max_upload_spool_bytes) +
+                      " (--max-upload-spool-bytes); retry when others have finished."});
             return;
         }
         out_.write(data.data(), static_cast<std::streamsize>(data.size()));
@@ -95,6 +132,14 @@ class UploadReactor final : public grpc::ServerReadReactor<pb::UploadVolumeChunk
                   "upload: writing the file failed on the daemon (disk full?)."});
             return;
         }
+        if (!head_checked_) {  // shorter than the head: checked with what there is
+            try {
+                CheckUploadHead(name_, head_);
+            } catch (...) {
+                Fail(StatusOf(std::current_exception()));
+                return;
+            }
+        }
         const bool queued = core_.job_pool.Submit([this] {
             ApiStatus s;
             try {
@@ -115,6 +160,14 @@ class UploadReactor final : public grpc::ServerReadReactor<pb::UploadVolumeChunk
     }
 
     void Cleanup() {
+        if (counted_) {
+            --core_.uploads;
+            counted_ = false;
+        }
+        if (spooled_ > 0) {
+            core_.upload_spool_bytes -= spooled_;
+            spooled_ = 0;
+        }
         if (out_.is_open()) out_.close();
         if (!path_.empty()) {
             std::error_code ec;
@@ -130,6 +183,10 @@ class UploadReactor final : public grpc::ServerReadReactor<pb::UploadVolumeChunk
     fs::path path_;
     std::ofstream out_;
     std::uint64_t total_ = 0;
+    std::string head_;  // the first kUploadHeadBytes, for CheckUploadHead
+    bool head_checked_ = false;
+    bool counted_ = false;       // in core_.uploads
+    std::uint64_t spooled_ = 0;  // this upload's part of core_.upload_spool_bytes
 };
 
 }  // namespace

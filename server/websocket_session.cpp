@@ -3,7 +3,9 @@
 #include <google/protobuf/util/json_util.h>
 
 #include <boost/asio/post.hpp>
+#include <boost/json.hpp>
 #include <cstring>
+#include <sstream>
 
 #include "renderer/transfer_function.h"
 #include "server/frames.h"
@@ -29,6 +31,44 @@ std::string ToJson(const google::protobuf::Message& m) {
     return out;
 }
 
+// Enum fields given by name must name a value: the JSON parser, told to ignore unknown fields
+// (newer clients), would otherwise drop an unknown name and render with the default. Unknown
+// numbers pass here and are refused by CheckEnums (convert.h) with the rest of the request.
+void CheckJsonEnums(const boost::json::value& v, const google::protobuf::Descriptor* d,
+                    const std::string& path) {
+    using google::protobuf::FieldDescriptor;
+    if (!v.is_object()) return;
+    for (const auto& kv : v.as_object()) {
+        const std::string key(kv.key());
+        const FieldDescriptor* f = d->FindFieldByName(key);
+        for (int i = 0; !f && i < d->field_count(); ++i) {
+            if (d->field(i)->json_name() == key) f = d->field(i);
+        }
+        if (!f) continue;
+        // update.scene.settings.mode reads as scene.settings.mode, as gRPC's checks name it.
+        const std::string p = path.empty() && f->name() == "update" ? ""
+                              : path.empty()                        ? f->name()
+                                                                    : path + "." + f->name();
+        auto one = [&](const boost::json::value& x) {
+            if (f->type() == FieldDescriptor::TYPE_ENUM && x.is_string()) {
+                const std::string name(x.as_string());
+                if (!f->enum_type()->FindValueByName(name)) {
+                    Fail(ErrorCode::kInvalidArgument,
+                         p + ": \"" + Excerpt(name, 40) + "\" is not a " + f->enum_type()->name() +
+                             "; give one of " + EnumNames(*f->enum_type()) + ".");
+                }
+            } else if (f->type() == FieldDescriptor::TYPE_MESSAGE) {
+                CheckJsonEnums(x, f->message_type(), p);
+            }
+        };
+        if (f->is_repeated() && kv.value().is_array()) {
+            for (const auto& x : kv.value().as_array()) one(x);
+        } else {
+            one(kv.value());
+        }
+    }
+}
+
 }  // namespace
 
 std::string EncodeFrameMessage(pb::Frame frame) {
@@ -49,7 +89,10 @@ std::string ServerMessageJson(const pb::ServerMessage& m) { return ToJson(m); }
 
 template <class Stream>
 WebSocketSession<Stream>::WebSocketSession(Stream&& stream, std::shared_ptr<SharedState> state)
-    : ws_(std::move(stream)), state_(std::move(state)), core_(state_->core()) {}
+    : ws_(std::move(stream)),
+      state_(std::move(state)),
+      core_(state_->core()),
+      hello_deadline_(ws_.get_executor()) {}
 
 template <class Stream>
 WebSocketSession<Stream>::~WebSocketSession() {
@@ -62,8 +105,10 @@ std::shared_ptr<WebSocketSession<Stream>> WebSocketSession<Stream>::Self() {
 }
 
 template <class Stream>
-void WebSocketSession<Stream>::Run(http::request<http::string_body> req, bool authed) {
+void WebSocketSession<Stream>::Run(http::request<http::string_body> req, bool authed,
+                                   std::string address) {
     authed_ = authed;
+    address_ = std::move(address);
     state_->Join(this);
     auto timeouts = websocket::stream_base::timeout::suggested(beast::role_type::server);
     timeouts.idle_timeout = std::chrono::seconds(120);  // pings keep a quiet browser alive
@@ -78,18 +123,47 @@ void WebSocketSession<Stream>::Run(http::request<http::string_body> req, bool au
 template <class Stream>
 void WebSocketSession<Stream>::OnAccept(beast::error_code ec) {
     if (ec) return End();
-    try {
-        slot_ = core_.AcquireSession();
-    } catch (...) {
-        // Browsers cannot read an HTTP refusal of a WebSocket: say why, then close.
-        SendError(core_.Count(StatusOf(std::current_exception())));
-        CloseWith(core_.draining ? websocket::close_code::going_away
-                                 : websocket::close_code::try_again_later,
-                  "too many sessions");
-        return;
+    if (authed_) {
+        if (!TakeSlot()) return;
+    } else {
+        StartHelloDeadline();
     }
     SendHello();
     DoRead();
+}
+
+template <class Stream>
+bool WebSocketSession<Stream>::TakeSlot() {
+    try {
+        slot_ = core_.AcquireSession(address_);
+    } catch (...) {
+        // Browsers cannot read an HTTP refusal of a WebSocket: say why, then close.
+        const ApiStatus s = core_.Count(StatusOf(std::current_exception()));
+        SendError(s);
+        const bool per_address = s.message.find("per-address") != std::string::npos;
+        CloseWith(core_.draining ? websocket::close_code::going_away
+                                 : websocket::close_code::try_again_later,
+                  core_.draining ? "the daemon is shutting down"
+                  : per_address  ? "too many sessions from your address"
+                                 : "too many sessions");
+        return false;
+    }
+    return true;
+}
+
+template <class Stream>
+void WebSocketSession<Stream>::StartHelloDeadline() {
+    hello_deadline_.expires_after(
+        std::chrono::milliseconds(static_cast<long long>(core_.config.hello_timeout_s * 1000)));
+    hello_deadline_.async_wait([self = Self()](beast::error_code ec) {
+        if (ec || self->authed_ || self->closing_ || self->ended_) return;
+        std::ostringstream why;
+        why << "no hello with the token within " << self->core_.config.hello_timeout_s
+            << " s of connecting (--hello-timeout-s); reconnect and send {\"hello\": "
+               "{\"token\": \"...\"}} first.";
+        self->SendError(self->core_.Count({grpc::StatusCode::UNAUTHENTICATED, why.str()}));
+        self->CloseWith(websocket::close_code::policy_error, "no hello in time");
+    });
 }
 
 template <class Stream>
@@ -118,17 +192,35 @@ void WebSocketSession<Stream>::Handle(const std::string& text) {
     pb::ClientMessage m;
     google::protobuf::util::JsonParseOptions opts;
     opts.ignore_unknown_fields = true;  // newer clients may send fields this daemon ignores
-    const auto st = google::protobuf::util::JsonStringToMessage(text, &m, opts);
+    auto st = google::protobuf::util::JsonStringToMessage(text, &m, opts);
+    if (st.ok()) {
+        boost::system::error_code jec;
+        const boost::json::value v = boost::json::parse(text, jec);
+        try {
+            if (!jec) CheckJsonEnums(v, pb::ClientMessage::descriptor(), "");
+        } catch (...) {
+            const ApiStatus s = core_.Count(StatusOf(std::current_exception()));
+            const std::uint64_t id =
+                m.kind_case() == pb::ClientMessage::kUpdate  ? m.update().update_id()
+                : m.kind_case() == pb::ClientMessage::kSlice ? m.slice().update_id()
+                                                             : 0;
+            SendError(s, id);
+            return;
+        }
+    }
     if (!st.ok()) {
-        std::string why(st.message());
-        if (why.size() > 200) why = why.substr(0, 200) + "...";
+        const std::string why = Excerpt(std::string(st.message()), 200);
         SendError(core_.Count({grpc::StatusCode::INVALID_ARGUMENT,
                                "message: not a ClientMessage in proto3 JSON (" + why + ")."}));
         return;
     }
     if (m.kind_case() == pb::ClientMessage::kHello) {
         if (core_.BareTokenOk(m.hello().token())) {
-            authed_ = true;
+            if (!authed_) {
+                authed_ = true;
+                hello_deadline_.cancel();
+                if (!TakeSlot()) return;
+            }
             SendHello();
         } else {
             SendError(core_.Count({grpc::StatusCode::UNAUTHENTICATED,
@@ -242,7 +334,7 @@ std::shared_ptr<ViewScheduler> WebSocketSession<Stream>::SchedulerFor(const std:
         auto self = std::static_pointer_cast<WebSocketSession>(base);
         pb::ServerMessage m;
         m.mutable_error()->set_code(StatusCodeName(s.code));
-        m.mutable_error()->set_message(s.message);
+        m.mutable_error()->set_message(BoundedMessage(s.message));
         m.mutable_error()->set_update_id(update_id);
         Out out;
         out.data = ServerMessageJson(m);
@@ -304,7 +396,7 @@ void WebSocketSession<Stream>::StartLoad(const pb::LoadVolumeRequest& req) {
             const ApiStatus s = core->Count(StatusOf(std::current_exception()));
             pb::ServerMessage m;
             m.mutable_error()->set_code(StatusCodeName(s.code));
-            m.mutable_error()->set_message(s.message);
+            m.mutable_error()->set_message(BoundedMessage(s.message));
             post(std::move(m), true);
         }
     });
@@ -325,7 +417,7 @@ template <class Stream>
 void WebSocketSession<Stream>::SendError(const ApiStatus& s, std::uint64_t update_id) {
     pb::ServerMessage m;
     m.mutable_error()->set_code(StatusCodeName(s.code));
-    m.mutable_error()->set_message(s.message);
+    m.mutable_error()->set_message(BoundedMessage(s.message));
     m.mutable_error()->set_update_id(update_id);
     SendMessage(m);
 }
@@ -425,6 +517,7 @@ void WebSocketSession<Stream>::End() {
     if (ended_) return;
     ended_ = true;
     for (auto& [pane, view] : views_) view->Close();
+    hello_deadline_.cancel();
     slot_.Release();
     state_->Leave(this);
 }

@@ -6,6 +6,7 @@
 #pragma once
 
 #include <atomic>
+#include <boost/asio/steady_timer.hpp>
 #include <boost/beast/http.hpp>
 #include <boost/beast/websocket.hpp>
 #include <deque>
@@ -29,8 +30,11 @@ class WebSocketSession final : public WsSessionBase {
     WebSocketSession(Stream&& stream, std::shared_ptr<SharedState> state);
     ~WebSocketSession() override;
 
-    // Accepts the upgrade. `authed`: the handshake carried the daemon's bearer token.
-    void Run(beast::http::request<beast::http::string_body> req, bool authed);
+    // Accepts the upgrade. `authed`: the handshake carried the daemon's bearer token (or none is
+    // needed); `address`: the client's IP address (ClientAddressKey). A session takes a slot
+    // (--max-sessions, --max-sessions-per-address) only once authenticated; until then it has
+    // --hello-timeout-s to send hello.
+    void Run(beast::http::request<beast::http::string_body> req, bool authed, std::string address);
     void CloseForShutdown() override;
 
   private:
@@ -52,6 +56,9 @@ class WebSocketSession final : public WsSessionBase {
     void SendMessage(const pb::ServerMessage& m);
     void SendError(const ApiStatus& s, std::uint64_t update_id = 0);
     void SendHello();
+    // Takes the session slot; false (the client told why, the socket closing) when none is free.
+    bool TakeSlot();
+    void StartHelloDeadline();
     void CloseWith(beast::websocket::close_code code, const std::string& reason);
     void DoClose();
     void End();  // stop schedulers, release the session slot
@@ -63,6 +70,8 @@ class WebSocketSession final : public WsSessionBase {
     std::shared_ptr<SharedState> state_;
     Core& core_;
     Core::SessionSlot slot_;
+    std::string address_;
+    net::steady_timer hello_deadline_;
     bool authed_ = false;
     bool ended_ = false;
     bool closing_ = false;

@@ -87,7 +87,8 @@ Daemon::~Daemon() {
 }
 
 void Daemon::Spawn(const DaemonOptions& o) {
-    std::vector<std::string> args = {ServerBin(), "--state-dir", state_dir_.string()};
+    std::vector<std::string> args = o.wrapper;
+    args.insert(args.end(), {ServerBin(), "--state-dir", state_dir_.string()});
     std::map<std::string, std::string> env;
     for (char** e = environ; *e; ++e) {
         const std::string kv = *e;
@@ -123,7 +124,9 @@ void Daemon::Spawn(const DaemonOptions& o) {
     posix_spawn_file_actions_init(&fa);
     posix_spawn_file_actions_addopen(&fa, 1, log_path_.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
     posix_spawn_file_actions_adddup2(&fa, 1, 2);
-    const int rc = posix_spawn(&pid_, argv[0], &fa, nullptr, argv.data(), envp.data());
+    const int rc = o.wrapper.empty()
+                       ? posix_spawn(&pid_, argv[0], &fa, nullptr, argv.data(), envp.data())
+                       : posix_spawnp(&pid_, argv[0], &fa, nullptr, argv.data(), envp.data());
     posix_spawn_file_actions_destroy(&fa);
     if (rc != 0) {
         pid_ = -1;
@@ -388,8 +391,9 @@ struct WsClient::Impl {
 
     virtual void StartRead() = 0;
     virtual void AsyncWrite(const std::string& text, std::function<void(beast::error_code)> cb) = 0;
-    virtual bool Handshake(int port, const std::string& origin, const std::string& authorization,
-                           std::string* error) = 0;
+    virtual bool Handshake(int port, const WsConnectOptions& o, std::string* error) = 0;
+    int close_code = 0;
+    std::string close_reason;
     virtual void CloseSocket() = 0;
 };
 
@@ -416,6 +420,8 @@ struct WsImpl final : WsClient::Impl {
             reading = false;
             if (ec) {
                 closed = true;
+                close_code = static_cast<int>(ws.reason().code);
+                close_reason = std::string(ws.reason().reason.c_str());
                 return;
             }
             inbox.push_back({ws.got_binary(), beast::buffers_to_string(buf.data())});
@@ -441,10 +447,19 @@ struct WsImpl final : WsClient::Impl {
             io, [&] { return done; }, 10s);
     }
 
-    bool Handshake(int port, const std::string& origin, const std::string& authorization,
-                   std::string* error) override {
+    bool Handshake(int port, const WsConnectOptions& o, std::string* error) override {
+        const std::string origin = o.origin, authorization = o.authorization;
         beast::error_code ec;
         auto& tcp_layer = beast::get_lowest_layer(ws);
+        if (!o.local_address.empty()) {
+            const auto local = net::ip::make_address(o.local_address, ec);
+            if (!ec) tcp_layer.socket().open(local.is_v6() ? tcp::v6() : tcp::v4(), ec);
+            if (!ec) tcp_layer.socket().bind(tcp::endpoint(local, 0), ec);
+            if (ec) {
+                if (error) *error = "cannot bind " + o.local_address + ": " + ec.message();
+                return false;
+            }
+        }
         tcp_layer.connect(
             tcp::endpoint(net::ip::make_address("127.0.0.1"), static_cast<unsigned short>(port)),
             ec);
@@ -473,7 +488,8 @@ struct WsImpl final : WsClient::Impl {
         websocket::response_type res;
         const bool ok = Run(
             [&](auto cb) {
-                ws.async_handshake(res, "127.0.0.1:" + std::to_string(port), "/ws", cb);
+                ws.async_handshake(
+                    res, o.host.empty() ? "127.0.0.1:" + std::to_string(port) : o.host, "/ws", cb);
             },
             &ec);
         if (!ok) {
@@ -503,6 +519,18 @@ WsClient::~WsClient() {
 
 bool WsClient::Connect(int port, const std::string& origin, const std::string& authorization,
                        std::string* error, const fs::path& ca) {
+    WsConnectOptions o;
+    o.origin = origin;
+    o.authorization = authorization;
+    o.ca = ca;
+    return Connect(port, o, error);
+}
+
+int WsClient::CloseCode() const { return impl_ ? impl_->close_code : 0; }
+std::string WsClient::CloseReason() const { return impl_ ? impl_->close_reason : ""; }
+
+bool WsClient::Connect(int port, const WsConnectOptions& o, std::string* error) {
+    const fs::path& ca = o.ca;
     if (ca.empty()) {
         impl_ = std::make_unique<WsImpl<beast::tcp_stream>>();
     } else {
@@ -516,7 +544,7 @@ bool WsClient::Connect(int port, const std::string& origin, const std::string& a
         }
         impl_ = std::move(tls);
     }
-    return impl_->Handshake(port, origin, authorization, error);
+    return impl_->Handshake(port, o, error);
 }
 
 void WsClient::SendText(const std::string& text) {

@@ -36,6 +36,9 @@ struct DaemonOptions {
     std::string token;         // sent by the harness's own health probe (HTTP is open)
     fs::path tls_ca;           // set: the daemon serves TLS; probe over HTTPS
     bool expect_start = true;  // false: the test checks a start-up failure
+    // Run the daemon through this command line (e.g. {"unshare", "-rm", "sh", "-c", "...",
+    // "sh"}): the daemon's own argv follows it, and the wrapper must exec it (same pid).
+    std::vector<std::string> wrapper;
 };
 
 class Daemon {
@@ -108,11 +111,21 @@ std::optional<HttpResponse> HttpPost(int port, const std::string& target, const 
                                      const std::map<std::string, std::string>& headers = {},
                                      std::chrono::milliseconds timeout = 120s);
 
+// How WsClient connects: headers a browser (or an attacker) sends, and the local address.
+struct WsConnectOptions {
+    std::string origin;         // Origin header ("": none)
+    std::string authorization;  // Authorization header ("": none)
+    std::string host;           // Host header ("": 127.0.0.1:PORT)
+    std::string local_address;  // bind the client socket here first, e.g. "127.0.0.2"
+    fs::path ca;                // TLS (wss://) verified against this CA
+};
+
 // A WebSocket client for /ws on 127.0.0.1.
 class WsClient {
   public:
     WsClient();
     ~WsClient();
+    bool Connect(int port, const WsConnectOptions& options, std::string* error = nullptr);
     // Handshake with optional Origin and Authorization headers, over TLS (wss://, verified against
     // `ca`) when `ca` is given; false with `error` set when the daemon refuses (e.g. "403").
     bool Connect(int port, const std::string& origin = "", const std::string& authorization = "",
@@ -125,6 +138,9 @@ class WsClient {
     // The next message, or nullopt after `timeout` (or when the socket closed).
     std::optional<Message> Read(std::chrono::milliseconds timeout = 10s);
     bool Closed() const { return closed_; }
+    // The close frame the daemon sent (code 0 when none arrived).
+    int CloseCode() const;
+    std::string CloseReason() const;
 
     struct Impl;
 

@@ -76,6 +76,8 @@ TEST(Lifecycle, HelpDocumentsEveryFlag) {
                              "--mesh-workers",
                              "--max-mesh-queue",
                              "--max-mesh-triangles",
+                             "--hello-timeout-s",
+                             "--max-sessions-per-address",
                              "SURLENS_MESH_WORKERS",
                              "SURLENS_GRPC_PORT",
                              "SURLENS_TOKEN_FILE",
