@@ -70,6 +70,11 @@ const std::vector<Flag>& Flags() {
         {"still-delay-ms", "MS",
          "quiet time after the last update before the lossless still frame (default 150)"},
         {"render-workers", "N", "frames rendered at once (default 2)"},
+        {"large-frame-pixels", "N",
+         "frames of more pixels than this are large: they render on at most render-workers - 1 "
+         "workers at once (1 with --render-workers 1), their tiles interleaved with other "
+         "frames', so small frames keep their latency while huge ones run (default 2097152, "
+         "about 1920x1080)"},
         {"job-workers", "N", "volume loads and uploads at once (default 2)"},
         {"mesh-workers", "N",
          "isosurface meshes extracted at once, for gRPC and HTTP together (default 1)"},
@@ -234,6 +239,8 @@ void Apply(const std::string& name, const std::string& value, Config* c) {
         c->still_delay_ms = static_cast<int>(ParseInt(name, value, 0, 600000));
     } else if (name == "render-workers") {
         c->render_workers = static_cast<int>(ParseInt(name, value, 1, 256));
+    } else if (name == "large-frame-pixels") {
+        c->large_frame_pixels = ParseInt(name, value, 1, std::int64_t{16384} * 16384);
     } else if (name == "job-workers") {
         c->job_workers = static_cast<int>(ParseInt(name, value, 1, 256));
     } else if (name == "mesh-workers") {

@@ -31,8 +31,9 @@ struct Config {
     // Admission limits against one client holding the daemon (issue 13, security review).
     double hello_timeout_s = 5;         // an unauthenticated WebSocket must send hello by then
     int max_sessions_per_address = 16;  // sessions (gRPC streams + WebSockets) per client address
-    int max_uploads = 4;                              // UploadVolume streams at once
-    std::uint64_t max_upload_spool_bytes = 16ull << 30;  // upload bytes on disk at once, all uploads
+    int max_uploads = 4;                // UploadVolume streams at once
+    // Upload bytes on disk at once, all uploads together.
+    std::uint64_t max_upload_spool_bytes = 16ull << 30;
     int max_width = 4096, max_height = 4096;
     std::uint64_t max_volume_bytes = 8ull << 30;      // voxel bytes of one volume and upload size
     std::uint64_t max_message_bytes = 64ull << 20;    // gRPC messages (upload chunks, requests)
@@ -40,6 +41,8 @@ struct Config {
     double max_update_rate = 60;                      // scene updates rendered per session per s
     int still_delay_ms = 150;
     int render_workers = 2;
+    // Frames of more pixels are large: at most render_workers - 1 (at least 1) render at once.
+    std::int64_t large_frame_pixels = 2097152;
     int job_workers = 2;
     int mesh_workers = 1;                           // meshes extracted at once (gRPC and HTTP)
     int max_mesh_queue = 4;                         // mesh requests waiting for a worker

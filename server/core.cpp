@@ -2,6 +2,7 @@
 
 #include <openssl/crypto.h>
 
+#include <algorithm>
 #include <boost/asio/ip/address.hpp>
 
 namespace surlens::server {
@@ -37,7 +38,8 @@ Core::Core(Config c)
       store(config.state_dir, config.cache_bytes, LimitsFor(config)),
       renderer(MakeRenderer(config.backend, &backend_line)),
       render_pool("render", config.render_workers,
-                  static_cast<std::size_t>(config.max_sessions) * 4 + 64),
+                  static_cast<std::size_t>(config.max_sessions) * 4 + 64,
+                  std::max(1, config.render_workers - 1)),
       job_pool("job", config.job_workers, 256),
       mesh_pool("mesh", config.mesh_workers,
                 static_cast<std::size_t>(config.mesh_workers + config.max_mesh_queue)) {}

@@ -56,7 +56,7 @@ class Core {
   public:
     boost::asio::io_context io;
     // Declared last: destroyed (joined) first, while everything their jobs use still exists.
-    TaskPool render_pool;
+    TaskPool render_pool;  // large frames (LargeFrame) on at most render_workers - 1 workers
     TaskPool job_pool;
     TaskPool mesh_pool;  // meshes only, so that long extractions never hold up loads and uploads
 
@@ -65,6 +65,12 @@ class Core {
     // (--max-upload-spool-bytes); kept by volume_service.cpp's UploadReactor.
     std::atomic<int> uploads{0};
     std::atomic<std::uint64_t> upload_spool_bytes{0};
+
+    // Whether a frame of width x height is large (--large-frame-pixels): render_pool keeps
+    // workers free of those for small frames.
+    bool LargeFrame(std::int64_t width, std::int64_t height) const {
+        return width * height > config.large_frame_pixels;
+    }
 
     bool TokenRequired() const { return !config.token.empty(); }
     // True when `authorization` is "Bearer <token>" (constant-time comparison) or no token is set.

@@ -114,17 +114,20 @@ grpc::ServerUnaryReactor* RenderServiceImpl::Render(grpc::CallbackServerContext*
         FinishWithCurrentException(core_, reactor);
         return reactor;
     }
-    const bool queued = core_.render_pool.Submit([this, reactor, req, resp, received] {
-        try {
-            const Quality q = FromProto(req->scene().settings().quality());
-            *resp = RenderSceneFrame(core_, req->scene(), q, 0, received);
-            resp->set_sequence(1);
-            core_.metrics.BytesSent(resp->ByteSizeLong());
-            reactor->Finish(grpc::Status::OK);
-        } catch (...) {
-            FinishWithCurrentException(core_, reactor);
-        }
-    });
+    const bool large = core_.LargeFrame(req->scene().width(), req->scene().height());
+    const bool queued = core_.render_pool.Submit(
+        [this, reactor, req, resp, received] {
+            try {
+                const Quality q = FromProto(req->scene().settings().quality());
+                *resp = RenderSceneFrame(core_, req->scene(), q, 0, received);
+                resp->set_sequence(1);
+                core_.metrics.BytesSent(resp->ByteSizeLong());
+                reactor->Finish(grpc::Status::OK);
+            } catch (...) {
+                FinishWithCurrentException(core_, reactor);
+            }
+        },
+        large);
     if (!queued) {
         reactor->Finish(core_
                             .Count({grpc::StatusCode::RESOURCE_EXHAUSTED,

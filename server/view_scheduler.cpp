@@ -164,7 +164,9 @@ void ViewScheduler::Run(Action a) {
     auto self = shared_from_this();
     const Quality q = a.quality;
     auto job = [self, request = a.request, q]() mutable { self->Render(std::move(request), q); };
-    if (!core_.render_pool.Submit(std::move(job))) {
+    const bool large =
+        a.request.scene && core_.LargeFrame(a.request.scene->width(), a.request.scene->height());
+    if (!core_.render_pool.Submit(std::move(job), large)) {
         const ApiStatus s = core_.Count(
             core_.draining ? ApiStatus{grpc::StatusCode::UNAVAILABLE,
                                        "the daemon is shutting down; no new frames."}

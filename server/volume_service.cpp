@@ -76,7 +76,8 @@ class UploadReactor final : public grpc::ServerReadReactor<pb::UploadVolumeChunk
         const std::string& data = chunk_.data();
         total_ += data.size();
         if (!head_checked_) {
-            head_.append(data.substr(0, kUploadHeadBytes - std::min(head_.size(), kUploadHeadBytes)));
+            head_.append(
+                data.substr(0, kUploadHeadBytes - std::min(head_.size(), kUploadHeadBytes)));
             if (head_.size() >= kUploadHeadBytes) {
                 head_checked_ = true;
                 try {

@@ -1,10 +1,13 @@
 // What a hospital's security review found (issue 13, items 10-15), each attack reproduced against
 // the real daemon and then refused: unauthenticated WebSockets holding every session slot, one
 // address taking all slots, an Origin check that trusted the Host header, errors that echoed
-// unbounded input or the daemon's own paths, a full disk reported as a bad request, and enum
+// unbounded input or the daemon's own paths, a full disk reported as a bad request, uploads
+// spooled whole before their header was looked at, huge frames starving small ones, and enum
 // values out of range rendered with defaults.
 #include <gtest/gtest.h>
 
+#include <algorithm>
+#include <atomic>
 #include <fstream>
 #include <regex>
 #include <thread>
@@ -574,6 +577,75 @@ TEST(Security, UploadsAreBoundedInNumberAndSpoolBytes) {
     const std::string bytes = ReadFile(DataDir() / "mricron/JHU-WhiteMatter-labels-2mm.nii.gz");
     const UploadResult ok = Upload(d, "JHU-2mm.nii.gz", 1, bytes.size(), bytes);
     EXPECT_TRUE(ok.status.ok()) << ok.status.error_message();
+}
+
+// ---------------------------------------------------------------------------------------------
+// 14. Huge frames
+
+// One unary Render of `scene`; its status, and the time it took in `ms`.
+grpc::Status TimedRender(const Daemon& d, const pb::Scene& scene, double* ms) {
+    pb::RenderRequest req;
+    *req.mutable_scene() = scene;
+    pb::Frame f;
+    const auto t0 = Clock::now();
+    const grpc::Status s = d.Renders()->Render(Ctx(300s).get(), req, &f);
+    *ms = std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
+    return s;
+}
+
+TEST(Security, SmallRenderKeepsItsLatencyWhileHugeOnesRun) {
+    Daemon d(TestName());  // the defaults: --render-workers 2, --max-frame 4096x4096
+    const pb::VolumeInfo info = LoadOrDie(*d.Volumes(), kCh2);
+    const pb::Scene small = SmallScene(info.id(), 64, 64);
+    double ms = 0, alone = 1e9;
+    for (int i = 0; i < 4; ++i) {  // the first warms the daemon up
+        ASSERT_TRUE(TimedRender(d, small, &ms).ok());
+        if (i > 0) alone = std::min(alone, ms);
+    }
+
+    // The attack: as many 4096x4096 still renders as the daemon has render workers.
+    constexpr int kHuge = 2;
+    std::atomic<int> huge_done{0};
+    std::vector<std::thread> huge;
+    std::vector<double> huge_ms(kHuge);
+    std::vector<grpc::Status> huge_status(kHuge);
+    for (int i = 0; i < kHuge; ++i) {
+        huge.emplace_back([&, i] {
+            huge_status[static_cast<std::size_t>(i)] = TimedRender(
+                d, SmallScene(info.id(), 4096, 4096), &huge_ms[static_cast<std::size_t>(i)]);
+            ++huge_done;
+        });
+    }
+    // Both have reached the render queue.
+    for (auto until = Clock::now() + 10s; Clock::now() < until;) {
+        const auto m = HttpRequest(d.http_port(), "/metrics");
+        if (m && MetricValue(m->body, "surlens_render_queue_jobs").value_or(0) >= kHuge) break;
+        std::this_thread::sleep_for(20ms);
+    }
+
+    // A third client's small renders meanwhile.
+    double worst = 0;
+    for (int i = 0; i < 3; ++i) {
+        const grpc::Status s = TimedRender(d, small, &ms);
+        EXPECT_TRUE(s.ok()) << s.error_message();
+        worst = std::max(worst, ms);
+    }
+    const int done_early = huge_done.load();
+    for (auto& t : huge) t.join();
+    for (int i = 0; i < kHuge; ++i) {
+        EXPECT_TRUE(huge_status[static_cast<std::size_t>(i)].ok())
+            << huge_status[static_cast<std::size_t>(i)].error_message();
+    }
+    // The huge ones were still rendering, so the small ones were measured against them.
+    ASSERT_EQ(done_early, 0) << "the huge renders took " << huge_ms[0] << " and " << huge_ms[1]
+                             << " ms: too fast to load the daemon";
+    // A small render waits for no huge one: at most a few times its time alone (the renders
+    // share the CPU), far from the huge ones' seconds.
+    EXPECT_LT(worst, std::max(2000.0, 10 * alone))
+        << "64x64 alone: " << alone << " ms, beside huge renders: " << worst
+        << " ms; huge renders: " << huge_ms[0] << " and " << huge_ms[1] << " ms";
+    std::cerr << "64x64 render alone " << alone << " ms, beside two 4096x4096: " << worst
+              << " ms (those took " << huge_ms[0] << " and " << huge_ms[1] << " ms)\n";
 }
 
 // ---------------------------------------------------------------------------------------------
