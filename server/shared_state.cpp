@@ -95,7 +95,12 @@ std::optional<std::string> NormaliseOrigin(std::string_view origin) {
 }
 
 std::string UrlHost(const boost::asio::ip::address& a) {
-    return a.is_v6() ? "[" + a.to_string() + "]" : a.to_string();
+    const std::string text = a.to_string();
+    if (!a.is_v6()) return text;
+    std::string out(1, '[');
+    out.append(text);
+    out.push_back(']');
+    return out;
 }
 
 }  // namespace

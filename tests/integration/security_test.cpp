@@ -603,7 +603,8 @@ TEST(Security, SmallRenderKeepsItsLatencyWhileHugeOnesRun) {
         if (i > 0) alone = std::min(alone, ms);
     }
 
-    // The attack: as many 4096x4096 still renders as the daemon has render workers.
+    // The attack: as many huge still renders as the daemon has render workers. 1536x1536 (over
+    // --large-frame-pixels, as the 4096x4096 are, in a seventh of their time on the CPU).
     constexpr int kHuge = 2;
     std::atomic<int> huge_done{0};
     std::vector<std::thread> huge;
@@ -612,7 +613,7 @@ TEST(Security, SmallRenderKeepsItsLatencyWhileHugeOnesRun) {
     for (int i = 0; i < kHuge; ++i) {
         huge.emplace_back([&, i] {
             huge_status[static_cast<std::size_t>(i)] = TimedRender(
-                d, SmallScene(info.id(), 4096, 4096), &huge_ms[static_cast<std::size_t>(i)]);
+                d, SmallScene(info.id(), 1536, 1536), &huge_ms[static_cast<std::size_t>(i)]);
             ++huge_done;
         });
     }
@@ -639,12 +640,14 @@ TEST(Security, SmallRenderKeepsItsLatencyWhileHugeOnesRun) {
     // The huge ones were still rendering, so the small ones were measured against them.
     ASSERT_EQ(done_early, 0) << "the huge renders took " << huge_ms[0] << " and " << huge_ms[1]
                              << " ms: too fast to load the daemon";
-    // A small render waits for no huge one: at most a few times its time alone (the renders
-    // share the CPU), far from the huge ones' seconds.
-    EXPECT_LT(worst, std::max(2000.0, 10 * alone))
+    // A small render waits for no huge one: the old daemon made it wait until one had finished
+    // (both render workers busy, the CPU renderer running one frame's tiles at a time). Now it
+    // takes a small part of a huge one's time (they share the CPU).
+    const double shortest = std::min(huge_ms[0], huge_ms[1]);
+    EXPECT_LT(worst, shortest / 4)
         << "64x64 alone: " << alone << " ms, beside huge renders: " << worst
         << " ms; huge renders: " << huge_ms[0] << " and " << huge_ms[1] << " ms";
-    std::cerr << "64x64 render alone " << alone << " ms, beside two 4096x4096: " << worst
+    std::cerr << "64x64 render alone " << alone << " ms, beside two 1536x1536: " << worst
               << " ms (those took " << huge_ms[0] << " and " << huge_ms[1] << " ms)\n";
 }
 
