@@ -35,9 +35,11 @@ inline constexpr Prerequisite kAdmesh{"admesh", "command -v admesh", "admesh"};
 inline constexpr Prerequisite kDcmtkTools{"DCMTK's command-line tools (dcmcjpeg, dcmcjpls)",
                                           "command -v dcmcjpeg && command -v dcmcjpls", "dcmtk"};
 inline constexpr Prerequisite kOpenssl{"the openssl command", "command -v openssl", "openssl"};
+// A private mount namespace with a tiny tmpfs (a full disk) for the daemon.
+inline constexpr Prerequisite kUnshare{"the unshare command", "command -v unshare", "util-linux"};
 
 inline constexpr Prerequisite kAllPrerequisites[] = {
-    kPython, kNumpy, kPydicom, kPillow, kVtkPython, kAdmesh, kDcmtkTools, kOpenssl,
+    kPython, kNumpy, kPydicom, kPillow, kVtkPython, kAdmesh, kDcmtkTools, kOpenssl, kUnshare,
 };
 
 // Empty when `p` is there; otherwise one sentence naming the package to install.

@@ -13,6 +13,7 @@
 #include <thread>
 
 #include "tests/integration/harness.h"
+#include "tests/prerequisites.h"
 
 namespace surlens::itest {
 namespace {
@@ -378,8 +379,7 @@ TEST(Security, ErrorsDoNotEchoUnboundedInput) {
 }
 
 TEST(Security, FullDiskDuringMeshIsResourceExhausted) {
-    ASSERT_EQ(std::system("command -v unshare >/dev/null 2>&1"), 0)
-        << "unshare is missing (Debian: util-linux)";
+    ASSERT_TRUE(test::Have({test::kUnshare}));
     // The daemon's temporary folder on a 256 KiB tmpfs in a private mount namespace.
     const fs::path scratch = Scratch(TestName());
     const fs::path state = scratch / "state";
