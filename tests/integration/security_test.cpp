@@ -637,9 +637,6 @@ TEST(Security, SmallRenderKeepsItsLatencyWhileHugeOnesRun) {
         EXPECT_TRUE(huge_status[static_cast<std::size_t>(i)].ok())
             << huge_status[static_cast<std::size_t>(i)].error_message();
     }
-    // The huge ones were still rendering, so the small ones were measured against them.
-    ASSERT_EQ(done_early, 0) << "the huge renders took " << huge_ms[0] << " and " << huge_ms[1]
-                             << " ms: too fast to load the daemon";
     // A small render waits for no huge one: the old daemon made it wait until one had finished
     // (both render workers busy, the CPU renderer running one frame's tiles at a time). Now it
     // takes a small part of a huge one's time (they share the CPU).
@@ -647,6 +644,11 @@ TEST(Security, SmallRenderKeepsItsLatencyWhileHugeOnesRun) {
     EXPECT_LT(worst, shortest / 4)
         << "64x64 alone: " << alone << " ms, beside huge renders: " << worst
         << " ms; huge renders: " << huge_ms[0] << " and " << huge_ms[1] << " ms";
+    // And the small ones were measured while the huge ones ran, not after them.
+    if (worst < shortest / 4) {
+        EXPECT_EQ(done_early, 0) << "the huge renders took " << huge_ms[0] << " and " << huge_ms[1]
+                                 << " ms: too fast to load the daemon";
+    }
     std::cerr << "64x64 render alone " << alone << " ms, beside two 1536x1536: " << worst
               << " ms (those took " << huge_ms[0] << " and " << huge_ms[1] << " ms)\n";
 }
