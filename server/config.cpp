@@ -50,6 +50,16 @@ const std::vector<Flag>& Flags() {
          true},
         {"max-sessions", "N",
          "interactive sessions (gRPC streams + WebSockets) at once (default 64)"},
+        {"hello-timeout-s", "S",
+         "with a token set, how long a WebSocket that has not authenticated may wait before "
+         "sending hello; it holds no session slot meanwhile and is closed after (default 5)"},
+        {"max-sessions-per-address", "N",
+         "interactive sessions one client address may hold at once, so that one client cannot "
+         "take every slot (default 16)"},
+        {"max-uploads", "N", "UploadVolume streams received at once; more are refused (default 4)"},
+        {"max-upload-spool-bytes", "BYTES",
+         "upload bytes held on disk at once, all uploads together, while they arrive and are "
+         "read; an upload that would pass it is refused (default 16G)"},
         {"max-frame", "WxH", "largest frame a client may ask for (default 4096x4096)"},
         {"max-volume-bytes", "BYTES",
          "largest volume (voxel bytes) and largest upload; K, M, G suffixes (default 8G)"},
@@ -60,6 +70,11 @@ const std::vector<Flag>& Flags() {
         {"still-delay-ms", "MS",
          "quiet time after the last update before the lossless still frame (default 150)"},
         {"render-workers", "N", "frames rendered at once (default 2)"},
+        {"large-frame-pixels", "N",
+         "frames of more pixels than this are large: they render on at most render-workers - 1 "
+         "workers at once (1 with --render-workers 1), their tiles interleaved with other "
+         "frames', so small frames keep their latency while huge ones run (default 2097152, "
+         "about 1920x1080)"},
         {"job-workers", "N", "volume loads and uploads at once (default 2)"},
         {"mesh-workers", "N",
          "isosurface meshes extracted at once, for gRPC and HTTP together (default 1)"},
@@ -212,6 +227,14 @@ void Apply(const std::string& name, const std::string& value, Config* c) {
         c->allow_origins.push_back(value);
     } else if (name == "max-sessions") {
         c->max_sessions = static_cast<int>(ParseInt(name, value, 1, 100000));
+    } else if (name == "hello-timeout-s") {
+        c->hello_timeout_s = ParseDouble(name, value, 0.1, 3600);
+    } else if (name == "max-sessions-per-address") {
+        c->max_sessions_per_address = static_cast<int>(ParseInt(name, value, 1, 100000));
+    } else if (name == "max-uploads") {
+        c->max_uploads = static_cast<int>(ParseInt(name, value, 1, 100000));
+    } else if (name == "max-upload-spool-bytes") {
+        c->max_upload_spool_bytes = ParseBytes(name, value);
     } else if (name == "max-frame") {
         const auto x = value.find_first_of("xX");
         if (x == std::string::npos) throw BadValue("--max-frame: '" + value + "' is not WxH.");
@@ -232,6 +255,8 @@ void Apply(const std::string& name, const std::string& value, Config* c) {
         c->still_delay_ms = static_cast<int>(ParseInt(name, value, 0, 600000));
     } else if (name == "render-workers") {
         c->render_workers = static_cast<int>(ParseInt(name, value, 1, 256));
+    } else if (name == "large-frame-pixels") {
+        c->large_frame_pixels = ParseInt(name, value, 1, std::int64_t{16384} * 16384);
     } else if (name == "job-workers") {
         c->job_workers = static_cast<int>(ParseInt(name, value, 1, 256));
     } else if (name == "mesh-workers") {

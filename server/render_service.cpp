@@ -19,7 +19,7 @@ class StreamReactor final : public grpc::ServerBidiReactor<pb::SceneUpdate, pb::
         ApiStatus s = AdmitCall(core_, ctx);
         if (s.ok()) {
             try {
-                slot_ = core_.AcquireSession();
+                slot_ = core_.AcquireSession(PeerAddress(ctx));
             } catch (...) {
                 s = core_.Count(StatusOf(std::current_exception()));
             }
@@ -114,17 +114,20 @@ grpc::ServerUnaryReactor* RenderServiceImpl::Render(grpc::CallbackServerContext*
         FinishWithCurrentException(core_, reactor);
         return reactor;
     }
-    const bool queued = core_.render_pool.Submit([this, reactor, req, resp, received] {
-        try {
-            const Quality q = FromProto(req->scene().settings().quality());
-            *resp = RenderSceneFrame(core_, req->scene(), q, 0, received);
-            resp->set_sequence(1);
-            core_.metrics.BytesSent(resp->ByteSizeLong());
-            reactor->Finish(grpc::Status::OK);
-        } catch (...) {
-            FinishWithCurrentException(core_, reactor);
-        }
-    });
+    const bool large = core_.LargeFrame(req->scene().width(), req->scene().height());
+    const bool queued = core_.render_pool.Submit(
+        [this, reactor, req, resp, received] {
+            try {
+                const Quality q = FromProto(req->scene().settings().quality());
+                *resp = RenderSceneFrame(core_, req->scene(), q, 0, received);
+                resp->set_sequence(1);
+                core_.metrics.BytesSent(resp->ByteSizeLong());
+                reactor->Finish(grpc::Status::OK);
+            } catch (...) {
+                FinishWithCurrentException(core_, reactor);
+            }
+        },
+        large);
     if (!queued) {
         reactor->Finish(core_
                             .Count({grpc::StatusCode::RESOURCE_EXHAUSTED,

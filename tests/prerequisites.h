@@ -44,7 +44,8 @@ inline constexpr Prerequisite kDcmtkConvert{
     "command -v dcmconv && command -v dcmcrle && command -v dcmdump", "dcmtk"};
 inline constexpr Prerequisite kOrthanc{"Orthanc", "test -x /usr/sbin/Orthanc || command -v Orthanc",
                                        "orthanc"};
-// Orthanc binds every interface: its tests run it in a private network namespace.
+// Orthanc binds every interface: its tests run it in a private network namespace; the full-disk
+// tests give the daemon a tiny tmpfs in a private mount namespace.
 inline constexpr Prerequisite kUnshare{"unshare", "command -v unshare", "util-linux"};
 inline constexpr Prerequisite kIproute{"the ip command", "command -v ip", "iproute2"};
 
