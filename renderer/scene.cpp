@@ -101,6 +101,22 @@ LabelColours LabelColours::Default(int count) {
     return c;
 }
 
+LabelColours LabelColours::FromTable(const std::vector<LabelInfo>& table, int count) {
+    LabelColours c = Default(count);
+    for (const LabelInfo& l : table) {
+        if (l.value <= 0 || l.value >= static_cast<std::int64_t>(c.rgba.size())) continue;
+        c.rgba[static_cast<std::size_t>(l.value)] = {l.rgba[0] / 255.0f, l.rgba[1] / 255.0f,
+                                                     l.rgba[2] / 255.0f, l.rgba[3] / 255.0f};
+    }
+    return c;
+}
+
+LabelColours LabelColours::For(const Volume& labels, double max_value) {
+    const double top =
+        std::isfinite(max_value) ? std::clamp(std::floor(max_value), 0.0, 65535.0) : 0.0;
+    return FromTable(labels.label_table, static_cast<int>(top) + 1);
+}
+
 void ValidateScene(const Scene& scene, const RenderLimits& limits) {
     if (!scene.volume) Fail(ErrorCode::kInvalidArgument, "scene: no volume.");
     const Volume& v = *scene.volume;

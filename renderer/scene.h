@@ -65,6 +65,11 @@ struct RenderSettings {
 struct LabelColours {
     std::vector<std::array<float, 4>> rgba;  // index = label value
     static LabelColours Default(int count);  // a fixed, distinguishable palette, label 0 hidden
+    // `count` entries: a label map's table colours (Volume::label_table) where it lists the value,
+    // Default's elsewhere; label 0 hidden.
+    static LabelColours FromTable(const std::vector<LabelInfo>& table, int count);
+    // For a label volume: FromTable over 0..its largest value (at most 65535).
+    static LabelColours For(const Volume& labels, double max_value);
 };
 
 struct Scene {

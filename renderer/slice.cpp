@@ -106,24 +106,33 @@ SlicePlane ObliqueSlicePlane(const Volume& v, const Vec3d& centre, const Vec3d& 
     return p;
 }
 
-Image RenderSlice(const Volume& v, const SlicePlane& plane, WindowLevel wl, int width, int height,
-                  const Volume* labels, const LabelColours* colours) {
-    CheckImageSize(width, height, "slice");
-    if (!(plane.fov_mm > 0) || !std::isfinite(plane.fov_mm)) {
-        Fail(ErrorCode::kInvalidArgument, "slice: the field of view must be positive.");
+namespace {
+
+// Nearest voxel of a fractional index inside the footprint.
+std::uint64_t NearestIndex(const Volume& v, const Vec3d& ijk) {
+    std::int64_t n[3];
+    for (int a = 0; a < 3; ++a) {
+        n[a] = static_cast<std::int64_t>(
+            std::lround(std::clamp(ijk[a], 0.0, static_cast<double>(v.dims[a] - 1))));
     }
-    if (labels && labels->dims != v.dims) {
-        Fail(ErrorCode::kInvalidArgument, "slice: the label volume must lie on the volume's grid.");
-    }
-    if (!(wl.window > 0)) {
-        const Histogram h = ComputeHistogram(v, 256);
-        const double lo = h.Percentile(0.01), hi = h.Percentile(0.99);
-        wl.window = std::max(hi - lo, 1e-6);
-        wl.level = (lo + hi) / 2;
-    }
+    return static_cast<std::uint64_t>(n[0] + v.dims[0] * (n[1] + v.dims[1] * n[2]));
+}
+
+// The colour of label value `label` (real units), or nullptr for the background, a hidden label
+// or a value without a colour.
+const std::array<float, 4>* LabelColour(const LabelColours& colours, double label) {
+    if (!(label >= 1) || label >= static_cast<double>(colours.rgba.size())) return nullptr;
+    const auto& c = colours.rgba[static_cast<std::size_t>(std::lround(label))];
+    return c[3] > 0 ? &c : nullptr;
+}
+
+// Walks the pane's pixels: `base(ijk, rgb)` colours a pixel inside the volume's footprint (black
+// outside), then the overlay labels, when given, are blended over (nearest sampling).
+template <typename Base>
+Image RenderPlane(const Volume& v, const SlicePlane& plane, int width, int height,
+                  const Volume* labels, const LabelColours* colours, Base&& base) {
     const IndexMap to_index(v);
     const double px = plane.fov_mm / height;
-    const double lo = wl.level - wl.window / 2;
     const double nx = static_cast<double>(v.dims[0]), ny = static_cast<double>(v.dims[1]),
                  nz = static_cast<double>(v.dims[2]);
     Image img(width, height);
@@ -142,34 +151,83 @@ Image RenderSlice(const Volume& v, const SlicePlane& plane, WindowLevel wl, int 
                 out[3] = 255;
                 continue;
             }
-            const double val = SampleAt(v, ijk[0], ijk[1], ijk[2]);
-            double g = std::isfinite(val) ? (val - lo) / wl.window : 0.0;
-            g = std::clamp(g, 0.0, 1.0);
-            double r = g, gg = g, b = g;
+            double rgb[3] = {0, 0, 0};
+            base(ijk, rgb);
             if (labels && colours) {
-                const auto li =
-                    static_cast<std::int64_t>(std::lround(std::clamp(ijk[0], 0.0, nx - 1)));
-                const auto lj =
-                    static_cast<std::int64_t>(std::lround(std::clamp(ijk[1], 0.0, ny - 1)));
-                const auto lk =
-                    static_cast<std::int64_t>(std::lround(std::clamp(ijk[2], 0.0, nz - 1)));
-                const double label = labels->ValueAt(li, lj, lk);
-                const auto idx = static_cast<std::size_t>(label);
-                if (label > 0 && idx < colours->rgba.size()) {
-                    const auto& c = colours->rgba[idx];
-                    const double a = 0.5 * c[3];
-                    r = r * (1 - a) + c[0] * a;
-                    gg = gg * (1 - a) + c[1] * a;
-                    b = b * (1 - a) + c[2] * a;
+                const auto index = NearestIndex(*labels, ijk);
+                const double label = labels->StoredAt(index) * labels->slope + labels->intercept;
+                if (const auto* c = LabelColour(*colours, label)) {
+                    const double a = 0.5 * (*c)[3];
+                    for (int n = 0; n < 3; ++n) rgb[n] = rgb[n] * (1 - a) + (*c)[n] * a;
                 }
             }
-            out[0] = static_cast<std::uint8_t>(std::lround(r * 255));
-            out[1] = static_cast<std::uint8_t>(std::lround(gg * 255));
-            out[2] = static_cast<std::uint8_t>(std::lround(b * 255));
+            for (int n = 0; n < 3; ++n) {
+                out[n] = static_cast<std::uint8_t>(std::lround(std::clamp(rgb[n], 0.0, 1.0) * 255));
+            }
             out[3] = 255;
         }
     }
     return img;
+}
+
+void CheckSliceArgs(const Volume& v, const SlicePlane& plane, int width, int height,
+                    const Volume* labels) {
+    CheckImageSize(width, height, "slice");
+    if (!(plane.fov_mm > 0) || !std::isfinite(plane.fov_mm)) {
+        Fail(ErrorCode::kInvalidArgument, "slice: the field of view must be positive.");
+    }
+    if (labels && labels->dims != v.dims) {
+        Fail(ErrorCode::kInvalidArgument, "slice: the label volume must lie on the volume's grid.");
+    }
+}
+
+}  // namespace
+
+bool VoxelAt(const Volume& v, const Vec3d& p, std::array<std::int64_t, 3>* ijk) {
+    const Vec3d f = IndexMap(v)(p);
+    for (int a = 0; a < 3; ++a) {
+        if (!std::isfinite(f[a]) || f[a] < -0.5 || f[a] > static_cast<double>(v.dims[a]) - 0.5) {
+            return false;
+        }
+    }
+    for (int a = 0; a < 3; ++a) {
+        (*ijk)[a] = static_cast<std::int64_t>(
+            std::lround(std::clamp(f[a], 0.0, static_cast<double>(v.dims[a] - 1))));
+    }
+    return true;
+}
+
+Image RenderSlice(const Volume& v, const SlicePlane& plane, WindowLevel wl, int width, int height,
+                  const Volume* labels, const LabelColours* colours) {
+    CheckSliceArgs(v, plane, width, height, labels);
+    if (!(wl.window > 0)) {
+        const Histogram h = ComputeHistogram(v, 256);
+        const double lo = h.Percentile(0.01), hi = h.Percentile(0.99);
+        wl.window = std::max(hi - lo, 1e-6);
+        wl.level = (lo + hi) / 2;
+    }
+    const double lo = wl.level - wl.window / 2;
+    return RenderPlane(v, plane, width, height, labels, colours,
+                       [&](const Vec3d& ijk, double* rgb) {
+                           const double val = SampleAt(v, ijk[0], ijk[1], ijk[2]);
+                           const double g = std::isfinite(val) ? (val - lo) / wl.window : 0.0;
+                           rgb[0] = rgb[1] = rgb[2] = std::clamp(g, 0.0, 1.0);
+                       });
+}
+
+Image RenderLabelSlice(const Volume& v, const SlicePlane& plane, const LabelColours& own, int width,
+                       int height, const Volume* labels, const LabelColours* colours) {
+    CheckSliceArgs(v, plane, width, height, labels);
+    if (IsFloatType(v.type)) {
+        Fail(ErrorCode::kInvalidArgument, "slice: a label volume must hold integers.");
+    }
+    return RenderPlane(
+        v, plane, width, height, labels, colours, [&](const Vec3d& ijk, double* rgb) {
+            const double label = v.StoredAt(NearestIndex(v, ijk)) * v.slope + v.intercept;
+            if (const auto* c = LabelColour(own, label)) {
+                for (int n = 0; n < 3; ++n) rgb[n] = (*c)[n] * (*c)[3];
+            }
+        });
 }
 
 }  // namespace surlens

@@ -28,6 +28,10 @@ SlicePlane StandardSlicePlane(const Volume& v, SliceOrientation o, const Vec3d* 
 SlicePlane ObliqueSlicePlane(const Volume& v, const Vec3d& centre, const Vec3d& normal,
                              const Vec3d& up);
 
+// The voxel whose footprint (half a voxel around its centre) holds patient point `p` (LPS mm): the
+// voxel a slice pane shows there. False outside the volume.
+bool VoxelAt(const Volume& v, const Vec3d& p, std::array<std::int64_t, 3>* ijk);
+
 struct WindowLevel {
     double window = 0;  // 0: from the 1st..99th percentile of the volume
     double level = 0;
@@ -37,5 +41,12 @@ struct WindowLevel {
 // Labels (same grid), when given, are blended over with their colours (nearest sampling).
 Image RenderSlice(const Volume& v, const SlicePlane& plane, WindowLevel wl, int width, int height,
                   const Volume* labels = nullptr, const LabelColours* colours = nullptr);
+
+// A label map drawn by label: nearest sampling (never interpolated across labels), each voxel its
+// label's colour from `own` times its opacity, over black; the background (0), hidden labels and
+// values without a colour are black. An overlay blends over as in RenderSlice.
+Image RenderLabelSlice(const Volume& v, const SlicePlane& plane, const LabelColours& own, int width,
+                       int height, const Volume* labels = nullptr,
+                       const LabelColours* colours = nullptr);
 
 }  // namespace surlens

@@ -1,5 +1,6 @@
 #include "renderer/volume.h"
 
+#include <algorithm>
 #include <cmath>
 #include <limits>
 
@@ -134,6 +135,14 @@ std::uint64_t CheckedVoxelBytes(const Dims3& dims, ScalarType type, const ReadLi
                  " bytes, over the limit of " + std::to_string(limits.max_bytes) + " bytes.");
     }
     return bytes;
+}
+
+const LabelInfo* FindLabel(const std::vector<LabelInfo>& table, double value) {
+    if (!std::isfinite(value) || value != std::floor(value)) return nullptr;
+    const auto it = std::lower_bound(
+        table.begin(), table.end(), value,
+        [](const LabelInfo& l, double v) { return static_cast<double>(l.value) < v; });
+    return it != table.end() && static_cast<double>(it->value) == value ? &*it : nullptr;
 }
 
 void Volume::Validate(const std::string& what) const {

@@ -60,6 +60,14 @@ struct ReadLimits {
     std::uint64_t max_bytes = 24ull << 30;  // 24 GiB of voxel data
 };
 
+// One label of a label map, from the colour table or label file beside it (renderer/io/labels.h).
+struct LabelInfo {
+    std::int64_t value = 0;                          // the voxel value (real units), 0..65535
+    std::string name;                                // empty when the table gives only a colour
+    std::array<std::uint8_t, 4> rgba{0, 0, 0, 255};  // opacity 0: hidden
+    bool operator==(const LabelInfo&) const = default;
+};
+
 class Volume {
   public:
     Dims3 dims{0, 0, 0};
@@ -72,8 +80,12 @@ class Volume {
     std::int64_t frames = 1;  // frames in the source (4-D data)
     std::int64_t frame = 0;   // the frame held here
     bool is_label_map = false;
-    std::string description;  // format and source, e.g. "NIfTI-1 ch2.nii.gz"
-    std::string modality;     // "CT", "MR", ... when the source says
+    // A label map's table, sorted by value, one entry per value; empty when none was found (the
+    // renderer then uses LabelColours::Default). label_source names the files it came from.
+    std::vector<LabelInfo> label_table;
+    std::string label_source;  // e.g. "aal.nii.lut + aal.nii.txt"
+    std::string description;   // format and source, e.g. "NIfTI-1 ch2.nii.gz"
+    std::string modality;      // "CT", "MR", ... when the source says
     std::vector<std::string> warnings;
 
     // Voxel bytes, i fastest; size == VoxelCount() * ScalarSize(type).
@@ -107,6 +119,10 @@ class Volume {
     // inconsistent.
     void Validate(const std::string& what) const;
 };
+
+// The entry of `table` (sorted by value) for a voxel value, or nullptr; non-integer values have
+// none.
+const LabelInfo* FindLabel(const std::vector<LabelInfo>& table, double value);
 
 // Checks dims and type against limits before any allocation; returns the byte count.
 // `what` names the file in the error message.

@@ -15,7 +15,6 @@ namespace {
 constexpr int kDefaultFrameSize = 512;
 constexpr int kDefaultSliceSize = 256;
 constexpr int kMaxTfPoints = 1024;
-constexpr int kMaxLabels = 65536;
 
 Vec3d FromProto(const pb::Vec3& v) { return {v.x(), v.y(), v.z()}; }
 void ToProto(const Vec3d& v, pb::Vec3* out) {
@@ -81,9 +80,7 @@ std::shared_ptr<const Volume> Labels(const char* field, const std::string& id, c
         Fail(ErrorCode::kInvalidArgument,
              std::string(field) + ": a label volume must hold integers.");
     }
-    const auto range = labels->ValueRange();
-    const double top = std::clamp(std::floor(range[1]), 0.0, static_cast<double>(kMaxLabels - 1));
-    *colours = LabelColours::Default(static_cast<int>(top) + 1);
+    *colours = LabelColours::For(*labels, store.Info(id)->value_range[1]);
     return labels;
 }
 
@@ -193,6 +190,19 @@ void ToProto(const VolumeEntry& e, bool with_histogram, pb::VolumeInfo* out) {
     out->set_description(h.description);
     for (const auto& w : h.warnings) out->add_warnings(w);
     out->set_label_map(h.is_label_map);
+    out->set_label_source(h.label_source);
+    if (with_histogram) {
+        out->mutable_labels()->Reserve(static_cast<int>(h.label_table.size()));
+        for (const LabelInfo& l : h.label_table) {
+            pb::Label* pl = out->add_labels();
+            pl->set_value(l.value);
+            pl->set_name(l.name);
+            pl->set_r(l.rgba[0]);
+            pl->set_g(l.rgba[1]);
+            pl->set_b(l.rgba[2]);
+            pl->set_a(l.rgba[3]);
+        }
+    }
     out->set_native_bytes(e.native_bytes);
     if (with_histogram) ToProto(e.histogram, out->mutable_histogram());
 }
@@ -281,9 +291,7 @@ Scene SceneFromProto(const pb::Scene& p, VolumeStore& store, const FrameLimits& 
         (!ptf.preset().empty() || ptf.colour_size() > 0 || ptf.opacity_size() > 0);
     if (entry->header.is_label_map && !tf_given && p.labels_id().empty()) {
         s.labels_only = true;
-        const double top =
-            std::clamp(std::floor(entry->value_range[1]), 0.0, static_cast<double>(kMaxLabels - 1));
-        s.label_colours = LabelColours::Default(static_cast<int>(top) + 1);
+        s.label_colours = LabelColours::For(*s.volume, entry->value_range[1]);
     }
     s.tf = TfFromProto(ptf, *entry);
 
@@ -402,10 +410,41 @@ SliceJob SliceFromProto(const pb::SliceRequest& req, VolumeStore& store,
              "slice.window and slice.level: must be finite, the window >= 0 (0: automatic).");
     }
     j.wl = WindowLevel{req.window(), req.level()};
+    const auto entry = store.Info(req.volume_id());
+    if (entry->header.is_label_map && !IsFloatType(entry->header.type)) {
+        j.by_label = true;
+        j.own_colours = LabelColours::For(*j.volume, entry->value_range[1]);
+    }
     if (!req.labels_id().empty()) {
         j.labels = Labels("slice.labels_id", req.labels_id(), *j.volume, store, &j.colours);
     }
     return j;
+}
+
+void CheckProbe(const pb::ProbeRequest& req, const VolumeStore& store) {
+    CheckVolumeId("probe.volume_id", req.volume_id(), store);
+    if (!Finite(FromProto(req.point()))) {
+        Fail(ErrorCode::kInvalidArgument, "probe.point: must be finite (LPS millimetres).");
+    }
+}
+
+pb::ProbeReply ProbeReplyFor(const pb::ProbeRequest& req, const Volume& volume) {
+    pb::ProbeReply r;
+    r.set_request_id(req.request_id());
+    r.set_volume_id(req.volume_id());
+    std::array<std::int64_t, 3> ijk{};
+    if (!VoxelAt(volume, FromProto(req.point()), &ijk)) return r;
+    r.set_inside(true);
+    for (auto n : ijk) r.add_voxel(n);
+    const double value = volume.ValueAt(ijk[0], ijk[1], ijk[2]);
+    r.set_value(value);
+    if (volume.is_label_map) {
+        if (const LabelInfo* l = FindLabel(volume.label_table, value)) {
+            r.set_labelled(true);
+            r.set_label(l->name);
+        }
+    }
+    return r;
 }
 
 namespace {

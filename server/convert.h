@@ -24,7 +24,7 @@ struct FrameLimits {
 // Volumes.
 pb::ScalarType ToProto(ScalarType t);
 void ToProto(const Histogram& h, pb::Histogram* out);
-// The histogram is filled only when `with_histogram` (GetVolume).
+// The histogram and the label table are filled only when `with_histogram` (GetVolume).
 void ToProto(const VolumeEntry& e, bool with_histogram, pb::VolumeInfo* out);
 
 // Quality: UNSPECIFIED means still.
@@ -58,15 +58,24 @@ void ToProto(const RenderStats& s, double encode_ms, double total_ms, pb::FrameS
 
 // Slice panes. Defaults: width/height 0 -> 256, orientation unset -> axial, centre unset -> the
 // volume's centre, field_of_view_mm 0 -> fits the volume, window 0 -> the 1st..99th percentile.
+// A label-map volume is drawn by label (its table's colours, nearest sampling; window ignored).
 struct SliceJob {
     std::shared_ptr<const Volume> volume, labels;
-    LabelColours colours;
+    LabelColours colours;      // the overlay's
+    bool by_label = false;     // the volume is a label map
+    LabelColours own_colours;  // its colours when by_label
     SlicePlane plane;
     WindowLevel wl;
     int width = 256, height = 256;
 };
 void CheckSlice(const pb::SliceRequest& req, const VolumeStore& store, const FrameLimits& limits);
 SliceJob SliceFromProto(const pb::SliceRequest& req, VolumeStore& store, const FrameLimits& limits);
+
+// Probes (the voxel under the viewer's cursor). CheckProbe needs no voxels: the id in the
+// catalogue, a finite point. ProbeReplyFor answers from the voxels: the nearest voxel (VoxelAt),
+// its value, and for a label map the value's name from the table.
+void CheckProbe(const pb::ProbeRequest& req, const VolumeStore& store);
+pb::ProbeReply ProbeReplyFor(const pb::ProbeRequest& req, const Volume& volume);
 
 // Meshes. crop is an inclusive voxel-index box {i0, j0, k0, i1, j1, k1}.
 struct MeshJob {

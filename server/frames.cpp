@@ -64,8 +64,12 @@ pb::Frame RenderSliceFrame(Core& core, const pb::SliceRequest& req, std::uint64_
                            Clock::time_point since) {
     const SliceJob job = SliceFromProto(req, core.store, core.limits);
     const auto t0 = Clock::now();
-    const Image img = RenderSlice(*job.volume, job.plane, job.wl, job.width, job.height,
-                                  job.labels.get(), job.labels ? &job.colours : nullptr);
+    const LabelColours* overlay = job.labels ? &job.colours : nullptr;
+    const Image img = job.by_label
+                          ? RenderLabelSlice(*job.volume, job.plane, job.own_colours, job.width,
+                                             job.height, job.labels.get(), overlay)
+                          : RenderSlice(*job.volume, job.plane, job.wl, job.width, job.height,
+                                        job.labels.get(), overlay);
     const double render_ms = MsSince(t0);
     const auto t1 = Clock::now();
     std::vector<std::uint8_t> bytes = EncodePng(img);

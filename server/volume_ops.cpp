@@ -75,9 +75,11 @@ std::shared_ptr<const VolumeEntry> LoadFromDataRoot(Core& core, const pb::LoadVo
 
 std::shared_ptr<const VolumeEntry> LoadUploadedFile(Core& core, const fs::path& file,
                                                     const std::string& name) {
+    io::ReadOptions o = OptionsFor(core);
+    o.label_sidecars = false;  // the spool folder holds other clients' files, not this one's tables
     Volume v;
     try {
-        v = io::ReadVolume(file, OptionsFor(core));
+        v = io::ReadVolume(file, o);
     } catch (const Error& e) {
         Rethrow(e, file, name);
     }

@@ -13,6 +13,7 @@
 #include <sstream>
 
 #include "renderer/error.h"
+#include "renderer/io/labels.h"
 
 namespace surlens::server {
 
@@ -146,6 +147,41 @@ struct Reader {
     }
 };
 
+// The optional label table ("labels", "label_source"; absent in entries without one), checked as
+// the sidecar readers check theirs: values 0..65535 ascending, names short, colours bytes.
+void ReadLabelTable(const Reader& r, Volume* h) {
+    const json::value* labels = r.o.if_contains("labels");
+    if (!labels) return;
+    for (const auto& item : r.Array(*labels, "labels", 1, io::kMaxLabels)) {
+        if (!item.is_object())
+            Fail(ErrorCode::kInvalidArgument, r.what + ": a label is not an object.");
+        const Reader lr{item.get_object(), r.what + " (labels)"};
+        LabelInfo l;
+        l.value = lr.Int("value");
+        if (l.value < 0 || l.value > io::kMaxLabelValue ||
+            (!h->label_table.empty() && l.value <= h->label_table.back().value)) {
+            Fail(ErrorCode::kInvalidArgument, r.what + ": label values must ascend within 0.." +
+                                                  std::to_string(io::kMaxLabelValue) + ".");
+        }
+        l.name = lr.String("name");
+        if (l.name.size() > io::kMaxLabelName) {
+            Fail(ErrorCode::kInvalidArgument, r.what + ": a label name is too long.");
+        }
+        const json::array& rgba = lr.Array(lr.At("rgba"), "rgba", 4, 4);
+        for (std::size_t c = 0; c < 4; ++c) {
+            const std::uint64_t b = lr.UInt(rgba[c], "rgba");
+            if (b > 255)
+                Fail(ErrorCode::kInvalidArgument, r.what + ": a label colour is not 0..255.");
+            l.rgba[c] = static_cast<std::uint8_t>(b);
+        }
+        h->label_table.push_back(std::move(l));
+    }
+    h->label_source = r.String("label_source");
+    if (h->label_source.size() > 1024) {
+        Fail(ErrorCode::kInvalidArgument, r.what + ": 'label_source' is too long.");
+    }
+}
+
 std::int64_t NowUnix() {
     return std::chrono::duration_cast<std::chrono::seconds>(
                std::chrono::system_clock::now().time_since_epoch())
@@ -198,6 +234,18 @@ std::string ContentId(const Volume& v) {
     h.AddValue<double>(v.slope);
     h.AddValue<double>(v.intercept);
     h.AddValue<std::uint8_t>(v.is_label_map ? 1 : 0);
+    if (!v.label_table.empty()) {
+        // Only volumes with a label table hash one, so every other id stays what it was.
+        const char labels[] = "labels";
+        h.Add(labels, sizeof(labels));
+        h.AddValue<std::uint64_t>(v.label_table.size());
+        for (const LabelInfo& l : v.label_table) {
+            h.AddValue<std::int64_t>(l.value);
+            h.Add(l.rgba.data(), l.rgba.size());
+            h.AddValue<std::uint64_t>(l.name.size());
+            h.Add(l.name.data(), l.name.size());
+        }
+    }
     h.AddValue<std::uint64_t>(v.data.size());
     h.Add(v.data.data(), v.data.size());
     return h.Hex();
@@ -304,6 +352,7 @@ std::shared_ptr<const VolumeEntry> VolumeStore::ReadEntry(const fs::path& dir) c
     h.frames = r.Int("frames");
     h.frame = r.Int("frame");
     h.is_label_map = r.Bool("label_map");
+    ReadLabelTable(r, &h);
     h.description = r.String("description");
     h.modality = r.String("modality");
     for (const auto& w : r.Array(r.At("warnings"), "warnings", 0, 1000)) {
@@ -357,6 +406,18 @@ void VolumeStore::WriteEntry(const VolumeEntry& e, const Volume& v) const {
     o["frames"] = h.frames;
     o["frame"] = h.frame;
     o["label_map"] = h.is_label_map;
+    if (!h.label_table.empty()) {
+        json::array labels;
+        for (const LabelInfo& l : h.label_table) {
+            json::object lo;
+            lo["value"] = l.value;
+            lo["name"] = l.name;
+            lo["rgba"] = json::array{l.rgba[0], l.rgba[1], l.rgba[2], l.rgba[3]};
+            labels.emplace_back(std::move(lo));
+        }
+        o["labels"] = std::move(labels);
+        o["label_source"] = h.label_source;
+    }
     o["description"] = h.description;
     o["modality"] = h.modality;
     json::array warnings;
@@ -434,6 +495,8 @@ VolumeStore::PutResult VolumeStore::Put(Volume&& volume, const std::string& name
         h.frames = volume.frames;
         h.frame = volume.frame;
         h.is_label_map = volume.is_label_map;
+        h.label_table = volume.label_table;
+        h.label_source = volume.label_source;
         h.description = volume.description;
         h.modality = volume.modality;
         h.warnings = volume.warnings;
@@ -555,6 +618,12 @@ std::shared_ptr<const Volume> VolumeStore::Get(const std::string& id) {
     }
     CacheLocked(id, v);
     return v;
+}
+
+std::shared_ptr<const Volume> VolumeStore::InMemory(const std::string& id) const {
+    std::lock_guard<std::mutex> lock(mutex_);
+    auto it = cache_.find(id);
+    return it == cache_.end() ? nullptr : it->second.volume;
 }
 
 bool VolumeStore::Remove(const std::string& id) {

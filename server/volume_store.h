@@ -66,6 +66,8 @@ class VolumeStore {
     std::shared_ptr<const VolumeEntry> Info(const std::string& id) const;  // throws kNotFound
     // The voxels, loading them from disk when not in memory. Throws kNotFound naming the id.
     std::shared_ptr<const Volume> Get(const std::string& id);
+    // The voxels when they are in memory (never reads the disk); null otherwise.
+    std::shared_ptr<const Volume> InMemory(const std::string& id) const;
     // False when there was no such volume.
     bool Remove(const std::string& id);
     std::size_t Count() const;

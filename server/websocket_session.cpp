@@ -202,10 +202,13 @@ void WebSocketSession<Stream>::Handle(const std::string& text) {
         case pb::ClientMessage::kLoadVolume:
             StartLoad(m.load_volume());
             return;
+        case pb::ClientMessage::kProbe:
+            Probe(m.probe());
+            return;
         default:
             SendError(core_.Count({grpc::StatusCode::INVALID_ARGUMENT,
                                    "message: empty; send one of hello, update, slice, "
-                                   "listVolumes, getVolume, loadVolume."}));
+                                   "listVolumes, getVolume, loadVolume, probe."}));
             return;
     }
 }
@@ -314,6 +317,48 @@ void WebSocketSession<Stream>::StartLoad(const pb::LoadVolumeRequest& req) {
         return;
     }
     loads_running_++;
+}
+
+// Answered on the strand when the voxels are in memory (they are while a pane shows them), else
+// on the job pool, which reads them, so that no network thread waits for a disk.
+template <class Stream>
+void WebSocketSession<Stream>::Probe(const pb::ProbeRequest& req) {
+    try {
+        CheckProbe(req, core_.store);
+        if (auto volume = core_.store.InMemory(req.volume_id())) {
+            pb::ServerMessage out;
+            *out.mutable_probe() = ProbeReplyFor(req, *volume);
+            SendMessage(out);
+            return;
+        }
+    } catch (...) {
+        SendError(core_.Count(StatusOf(std::current_exception())), req.request_id());
+        return;
+    }
+    std::weak_ptr<WsSessionBase> weak = weak_from_this();
+    auto executor = ws_.get_executor();
+    Core* core = &core_;
+    const bool queued = core_.job_pool.Submit([core, req, weak, executor] {
+        pb::ServerMessage out;
+        try {
+            *out.mutable_probe() = ProbeReplyFor(req, *core->store.Get(req.volume_id()));
+        } catch (...) {
+            const ApiStatus s = core->Count(StatusOf(std::current_exception()));
+            out.mutable_error()->set_code(StatusCodeName(s.code));
+            out.mutable_error()->set_message(s.message);
+            out.mutable_error()->set_update_id(req.request_id());
+        }
+        net::post(executor, [weak, out = std::move(out)] {
+            auto base = weak.lock();
+            if (!base) return;
+            std::static_pointer_cast<WebSocketSession>(base)->SendMessage(out);
+        });
+    });
+    if (!queued) {
+        SendError(core_.Count({grpc::StatusCode::RESOURCE_EXHAUSTED,
+                               "the daemon's job queue is full; retry shortly."}),
+                  req.request_id());
+    }
 }
 
 template <class Stream>

@@ -166,9 +166,8 @@ int Render(const Args& args) {
     scene.labels_only = volume->is_label_map && !labels;
     if (labels) scene.labels = labels;
     if (scene.labels_only || labels) {
-        const auto range = (labels ? *labels : *volume).ValueRange();
-        scene.label_colours =
-            LabelColours::Default(static_cast<int>(std::clamp(range[1], 1.0, 65535.0)) + 1);
+        const Volume& map = labels ? *labels : *volume;
+        scene.label_colours = LabelColours::For(map, std::max(map.ValueRange()[1], 1.0));
     }
     if (args.Has("size")) {
         const auto wh = ParseSize(args.Str("size"));

@@ -21,6 +21,7 @@
 #include <vector>
 
 #include "renderer/error.h"
+#include "renderer/io/labels.h"
 #include "renderer/io/reader.h"
 #include "renderer/io/source.h"
 #include "renderer/volume.h"
@@ -551,17 +552,6 @@ fs::path FindCompanion(const fs::path& path, std::initializer_list<const char*> 
     return {};
 }
 
-// mricron ships label tables beside its atlases: aal.nii.gz has aal.nii.lut / aal.nii.txt.
-bool HasLabelTableBeside(const fs::path& path) {
-    std::string file = path.filename().string();
-    if (EndsWith(ToLower(file), ".gz")) file.resize(file.size() - 3);
-    std::error_code ec;
-    for (const char* ext : {".lut", ".txt"}) {
-        if (fs::is_regular_file(path.parent_path() / (file + ext), ec)) return true;
-    }
-    return false;
-}
-
 // The byte offset of the voxels (in the .img of a pair); a single file's vox_offset of 0, written
 // by some old tools, means "right after the header and its 4-byte extension flag".
 std::int64_t CheckedVoxOffset(const Header& hdr, const std::string& name,
@@ -740,9 +730,11 @@ Volume ReadNifti(const fs::path& path, const ReadOptions& options) {
                                                          : "Analyze 7.5 ";
     vol.description = format + name;
     if (!hdr.descrip.empty()) vol.description += " (" + hdr.descrip + ")";
-    vol.is_label_map =
-        hdr.intent_code == kIntentLabel || (!IsFloatType(type) && HasLabelTableBeside(path));
     vol.Validate(name);
+    // A label map by its intent, or by the colour table / label names beside it (mricron ships
+    // aal.nii.lut and aal.nii.txt beside aal.nii.gz).
+    vol.is_label_map = hdr.intent_code == kIntentLabel;
+    if (options.label_sidecars) AttachLabelSidecars(path, &vol);
     return vol;
 }
 

@@ -31,11 +31,15 @@ struct ReadOptions {
     std::string series_uid;             // DICOM: the series to load (empty: the largest)
     std::optional<RawHeader> raw;       // set: read the file as raw with this header
     std::optional<StackOptions> stack;  // set: read a folder as an image stack
+    // Read the label table beside a file of integers (renderer/io/labels.h): off for files whose
+    // folder is not the user's (uploads spooled to a temporary folder).
+    bool label_sidecars = true;
 };
 
 // Picks the reader by what `path` is: a folder (DICOM series, or an image stack when
 // options.stack is set, or when it holds only 2-D images), or a file by its extension
-// (.nii, .nii.gz, .hdr/.img, .mha, .mhd, .vti, .dcm, anything with options.raw).
+// (.nii, .nii.gz, .hdr/.img, .mha, .mhd, .vti, .dcm, anything with options.raw). A file of
+// integers with a label table beside it (AttachLabelSidecars) comes back as a label map with it.
 Volume ReadVolume(const std::filesystem::path& path, const ReadOptions& options = {});
 
 Volume ReadNifti(const std::filesystem::path& path, const ReadOptions& options);
