@@ -229,10 +229,17 @@ void WebSocketSession<Stream>::Handle(const std::string& text) {
         case pb::ClientMessage::kProbe:
             Probe(m.probe());
             return;
+        case pb::ClientMessage::kPing: {
+            // Answered at once on this strand, whatever the render workers are doing.
+            pb::ServerMessage pong;
+            pong.mutable_pong();
+            Enqueue(Out{ServerMessageJson(pong), false, "", false});
+            return;
+        }
         default:
             SendError(core_.Count({grpc::StatusCode::INVALID_ARGUMENT,
                                    "message: empty; send one of hello, update, slice, "
-                                   "listVolumes, getVolume, loadVolume, listSeries, probe."}));
+                                   "listVolumes, getVolume, loadVolume, listSeries, ping, probe."}));
             return;
     }
 }
