@@ -237,9 +237,10 @@ void WebSocketSession<Stream>::Handle(const std::string& text) {
             return;
         }
         default:
-            SendError(core_.Count({grpc::StatusCode::INVALID_ARGUMENT,
-                                   "message: empty; send one of hello, update, slice, "
-                                   "listVolumes, getVolume, loadVolume, listSeries, ping, probe."}));
+            SendError(
+                core_.Count({grpc::StatusCode::INVALID_ARGUMENT,
+                             "message: empty; send one of hello, update, slice, "
+                             "listVolumes, getVolume, loadVolume, listSeries, ping, probe."}));
             return;
     }
 }

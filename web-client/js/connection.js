@@ -201,6 +201,8 @@ export class Connection {
                 this.emit('volume', msg.volume);
             } else if (msg.progress) {
                 this.emit('progress', msg.progress);
+            } else if (msg.probe) {
+                this.emit('probe', msg.probe);
             } else if (msg.series) {
                 this.emit('series', msg.series.series ?? []);
             }

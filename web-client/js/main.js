@@ -8,6 +8,7 @@ import { MeshDownload } from './mesh.js';
 import { histogramPercentile, knownPreset, presetShade, seedPoints } from './presets.js';
 import {
     MODES, ORIENTATIONS, decodeHash, defaultState, encodeHash, hexToRgb, rgbToHex, sceneMessage,
+    toVec3,
 } from './state.js';
 import {
     SlicePane, TITLES, clampToBounds, scrollDirection, slicePlane, sliceRequest, sliceStep,
@@ -80,8 +81,69 @@ const slicePanes = slotEls.map((el, slot) => {
         },
         windowLevel: (name, delta, start) => windowLevelDrag(delta, start),
         scroll: (name, steps) => scrollSlice(name, steps),
+        hover: (name, p) => hoverProbe(name, p),
     });
 });
+
+// ---- the label under the cursor ------------------------------------------------------------------
+
+// Over a label map's slice pane the daemon is asked which voxel lies under the cursor (a probe);
+// one probe at a time, the newest position waits for the answer (latest wins).
+let probeSeq = 0;
+let probeInFlight = null;     // {id, pane}
+let probeNext = null;         // {pane, point}
+let probePane = '';           // the pane the cursor is over ('' when none)
+
+function hoverProbe(name, point) {
+    if (!point || !info?.labelMap) {
+        if (probePane === name || !point) setProbeText(name, null);
+        if (probePane === name) probePane = '';
+        probeNext = null;
+        return;
+    }
+    probePane = name;
+    probeNext = { pane: name, point };
+    sendProbe();
+}
+
+function sendProbe() {
+    if (probeInFlight || !probeNext || !conn.connected) return;
+    const { pane, point } = probeNext;
+    probeNext = null;
+    const id = String(++probeSeq);
+    if (conn.send({ probe: { volumeId: state.volumeId, point: toVec3(point), requestId: id } })) {
+        probeInFlight = { id, pane, at: performance.now() };
+    }
+}
+
+function probeArrived(r) {
+    if (!probeInFlight || String(r.requestId ?? '') !== probeInFlight.id) return;
+    const { pane } = probeInFlight;
+    probeInFlight = null;
+    debug.probe = r;
+    if (probePane === pane && r.volumeId === state.volumeId) setProbeText(pane, r);
+    sendProbe();
+}
+
+// "■ Precentral_L · 1" (the table's colour, name and value), "background · 0", or nothing.
+function setProbeText(name, r) {
+    const pane = slicePanes.find((p) => p.name === name);
+    const out = pane?.root.querySelector('.pane-probe');
+    if (!out) return;
+    out.replaceChildren();
+    if (!r || !r.inside) return;
+    const value = Number(r.value ?? 0);
+    const entry = (info?.labels ?? []).find((l) => Number(l.value) === value);
+    if (entry && value !== 0) {
+        const sw = document.createElement('span');
+        sw.className = 'swatch';
+        sw.style.background = `rgb(${entry.r ?? 0}, ${entry.g ?? 0}, ${entry.b ?? 0})`;
+        out.append(sw);
+    }
+    const text = r.labelled && r.label ? r.label : value === 0 ? 'background' : 'no name';
+    out.append(`${text} · ${fmt(value)}`);
+    out.title = `label ${fmt(value)}${r.label ? `: ${r.label}` : ''} at voxel ${(r.voxel ?? []).join(', ')}`;
+}
 
 function paneByName(name) {
     if (name === '3d') return view3d;
@@ -232,6 +294,8 @@ function slicesChanged(force = false) {
 }
 
 function windowLevel() {
+    // A label map's slices are drawn by label: window/level means nothing there.
+    if (info?.labelMap) return null;
     return state.window !== null ? { window: state.window, level: state.level } : null;
 }
 
@@ -254,6 +318,7 @@ function sliceLabel(name, p) {
 function sceneLabel() {
     const mode = MODES.find((m) => m.value === state.mode)?.label ?? '';
     if (state.mode === 'BLEND_MODE_ISO') return `${mode} ${fmt(state.iso)}`;
+    if (info?.labelMap) return `${mode} · labels`;
     return `${mode} · ${state.preset}${state.points ? ' (edited)' : ''}`;
 }
 
@@ -293,7 +358,7 @@ function flushSlices() {
             noteRequest(pane.name, id, {
                 volumeId: req.volumeId, plane: pane.plane,
                 left: pane.name === 'oblique' ? [] : [sliceLabel(pane.name, state.centre)],
-                right: wl ? [`W ${fmt(wl.window)}  L ${fmt(wl.level)}`] : [],
+                right: wl ? [`W ${fmt(wl.window)}  L ${fmt(wl.level)}`] : info?.labelMap ? ['labels'] : [],
             });
             debug.slicesSent = (debug.slicesSent ?? 0) + 1;
             debug.lastSliceId[pane.name] = id;
@@ -641,8 +706,10 @@ function syncEditor() {
         : seedPoints(state.preset, hist, state.shift);
     editor.setPoints(pts, true);
     showSelectedPoint(editor.selectedPoint());
-    $('tf-source').textContent = state.points ? 'edited'
-        : knownPreset(state.preset) ? `preset ${state.preset}` : 'default ramp (preset points unknown)';
+    $('tf-source').textContent = info.labelMap
+        ? `colours by label${info.labelSource ? ` (${info.labelSource})` : ''}; the preset is not used`
+        : state.points ? 'edited'
+            : knownPreset(state.preset) ? `preset ${state.preset}` : 'default ramp (preset points unknown)';
 }
 
 MODES.forEach((m) => {
@@ -824,6 +891,9 @@ function syncControls() {
     $('iso-row').hidden = state.mode !== 'BLEND_MODE_ISO';
     if (state.iso !== null) $('iso-out').textContent = fmt(state.iso);
     $('preset').value = state.preset;
+    // A label map is coloured by its table, not by a preset.
+    $('preset').disabled = Boolean(info?.labelMap);
+    $('shift').disabled = Boolean(info?.labelMap);
     $('shift').value = String(shiftToSlider(state.shift));
     $('shift-value').value = String(Number(state.shift.toPrecision(6)));
     modeHint();
@@ -1133,6 +1203,7 @@ conn.on('volume', (v) => {
     volumeArrived(v);
 });
 conn.on('progress', (p) => progressArrived(p));
+conn.on('probe', (r) => probeArrived(r));
 conn.on('frame', (f) => { void frameArrived(f); });
 conn.on('protocolError', ({ message }) => showError('Protocol error.', message));
 conn.on('error', (e) => {

@@ -166,6 +166,10 @@ export class SlicePane {
         });
         c.addEventListener('pointermove', (e) => {
             const d = this.drag;
+            if (!d && this.plane && this.cb.hover) {
+                const p = this.pos(e);
+                this.cb.hover(this.name, this.toPatient(p.x, p.y));
+            }
             if (!d || d.id !== e.pointerId) return;
             const p = this.pos(e);
             if (d.mode === 'wl') this.cb.windowLevel(this.name, { dx: p.x - d.x, dy: p.y - d.y }, false);
@@ -179,6 +183,7 @@ export class SlicePane {
             else this.cb.setCentre(null, false);
         };
         c.addEventListener('pointerup', end);
+        c.addEventListener('pointerleave', () => this.cb.hover?.(this.name, null));
         c.addEventListener('pointercancel', end);
         c.addEventListener('wheel', (e) => {
             e.preventDefault();

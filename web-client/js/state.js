@@ -215,7 +215,8 @@ export function sceneMessage(s, info, hist, width, height, quality) {
             viewAngleDeg: cam.viewAngleDeg,
             parallelScale: cam.parallelScale,
         },
-        transferFunction: transferFunctionMessage(s, hist),
+        // A label map goes without: the daemon then colours it by its label table.
+        ...(info?.labelMap ? {} : { transferFunction: transferFunctionMessage(s, hist) }),
         settings,
         width,
         height,
