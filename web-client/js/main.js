@@ -107,7 +107,9 @@ function hoverProbe(name, point) {
 }
 
 function sendProbe() {
-    if (probeInFlight || !probeNext || !conn.connected) return;
+    // An answer lost with a dropped connection does not block the next probe for long.
+    if (probeInFlight && performance.now() - probeInFlight.at < 2000) return;
+    if (!probeNext || !conn.connected) return;
     const { pane, point } = probeNext;
     probeNext = null;
     const id = String(++probeSeq);
@@ -123,6 +125,12 @@ function probeArrived(r) {
     debug.probe = r;
     if (probePane === pane && r.volumeId === state.volumeId) setProbeText(pane, r);
     sendProbe();
+}
+
+// The slice under a still cursor moved (wheel, keys, crosshair): ask again for the same spot.
+function reprobe() {
+    const pane = slicePanes.find((p) => p.name === probePane);
+    if (pane?.hoverAt && pane.plane) hoverProbe(pane.name, pane.toPatient(pane.hoverAt.x, pane.hoverAt.y));
 }
 
 // "■ Precentral_L · 1" (the table's colour, name and value), "background · 0", or nothing.
@@ -362,6 +370,7 @@ function flushSlices() {
             });
             debug.slicesSent = (debug.slicesSent ?? 0) + 1;
             debug.lastSliceId[pane.name] = id;
+            if (pane.name === probePane) reprobe();
         }
     }
 }

@@ -126,6 +126,7 @@ export class SlicePane {
         this.stale = false;     // an answer is overdue
         this.boxes = [];        // overlay boxes drawn last (canvas px), for the tests
         this.drag = null;
+        this.hoverAt = null;    // CSS px of the cursor over the pane (no button held), or null
         this.listen();
     }
 
@@ -167,8 +168,8 @@ export class SlicePane {
         c.addEventListener('pointermove', (e) => {
             const d = this.drag;
             if (!d && this.plane && this.cb.hover) {
-                const p = this.pos(e);
-                this.cb.hover(this.name, this.toPatient(p.x, p.y));
+                this.hoverAt = this.pos(e);
+                this.cb.hover(this.name, this.toPatient(this.hoverAt.x, this.hoverAt.y));
             }
             if (!d || d.id !== e.pointerId) return;
             const p = this.pos(e);
@@ -183,7 +184,10 @@ export class SlicePane {
             else this.cb.setCentre(null, false);
         };
         c.addEventListener('pointerup', end);
-        c.addEventListener('pointerleave', () => this.cb.hover?.(this.name, null));
+        c.addEventListener('pointerleave', () => {
+            this.hoverAt = null;
+            this.cb.hover?.(this.name, null);
+        });
         c.addEventListener('pointercancel', end);
         c.addEventListener('wheel', (e) => {
             e.preventDefault();
