@@ -153,9 +153,11 @@ void ListSeriesInDataRoot(Core& core, const pb::ListSeriesRequest& req,
 
 std::shared_ptr<const VolumeEntry> LoadUploadedFile(Core& core, const fs::path& file,
                                                     const std::string& name) {
+    io::ReadOptions o = OptionsFor(core);
+    o.label_sidecars = false;  // the spool folder holds other clients' files, not this one's tables
     Volume v;
     try {
-        v = io::ReadVolume(file, OptionsFor(core));
+        v = io::ReadVolume(file, o);
     } catch (const Error& e) {
         // Upload spool names are "<unique hex>-<safe name>" (volume_service.cpp).
         const std::string base = file.filename().string();

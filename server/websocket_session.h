@@ -69,6 +69,7 @@ class WebSocketSession final : public WsSessionBase {
     // message. At most kMaxLoadsPerSession run per session.
     using JobPost = std::function<void(pb::ServerMessage, bool finished)>;
     void StartJob(const char* what, std::function<void(Core&, const JobPost&)> job);
+    void Probe(const pb::ProbeRequest& req);
 
     beast::websocket::stream<Stream> ws_;
     beast::flat_buffer buffer_;
