@@ -65,7 +65,10 @@ struct LabelInfo {
     std::int64_t value = 0;                          // the voxel value (real units), 0..65535
     std::string name;                                // empty when the table gives only a colour
     std::array<std::uint8_t, 4> rgba{0, 0, 0, 255};  // opacity 0: hidden
-    bool operator==(const LabelInfo&) const = default;
+    // Spelled out: nvcc compiles this header as C++17 (no defaulted comparisons).
+    bool operator==(const LabelInfo& o) const {
+        return value == o.value && name == o.name && rgba == o.rgba;
+    }
 };
 
 class Volume {
