@@ -60,6 +60,20 @@ struct ReadLimits {
     std::uint64_t max_bytes = 24ull << 30;  // 24 GiB of voxel data
 };
 
+// Who and what a DICOM series is, read from its first image (empty for other formats). The patient
+// fields are identifiers: readers never copy them into description, warnings or errors, and the
+// server decides who may see them.
+struct DicomIdentity {
+    std::string study_uid, series_uid;
+    std::string patient_name, patient_id, birth_date, sex;  // birth date: YYYYMMDD
+    std::string study_date, study_description, accession;   // study date: YYYYMMDD
+    std::string series_description;
+    std::int64_t series_number = 0;
+    std::int64_t instances = 0;  // image objects of the series that the reader found
+
+    bool Empty() const { return study_uid.empty() && series_uid.empty(); }
+};
+
 class Volume {
   public:
     Dims3 dims{0, 0, 0};
@@ -75,6 +89,7 @@ class Volume {
     std::string description;  // format and source, e.g. "NIfTI-1 ch2.nii.gz"
     std::string modality;     // "CT", "MR", ... when the source says
     std::vector<std::string> warnings;
+    DicomIdentity identity;  // DICOM only; never part of the content id
 
     // Voxel bytes, i fastest; size == VoxelCount() * ScalarSize(type).
     std::vector<std::uint8_t> data;

@@ -26,3 +26,6 @@ endif()
 
 add_executable(surlens-server main.cpp)
 target_link_libraries(surlens-server PRIVATE surlens_server_lib SurLens::warnings)
+
+# PACS query/retrieve (DICOM headers of archived instances, DIMSE C-FIND/C-GET).
+target_link_libraries(surlens_server_lib PRIVATE DCMTK::dcmdata DCMTK::dcmnet)

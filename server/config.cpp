@@ -9,6 +9,8 @@
 #include <optional>
 #include <sstream>
 
+#include "server/dicomweb_client.h"
+
 namespace surlens::server {
 
 namespace fs = std::filesystem;
@@ -72,6 +74,13 @@ const std::vector<Flag>& Flags() {
         {"drain-timeout-s", "S",
          "on SIGTERM/SIGINT, how long running frames may take to finish (default 10)"},
         {"ports-file", "FILE", "write the bound ports as JSON to FILE once listening"},
+        {"pacs-dicomweb", "URL",
+         "DICOMweb PACS to search (QIDO-RS) and retrieve series from (WADO-RS), e.g. "
+         "https://pacs.example/dicom-web (docs/PACS.md)"},
+        {"pacs-dimse", "AE@HOST:PORT",
+         "DIMSE PACS without DICOMweb: C-FIND to search, C-GET to retrieve (docs/PACS.md)"},
+        {"pacs-credentials", "FILE",
+         "credentials for --pacs-dicomweb: one line 'basic USER:PASSWORD' or 'bearer TOKEN'"},
         {"help", nullptr, "print this help and exit"},
     };
     return flags;
@@ -232,6 +241,29 @@ void Apply(const std::string& name, const std::string& value, Config* c) {
         c->drain_timeout_s = ParseDouble(name, value, 0, 3600);
     } else if (name == "ports-file") {
         c->ports_file = value;
+    } else if (name == "pacs-dicomweb") {
+        if (value.rfind("http://", 0) != 0 && value.rfind("https://", 0) != 0) {
+            throw BadValue("--pacs-dicomweb: '" + value + "' is not an http:// or https:// URL.");
+        }
+        c->pacs_dicomweb = value;
+    } else if (name == "pacs-dimse") {
+        const auto at = value.find('@');
+        const auto colon = value.rfind(':');
+        if (at == std::string::npos || at == 0 || at > 16 || colon == std::string::npos ||
+            colon < at + 2) {
+            throw BadValue("--pacs-dimse: '" + value +
+                           "' is not AE@HOST:PORT (an AE title of 1..16 characters).");
+        }
+        for (char ch : value.substr(0, at)) {
+            if (!std::isprint(static_cast<unsigned char>(ch)) || ch == '\\') {
+                throw BadValue("--pacs-dimse: the AE title holds characters DICOM does not allow.");
+            }
+        }
+        c->pacs_dimse_ae = value.substr(0, at);
+        c->pacs_dimse_host = value.substr(at + 1, colon - at - 1);
+        c->pacs_dimse_port = static_cast<int>(ParseInt(name, value.substr(colon + 1), 1, 65535));
+    } else if (name == "pacs-credentials") {
+        c->pacs_credentials = value;
     }
 }
 
@@ -420,6 +452,25 @@ ParseResult ParseConfig(const std::vector<std::string>& args, const GetEnv& gete
         if (c.token.empty()) {
             result.exit_code = 1;
             result.message = "--token-file: " + c.token_file.string() + " is empty.";
+            return result;
+        }
+    }
+    if (!c.pacs_dicomweb.empty() && !c.pacs_dimse_ae.empty()) {
+        result.exit_code = 2;
+        result.message = "--pacs-dicomweb and --pacs-dimse: configure one PACS, not both.";
+        return result;
+    }
+    if (!c.pacs_credentials.empty()) {
+        if (c.pacs_dicomweb.empty()) {
+            result.exit_code = 2;
+            result.message = "--pacs-credentials is for --pacs-dicomweb; give the URL too.";
+            return result;
+        }
+        try {
+            c.pacs_authorization = ReadPacsCredentials(c.pacs_credentials);
+        } catch (const std::exception& e) {
+            result.exit_code = 1;
+            result.message = e.what();
             return result;
         }
     }

@@ -44,6 +44,13 @@ struct Config {
     double drain_timeout_s = 10;
     std::filesystem::path ports_file;  // written with the bound ports once listening
 
+    // PACS query/retrieve (docs/PACS.md): at most one of the two.
+    std::string pacs_dicomweb;                   // DICOMweb base URL, http(s)://host:port/prefix
+    std::string pacs_dimse_ae, pacs_dimse_host;  // --pacs-dimse AE@host:port
+    int pacs_dimse_port = 0;
+    std::filesystem::path pacs_credentials;
+    std::string pacs_authorization;  // Authorization header value from the credentials file
+
     bool Tls() const { return !tls_cert.empty(); }
 };
 

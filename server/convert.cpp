@@ -1,6 +1,7 @@
 #include "server/convert.h"
 
 #include <algorithm>
+#include <atomic>
 #include <cmath>
 #include <sstream>
 
@@ -177,6 +178,12 @@ void ToProto(const Histogram& h, pb::Histogram* out) {
     for (auto c : h.counts) out->add_counts(c);
 }
 
+namespace {
+std::atomic<bool> patient_fields_shown{false};
+}  // namespace
+
+void SetPatientFieldsShown(bool shown) { patient_fields_shown = shown; }
+
 void ToProto(const VolumeEntry& e, bool with_histogram, pb::VolumeInfo* out) {
     const Volume& h = e.header;
     out->set_id(e.id);
@@ -195,6 +202,24 @@ void ToProto(const VolumeEntry& e, bool with_histogram, pb::VolumeInfo* out) {
     out->set_label_map(h.is_label_map);
     out->set_native_bytes(e.native_bytes);
     if (with_histogram) ToProto(e.histogram, out->mutable_histogram());
+    if (const DicomIdentity& d = h.identity; !d.Empty()) {
+        pb::DicomIdentity* o = out->mutable_dicom();
+        o->set_study_instance_uid(d.study_uid);
+        o->set_series_instance_uid(d.series_uid);
+        if (patient_fields_shown) {
+            o->set_patient_name(d.patient_name);
+            o->set_patient_id(d.patient_id);
+            o->set_patient_birth_date(d.birth_date);
+            o->set_patient_sex(d.sex);
+            o->set_accession_number(d.accession);
+        }
+        o->set_study_date(d.study_date);
+        o->set_study_description(d.study_description);
+        o->set_modality(h.modality);
+        o->set_series_description(d.series_description);
+        o->set_series_number(d.series_number);
+        o->set_instances(d.instances);
+    }
 }
 
 Quality FromProto(pb::Quality q) {

@@ -24,8 +24,12 @@ struct FrameLimits {
 // Volumes.
 pb::ScalarType ToProto(ScalarType t);
 void ToProto(const Histogram& h, pb::Histogram* out);
-// The histogram is filled only when `with_histogram` (GetVolume).
+// The histogram is filled only when `with_histogram` (GetVolume). `dicom` (UIDs and identifying
+// fields) is set for DICOM series; its patient fields only after SetPatientFieldsShown(true).
 void ToProto(const VolumeEntry& e, bool with_histogram, pb::VolumeInfo* out);
+// Whether VolumeInfo.dicom carries the patient fields (name, ID, birth date, sex); set once by the
+// daemon at start-up (server/pacs_service.h: PatientFieldsAllowed). Off until then.
+void SetPatientFieldsShown(bool shown);
 
 // Quality: UNSPECIFIED means still.
 Quality FromProto(pb::Quality q);

@@ -15,6 +15,8 @@
 
 #include "server/core.h"
 #include "server/listener.h"
+#include "server/pacs_client.h"
+#include "server/pacs_service.h"
 #include "server/services.h"
 #include "server/shared_state.h"
 #include "server/volume_ops.h"
@@ -109,6 +111,15 @@ void Daemon::Start(std::ostream& out) {
     volume_service_ = std::make_unique<VolumeServiceImpl>(core);
     render_service_ = std::make_unique<RenderServiceImpl>(core);
     mesh_service_ = std::make_unique<MeshServiceImpl>(core);
+    // PACS query/retrieve: the configuration is checked here, once; each call makes its client.
+    std::string pacs_line;
+    try {
+        if (auto pacs = MakePacsClient(config_)) pacs_line = "PACS: " + pacs->Display() + "\n";
+    } catch (const std::exception& e) {
+        throw std::runtime_error(e.what());
+    }
+    SetPatientFieldsShown(PatientFieldsAllowed(config_));
+    pacs_service_ = std::make_unique<PacsServiceImpl>(core);
     grpc::EnableDefaultHealthCheckService(true);
     grpc::reflection::InitProtoReflectionServerBuilderPlugin();
     grpc::ServerBuilder builder;
@@ -131,6 +142,7 @@ void Daemon::Start(std::ostream& out) {
     builder.RegisterService(volume_service_.get());
     builder.RegisterService(render_service_.get());
     builder.RegisterService(mesh_service_.get());
+    builder.RegisterService(pacs_service_.get());
     grpc_ = builder.BuildAndStart();
     if (!grpc_ || selected == 0) {
         grpc_.reset();
@@ -176,7 +188,7 @@ void Daemon::Start(std::ostream& out) {
         << "; HTTP on " << HostPort(config_.host, http_port_) << "\n"
         << "state: " << config_.state_dir.string() << " (" << volumes << " volumes)"
         << (core.TokenRequired() ? "; token required" : "") << "\n"
-        << "open " << scheme << "://" << HostPort(url_host, http_port_) << "/\n";
+        << pacs_line << "open " << scheme << "://" << HostPort(url_host, http_port_) << "/\n";
     out.flush();
 
     if (config_.demo) {

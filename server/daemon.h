@@ -19,6 +19,7 @@ class SharedState;
 class VolumeServiceImpl;
 class RenderServiceImpl;
 class MeshServiceImpl;
+class PacsServiceImpl;
 
 class Daemon {
   public:
@@ -46,6 +47,7 @@ class Daemon {
     std::unique_ptr<VolumeServiceImpl> volume_service_;
     std::unique_ptr<RenderServiceImpl> render_service_;
     std::unique_ptr<MeshServiceImpl> mesh_service_;
+    std::unique_ptr<PacsServiceImpl> pacs_service_;
     std::unique_ptr<grpc::Server> grpc_;
     std::unique_ptr<boost::asio::ssl::context> tls_;
     std::shared_ptr<SharedState> state_;

@@ -4,6 +4,7 @@
 #include <sstream>
 
 #include "server/grpc_util.h"
+#include "server/pacs_service.h"
 #include "server/services.h"
 #include "server/volume_ops.h"
 
@@ -145,7 +146,7 @@ grpc::ServerUnaryReactor* VolumeServiceImpl::LoadVolume(grpc::CallbackServerCont
     }
     const bool queued = core_.job_pool.Submit([this, reactor, req, resp] {
         try {
-            auto entry = LoadFromDataRoot(core_, *req);
+            auto entry = LoadRequested(core_, *req);
             ToProto(*entry, false, resp);
             reactor->Finish(grpc::Status::OK);
         } catch (...) {
@@ -167,7 +168,7 @@ grpc::ServerWriteReactor<pb::LoadProgress>* VolumeServiceImpl::LoadVolumeWithPro
     const bool queued = core_.job_pool.Submit([this, writer, req] {
         ApiStatus status;
         try {
-            auto entry = LoadFromDataRoot(core_, *req, [writer](double f, const char* stage) {
+            auto entry = LoadRequested(core_, *req, [writer](double f, const char* stage) {
                 if (std::string(stage) == "done") return;  // sent below, with the volume
                 pb::LoadProgress p;
                 p.set_fraction(f);

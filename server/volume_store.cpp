@@ -336,6 +336,24 @@ std::shared_ptr<const VolumeEntry> VolumeStore::ReadEntry(const fs::path& dir) c
         e->histogram.counts.push_back(hr.UInt(c, "counts"));
     }
     e->created_unix = r.Int("created_unix");
+    if (const json::value* dv = root.get_object().if_contains("dicom")) {  // optional: DICOM only
+        if (!dv->is_object())
+            Fail(ErrorCode::kInvalidArgument, what + ": 'dicom' is not an object.");
+        const Reader dr{dv->get_object(), what + " (dicom)"};
+        DicomIdentity& d = h.identity;
+        d.study_uid = dr.String("study_uid");
+        d.series_uid = dr.String("series_uid");
+        d.patient_name = dr.String("patient_name");
+        d.patient_id = dr.String("patient_id");
+        d.birth_date = dr.String("birth_date");
+        d.sex = dr.String("sex");
+        d.study_date = dr.String("study_date");
+        d.study_description = dr.String("study_description");
+        d.accession = dr.String("accession");
+        d.series_description = dr.String("series_description");
+        d.series_number = dr.Int("series_number");
+        d.instances = dr.Int("instances");
+    }
     return e;
 }
 
@@ -374,6 +392,16 @@ void VolumeStore::WriteEntry(const VolumeEntry& e, const Volume& v) const {
     hist["counts"] = std::move(counts);
     o["histogram"] = std::move(hist);
     o["created_unix"] = e.created_unix;
+    if (!h.identity.Empty()) {  // optional: DICOM series only
+        const DicomIdentity& d = h.identity;
+        o["dicom"] = json::object{
+            {"study_uid", d.study_uid},         {"series_uid", d.series_uid},
+            {"patient_name", d.patient_name},   {"patient_id", d.patient_id},
+            {"birth_date", d.birth_date},       {"sex", d.sex},
+            {"study_date", d.study_date},       {"study_description", d.study_description},
+            {"accession", d.accession},         {"series_description", d.series_description},
+            {"series_number", d.series_number}, {"instances", d.instances}};
+    }
 
     const fs::path tmp = volumes_dir_ / (".tmp-" + e.id + "-" + RandomSuffix());
     const fs::path final_dir = volumes_dir_ / e.id;
@@ -437,6 +465,7 @@ VolumeStore::PutResult VolumeStore::Put(Volume&& volume, const std::string& name
         h.description = volume.description;
         h.modality = volume.modality;
         h.warnings = volume.warnings;
+        h.identity = volume.identity;
     }
     WriteEntry(*e, volume);
     std::lock_guard<std::mutex> lock(mutex_);

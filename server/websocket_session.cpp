@@ -7,6 +7,7 @@
 
 #include "renderer/transfer_function.h"
 #include "server/frames.h"
+#include "server/pacs_service.h"
 #include "server/volume_ops.h"
 
 namespace surlens::server {
@@ -202,10 +203,15 @@ void WebSocketSession<Stream>::Handle(const std::string& text) {
         case pb::ClientMessage::kLoadVolume:
             StartLoad(m.load_volume());
             return;
+        case pb::ClientMessage::kSearchStudies:
+        case pb::ClientMessage::kSearchSeries:
+            StartSearch(std::move(m));
+            return;
         default:
             SendError(core_.Count({grpc::StatusCode::INVALID_ARGUMENT,
                                    "message: empty; send one of hello, update, slice, "
-                                   "listVolumes, getVolume, loadVolume."}));
+                                   "listVolumes, getVolume, loadVolume, searchStudies, "
+                                   "searchSeries."}));
             return;
     }
 }
@@ -285,7 +291,7 @@ void WebSocketSession<Stream>::StartLoad(const pb::LoadVolumeRequest& req) {
     Core* core = &core_;
     const bool queued = core_.job_pool.Submit([core, req, post] {
         try {
-            auto entry = LoadFromDataRoot(*core, req, [&post](double f, const char* stage) {
+            auto entry = LoadRequested(*core, req, [&post](double f, const char* stage) {
                 if (std::string(stage) == "done") return;
                 pb::ServerMessage m;
                 m.mutable_progress()->set_fraction(f);
@@ -307,6 +313,49 @@ void WebSocketSession<Stream>::StartLoad(const pb::LoadVolumeRequest& req) {
             m.mutable_error()->set_message(s.message);
             post(std::move(m), true);
         }
+    });
+    if (!queued) {
+        SendError(core_.Count({grpc::StatusCode::RESOURCE_EXHAUSTED,
+                               "the daemon's job queue is full; retry shortly."}));
+        return;
+    }
+    loads_running_++;
+}
+
+// PACS and archive searches run on the job pool (they wait on the network); the answer is a
+// `studies` or `series` message, or an error. They share the per-session limit of loads.
+template <class Stream>
+void WebSocketSession<Stream>::StartSearch(pb::ClientMessage m) {
+    if (loads_running_ >= kMaxLoadsPerSession) {
+        SendError(core_.Count({grpc::StatusCode::RESOURCE_EXHAUSTED,
+                               "search: this session already runs " +
+                                   std::to_string(kMaxLoadsPerSession) +
+                                   " loads or searches; wait for one to finish."}));
+        return;
+    }
+    std::weak_ptr<WsSessionBase> weak = weak_from_this();
+    auto executor = ws_.get_executor();
+    Core* core = &core_;
+    const bool queued = core_.job_pool.Submit([core, m = std::move(m), weak, executor] {
+        pb::ServerMessage out;
+        try {
+            if (m.kind_case() == pb::ClientMessage::kSearchStudies) {
+                *out.mutable_studies() = SearchStudies(*core, m.search_studies());
+            } else {
+                *out.mutable_series() = SearchSeries(*core, m.search_series());
+            }
+        } catch (...) {
+            const ApiStatus s = core->Count(StatusOf(std::current_exception()));
+            out.mutable_error()->set_code(StatusCodeName(s.code));
+            out.mutable_error()->set_message(s.message);
+        }
+        net::post(executor, [weak, out = std::move(out)] {
+            auto base = weak.lock();
+            if (!base) return;
+            auto self = std::static_pointer_cast<WebSocketSession>(base);
+            self->loads_running_--;
+            self->SendMessage(out);
+        });
     });
     if (!queued) {
         SendError(core_.Count({grpc::StatusCode::RESOURCE_EXHAUSTED,

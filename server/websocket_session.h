@@ -57,6 +57,7 @@ class WebSocketSession final : public WsSessionBase {
     void End();  // stop schedulers, release the session slot
     std::shared_ptr<ViewScheduler> SchedulerFor(const std::string& pane, bool create);
     void StartLoad(const pb::LoadVolumeRequest& req);
+    void StartSearch(pb::ClientMessage m);
 
     beast::websocket::stream<Stream> ws_;
     beast::flat_buffer buffer_;

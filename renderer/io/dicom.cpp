@@ -233,6 +233,7 @@ struct ObjectInfo {
     ErrorCode problem_code = ErrorCode::kInvalidArgument;
     std::size_t first_frame = 0;     // index of its first record in the frame list
     std::vector<std::string> notes;  // per-object warnings (synthesised frame positions ...)
+    DicomIdentity identity;          // study/patient/series identification (Volume::identity)
 };
 
 struct FrameInfo {
@@ -560,6 +561,21 @@ ParseResult ParseObject(const fs::path& path, const std::string& display, const 
     o.sop_uid = GetString(ds, DCM_SOPInstanceUID, 64);
     o.series_description = GetString(ds, DCM_SeriesDescription, 64);
     o.photometric = GetString(ds, DCM_PhotometricInterpretation, 16);
+    {
+        DicomIdentity& id = o.identity;
+        id.study_uid = GetString(ds, DCM_StudyInstanceUID, 64);
+        id.series_uid = o.series_uid;
+        id.patient_name = GetString(ds, DCM_PatientName, 324);
+        id.patient_id = GetString(ds, DCM_PatientID, 64);
+        id.birth_date = GetString(ds, DCM_PatientBirthDate, 8);
+        id.sex = GetString(ds, DCM_PatientSex, 16);
+        id.study_date = GetString(ds, DCM_StudyDate, 8);
+        id.study_description = GetString(ds, DCM_StudyDescription, 64);
+        id.accession = GetString(ds, DCM_AccessionNumber, 16);
+        id.series_description = o.series_description;
+        Sint32 number = 0;
+        if (ds->findAndGetSint32(DCM_SeriesNumber, number).good()) id.series_number = number;
+    }
     Uint16 u16 = 0;
     if (ds->findAndGetUint16(DCM_SamplesPerPixel, u16).good()) o.samples = u16;
     if (ds->findAndGetUint16(DCM_BitsAllocated, u16).good()) o.bits_allocated = u16;
@@ -1691,6 +1707,8 @@ Volume ReadDicomSeries(const fs::path& path, const ReadOptions& options) {
     volume.frames = layout.time_frames;
     volume.frame = layout.time_frames > 1 ? options.frame : 0;
     volume.modality = first_object.modality;
+    volume.identity = first_object.identity;
+    volume.identity.instances = static_cast<std::int64_t>(chosen.objects.size() - chosen.copies);
     const std::string desc = first_object.series_description;
     volume.description = "DICOM series " + (desc.empty() ? std::string() : desc + " ") + "(" +
                          std::to_string(slots) + (slots == 1 ? " slice" : " slices") +

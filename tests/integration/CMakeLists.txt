@@ -58,3 +58,6 @@ foreach(src ${SURLENS_INTEGRATION_TESTS})
   gtest_discover_tests(${target} DISCOVERY_MODE PRE_TEST
     PROPERTIES LABELS integration TIMEOUT 120)
 endforeach()
+
+# The PACS tests also drive the daemon's own multipart parser and DICOMweb client directly.
+target_link_libraries(integration_pacs_query_test PRIVATE SurLens::server)

@@ -1,0 +1,49 @@
+// Query/retrieve for the API: the gRPC PacsService, the same searches for the WebSocket, and
+// LoadVolume by Study/Series Instance UID (the local archive first, else the configured PACS).
+//
+// Patient fields (name, ID, birth date, sex) leave the daemon only when PatientFieldsAllowed: the
+// daemon has a token (every caller is authenticated) or it listens on loopback only. Logs carry
+// counts, sizes and times, never a patient field or UID.
+#pragma once
+
+#include <grpcpp/grpcpp.h>
+
+#include <memory>
+
+#include "server/core.h"
+#include "server/volume_ops.h"
+#include "surlens/v1/surlens.grpc.pb.h"
+
+namespace surlens::server {
+
+bool PatientFieldsAllowed(const Config& config);
+
+// Studies / series from the PACS and the archive, merged by UID. A PACS that does not answer is a
+// warning in the response when the archive may still answer (source ALL), an error otherwise.
+pb::SearchStudiesResponse SearchStudies(Core& core, const pb::SearchStudiesRequest& req);
+pb::SearchSeriesResponse SearchSeries(Core& core, const pb::SearchSeriesRequest& req);
+
+// LoadVolume for every caller: by path (LoadFromDataRoot) or, with `study_uid` set and `path`
+// empty, the archived series when complete (every image the PACS lists is there), else retrieved
+// from the PACS first. Stages: "querying", "retrieving" (fraction grows per image), "reading",
+// "storing", "done". A failed retrieve lists no volume; the images that arrived stay archived
+// and a retry fetches the series again.
+std::shared_ptr<const VolumeEntry> LoadRequested(Core& core, const pb::LoadVolumeRequest& req,
+                                                 const ProgressFn& progress = {});
+
+class PacsServiceImpl final : public pb::PacsService::CallbackService {
+  public:
+    explicit PacsServiceImpl(Core& core) : core_(core) {}
+
+    grpc::ServerUnaryReactor* SearchStudies(grpc::CallbackServerContext* ctx,
+                                            const pb::SearchStudiesRequest* req,
+                                            pb::SearchStudiesResponse* resp) override;
+    grpc::ServerUnaryReactor* SearchSeries(grpc::CallbackServerContext* ctx,
+                                           const pb::SearchSeriesRequest* req,
+                                           pb::SearchSeriesResponse* resp) override;
+
+  private:
+    Core& core_;
+};
+
+}  // namespace surlens::server

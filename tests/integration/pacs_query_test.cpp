@@ -1,0 +1,675 @@
+// Query/retrieve against a real PACS: Debian's Orthanc 1.10 with its DICOMweb plugin, started by
+// each test with a temporary configuration. Orthanc listens on every interface and has no bind
+// option, so each test re-executes itself inside a private network namespace (`unshare -n`, only
+// loopback up) where Orthanc, the daemon under test and the checks all run.
+//
+// Series (tests/fixtures/make_pacs_series.py, pydicom + numpy): a 40-slice MR cut from Colin27 and
+// a 512 x 512 x 200 int16 CT-like series, uploaded through Orthanc's REST API (POST /instances).
+#include <gtest/gtest.h>
+#include <signal.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <boost/json.hpp>
+#include <fstream>
+#include <thread>
+
+#include "server/dicomweb_client.h"
+#include "server/multipart.h"
+#include "tests/integration/harness.h"
+
+namespace surlens::itest {
+namespace {
+
+namespace json = boost::json;
+
+constexpr const char* kOrthanc = "/usr/sbin/Orthanc";
+constexpr const char* kDicomWebPlugin = "/usr/share/orthanc/plugins/libOrthancDicomWeb.so";
+constexpr const char* kPython = "/usr/bin/python3";
+constexpr int kOrthancHttp = 18042;  // free: the namespace is private
+constexpr int kOrthancDicom = 14242;
+constexpr const char* kUser = "surlens";
+constexpr const char* kPassword = "pa:ss w0rd";  // a ':' and a space, as basic auth allows
+// base64("surlens:pa:ss w0rd")
+constexpr const char* kBasic = "Basic c3VybGVuczpwYTpzcyB3MHJk";
+
+std::string Quote(const std::string& s) { return "'" + s + "'"; }
+
+std::string TestName() {
+    const auto* info = ::testing::UnitTest::GetInstance()->current_test_info();
+    return std::string("pacs_") + info->name();
+}
+
+bool InNamespace() { return std::getenv("SURLENS_PACS_NETNS") != nullptr; }
+
+// Runs this test again inside `unshare -n`; true when this process is the one inside.
+bool InsidePrivateNetwork() {
+    if (InNamespace()) return true;
+    for (const auto& [tool, pkg] :
+         {std::pair{"/usr/bin/unshare", "util-linux"}, std::pair{"/usr/sbin/ip", "iproute2"}}) {
+        if (!fs::exists(tool)) {
+            ADD_FAILURE() << tool << " is missing: apt-get install " << pkg;
+            return false;
+        }
+    }
+    const auto* info = ::testing::UnitTest::GetInstance()->current_test_info();
+    const std::string filter = std::string(info->test_suite_name()) + "." + info->name();
+    const fs::path out = Scratch(TestName() + "_outer") / "inner.txt";
+    const std::string self = fs::read_symlink("/proc/self/exe").string();
+    const std::string cmd =
+        "SURLENS_PACS_NETNS=1 /usr/bin/unshare -n /bin/sh -c "
+        "'/usr/sbin/ip link set lo up && exec \"$0\" --gtest_filter=\"$1\"' " +
+        Quote(self) + " " + Quote(filter) + " >" + Quote(out.string()) + " 2>&1";
+    const int rc = std::system(cmd.c_str());
+    const std::string log = ReadFile(out);
+    EXPECT_TRUE(WIFEXITED(rc) && WEXITSTATUS(rc) == 0)
+        << "the test failed inside the network namespace (unshare -n needs root or user "
+           "namespaces):\n"
+        << log;
+    if (log.find("[  PASSED  ] 1 test") == std::string::npos) {
+        ADD_FAILURE() << "the inner run did not pass exactly one test:\n" << log;
+    }
+    return false;
+}
+
+void RequireTools() {
+    for (const auto& [tool, pkg] :
+         {std::pair{kOrthanc, "orthanc"}, std::pair{kDicomWebPlugin, "orthanc-dicomweb"},
+          std::pair{kPython, "python3"}}) {
+        ASSERT_TRUE(fs::exists(tool)) << tool << " is missing: apt-get install " << pkg;
+    }
+    ASSERT_EQ(
+        std::system((std::string(kPython) + " -c 'import pydicom, numpy' 2>/dev/null").c_str()), 0)
+        << "pydicom or numpy is missing: apt-get install python3-pydicom python3-numpy";
+}
+
+// The test series, written once per build tree (the script's output is deterministic).
+struct Series {
+    fs::path folder;
+    std::string study_uid, series_uid, patient_name, patient_id, birth_date, sex, study_date,
+        accession, series_description;
+    std::int64_t instances = 0;
+};
+
+Series MakeSeries(const std::string& name) {
+    const fs::path dir = fs::path(SURLENS_BINARY_DIR) / "test-scratch" / "pacs-series";
+    const fs::path meta = dir / (name + ".json");
+    if (!fs::exists(meta)) {
+        fs::create_directories(dir);
+        const std::string cmd =
+            std::string(kPython) + " " +
+            Quote((fs::path(SURLENS_SOURCE_DIR) / "tests/fixtures/make_pacs_series.py").string()) +
+            " " + Quote(DataDir().string()) + " " + Quote(dir.string()) + " " + name;
+        EXPECT_EQ(std::system(cmd.c_str()), 0) << cmd;
+    }
+    Series s;
+    s.folder = dir / name;
+    const json::object o = json::parse(ReadFile(meta)).as_object();
+    auto str = [&](const char* k) { return std::string(o.at(k).as_string()); };
+    s.study_uid = str("study_uid");
+    s.series_uid = str("series_uid");
+    s.patient_name = str("patient_name");
+    s.patient_id = str("patient_id");
+    s.birth_date = str("birth_date");
+    s.sex = str("sex");
+    s.study_date = str("study_date");
+    s.accession = str("accession");
+    s.series_description = str("series_description");
+    s.instances = o.at("instances").as_int64();
+    return s;
+}
+
+// Orthanc on loopback ports with a temporary configuration; killed with the test.
+class Orthanc {
+  public:
+    explicit Orthanc(const fs::path& dir) : dir_(dir) {
+        fs::create_directories(dir_ / "db");
+        json::object c;
+        c["Name"] = "SurLensTest";
+        c["StorageDirectory"] = (dir_ / "db").string();
+        c["IndexDirectory"] = (dir_ / "db").string();
+        c["Plugins"] = json::array{kDicomWebPlugin};
+        c["HttpPort"] = kOrthancHttp;
+        c["RemoteAccessAllowed"] = false;
+        c["AuthenticationEnabled"] = true;
+        c["RegisteredUsers"] = json::object{{kUser, kPassword}};
+        c["DicomAet"] = "ORTHANC";
+        c["DicomPort"] = kOrthancDicom;
+        c["DicomCheckCalledAet"] = true;
+        c["DicomModalities"] =
+            json::object{{"surlens", json::array{"SURLENS", "127.0.0.1", 11112}}};
+        c["DicomWeb"] = json::object{{"Enable", true}, {"Root", "/dicom-web/"}};
+        c["SaveJobs"] = false;
+        std::ofstream(dir_ / "orthanc.json") << json::serialize(c);
+        Start();
+    }
+    ~Orthanc() { Kill(); }
+
+    void Start() {
+        pid_ = fork();
+        if (pid_ == 0) {
+            const std::string log = (dir_ / "orthanc.log").string();
+            std::freopen(log.c_str(), "a", stdout);
+            std::freopen(log.c_str(), "a", stderr);
+            setenv("TCP_NODELAY", "1", 1);
+            execl(kOrthanc, kOrthanc, (dir_ / "orthanc.json").c_str(), nullptr);
+            _exit(127);
+        }
+        for (int i = 0; i < 300; ++i) {
+            auto r = HttpRequest(kOrthancHttp, "/system", "GET", {{"Authorization", kBasic}});
+            if (r && r->status == 200) return;
+            std::this_thread::sleep_for(50ms);
+        }
+        ADD_FAILURE() << "Orthanc did not answer within 15 s:\n" << ReadFile(dir_ / "orthanc.log");
+    }
+    void Signal(int sig) {
+        if (pid_ > 0) ::kill(pid_, sig);
+    }
+    void Kill() {
+        if (pid_ <= 0) return;
+        ::kill(pid_, SIGKILL);
+        int st = 0;
+        ::waitpid(pid_, &st, 0);
+        pid_ = -1;
+    }
+
+    void Upload(const Series& s) {
+        int n = 0;
+        for (const auto& e : fs::directory_iterator(s.folder)) {
+            if (e.path().extension() != ".dcm") continue;
+            auto r = HttpPost(kOrthancHttp, "/instances", ReadFile(e.path()),
+                              {{"Authorization", kBasic}, {"Content-Type", "application/dicom"}});
+            ASSERT_TRUE(r && r->status == 200) << "upload of " << e.path() << " failed";
+            ++n;
+        }
+        ASSERT_EQ(n, s.instances);
+    }
+
+    std::string Url() const {
+        return "http://127.0.0.1:" + std::to_string(kOrthancHttp) + "/dicom-web";
+    }
+
+  private:
+    fs::path dir_;
+    pid_t pid_ = -1;
+};
+
+fs::path WriteCredentials(const fs::path& dir, const std::string& line) {
+    const fs::path p = dir / "pacs-credentials";
+    std::ofstream(p) << "# the test's Orthanc user\n" << line << "\n";
+    return p;
+}
+
+DaemonOptions PacsDaemon(const Orthanc& orthanc, const fs::path& dir,
+                         const std::vector<std::string>& extra = {}) {
+    DaemonOptions o;
+    o.args = {"--pacs-dicomweb",
+              orthanc.Url(),
+              "--pacs-credentials",
+              WriteCredentials(dir, std::string("basic ") + kUser + ":" + kPassword).string(),
+              "--data-root",
+              dir.string()};
+    o.args.insert(o.args.end(), extra.begin(), extra.end());
+    return o;
+}
+
+pb::SearchStudiesResponse Search(pb::PacsService::Stub& stub, pb::SearchStudiesRequest req,
+                                 grpc::Status* status = nullptr) {
+    pb::SearchStudiesResponse resp;
+    auto ctx = Ctx();
+    const grpc::Status s = stub.SearchStudies(ctx.get(), req, &resp);
+    if (status) {
+        *status = s;
+    } else {
+        EXPECT_TRUE(s.ok()) << s.error_message();
+    }
+    return resp;
+}
+
+pb::SearchStudiesRequest ByName(const std::string& name) {
+    pb::SearchStudiesRequest r;
+    r.set_patient_name(name);
+    return r;
+}
+
+pb::SearchStudiesRequest ByDates(const std::string& from, const std::string& to) {
+    pb::SearchStudiesRequest r;
+    r.set_study_date_from(from);
+    r.set_study_date_to(to);
+    return r;
+}
+
+pb::LoadVolumeRequest ByUid(const Series& s) {
+    pb::LoadVolumeRequest r;
+    r.set_study_uid(s.study_uid);
+    r.set_series_uid(s.series_uid);
+    return r;
+}
+
+std::vector<fs::path> FilesUnder(const fs::path& dir, const std::string& ext) {
+    std::vector<fs::path> out;
+    std::error_code ec;
+    for (fs::recursive_directory_iterator it(dir, ec), end; !ec && it != end; it.increment(ec)) {
+        if (it->path().extension() == ext) out.push_back(it->path());
+    }
+    return out;
+}
+
+// ---------------------------------------------------------------------------------------------
+// The multipart parser against Orthanc's real WADO-RS answer, and against crafted bodies.
+
+std::vector<std::string> ParseParts(const std::string& boundary, const std::string& body,
+                                    std::size_t piece, bool finish = true) {
+    std::vector<std::string> parts;
+    bool open = false;
+    server::MultipartParser::Callbacks cb;
+    cb.begin = [&](const server::MultipartParser::Part&) {
+        EXPECT_FALSE(open);
+        open = true;
+        parts.emplace_back();
+    };
+    cb.data = [&](const char* d, std::size_t n) {
+        EXPECT_TRUE(open);
+        parts.back().append(d, n);
+    };
+    cb.end = [&] {
+        EXPECT_TRUE(open);
+        open = false;
+    };
+    server::MultipartParser p(boundary, cb);
+    for (std::size_t at = 0; at < body.size(); at += piece) {
+        p.Feed(body.data() + at, std::min(piece, body.size() - at));
+    }
+    if (finish) p.Finish();
+    return parts;
+}
+
+TEST(PacsQuery, MultipartParserReadsOrthancsWadoAnswer) {
+    if (!InsidePrivateNetwork()) return;
+    RequireTools();
+    const fs::path dir = Scratch(TestName());
+    const Series mr = MakeSeries("mr");
+    Orthanc orthanc(dir / "orthanc");
+    orthanc.Upload(mr);
+
+    // The answer exactly as Orthanc sends it: Connection: close, no Content-Length, no chunking.
+    const auto r = HttpRequest(
+        kOrthancHttp, "/dicom-web/studies/" + mr.study_uid + "/series/" + mr.series_uid, "GET",
+        {{"Authorization", kBasic}, {"Accept", "multipart/related; type=\"application/dicom\""}});
+    ASSERT_TRUE(r && r->status == 200);
+    EXPECT_EQ(r->headers.count("content-length"), 0u);
+    EXPECT_EQ(r->headers.count("transfer-encoding"), 0u);
+    const auto boundary = server::MultipartBoundary(r->headers.at("content-type"));
+    ASSERT_TRUE(boundary) << r->headers.at("content-type");
+
+    // Every piece size gives the same 40 parts, each one whole DICOM file of the series.
+    const auto whole = ParseParts(*boundary, r->body, r->body.size());
+    ASSERT_EQ(static_cast<std::int64_t>(whole.size()), mr.instances);
+    std::uint64_t total = 0;
+    for (const auto& part : whole) {
+        ASSERT_GT(part.size(), 132u);
+        EXPECT_EQ(part.substr(128, 4), "DICM");
+        EXPECT_NE(part.find(mr.series_uid), std::string::npos);
+        total += part.size();
+    }
+    for (std::size_t piece : {1ul, 7ul, 75ul, 76ul, 4096ul, 65536ul}) {
+        EXPECT_EQ(ParseParts(*boundary, r->body, piece), whole) << "piece " << piece;
+    }
+    // The parts' bytes are the body less the delimiters and part headers.
+    EXPECT_LT(r->body.size() - total, 200 * whole.size());
+
+    // Truncated anywhere (a lost connection): Finish() says so.
+    for (std::size_t cut : {r->body.size() / 2, r->body.size() - 10, std::size_t{100}}) {
+        EXPECT_THROW(ParseParts(*boundary, r->body.substr(0, cut), 4096), std::runtime_error)
+            << "cut at " << cut;
+    }
+    // A Content-Length that lies.
+    std::string lying = r->body;
+    const auto cl = lying.find("Content-Length: ");
+    ASSERT_NE(cl, std::string::npos);
+    lying.replace(cl + 16, 1, lying[cl + 16] == '9' ? "1" : "9");
+    EXPECT_THROW(ParseParts(*boundary, lying, 4096), std::runtime_error);
+
+    // Crafted: parts without Content-Length, a delimiter look-alike inside a body, a preamble,
+    // an epilogue, LWSP after the delimiter; the boundary parameter quoted.
+    const std::string b = "xyz";
+    const std::string crafted =
+        "preamble\r\n--xyz  \r\nContent-Type: application/dicom\r\n\r\n"
+        "one\r\n--xy not a delimiter\r\n--xyz\r\n\r\ntwo\r\n--xyz--\r\n"
+        "epilogue --xyz\r\n";
+    for (std::size_t piece : {1ul, 3ul, 1000ul}) {
+        EXPECT_EQ(ParseParts(b, crafted, piece),
+                  (std::vector<std::string>{"one\r\n--xy not a delimiter", "two"}));
+    }
+    EXPECT_EQ(server::MultipartBoundary("multipart/related; type=\"application/dicom\"; "
+                                        "boundary=\"a b:c\""),
+              std::optional<std::string>("a b:c"));
+    EXPECT_FALSE(server::MultipartBoundary("application/dicom; boundary=x"));
+    EXPECT_FALSE(server::MultipartBoundary("multipart/related; type=x"));
+    EXPECT_FALSE(server::MultipartBoundary("multipart/related; boundary=" + std::string(71, 'a')));
+    // Headers that never end are refused, not buffered.
+    EXPECT_THROW(ParseParts(b, "--xyz\r\nX: " + std::string(20000, 'a'), 1000, false),
+                 std::runtime_error);
+}
+
+// ---------------------------------------------------------------------------------------------
+// QIDO-RS from the daemon.
+
+TEST(PacsQuery, QidoFindsStudyByPatientNameAndDate) {
+    if (!InsidePrivateNetwork()) return;
+    RequireTools();
+    const fs::path dir = Scratch(TestName());
+    const Series mr = MakeSeries("mr");
+    Orthanc orthanc(dir / "orthanc");
+    orthanc.Upload(mr);
+    Daemon d(TestName(), PacsDaemon(orthanc, dir));
+    auto pacs = pb::PacsService::NewStub(d.Channel());
+
+    for (const std::string name : {"Doe^Jane", "doe*", "D?e^J*", "*jane"}) {
+        const auto found = Search(*pacs, ByName(name));
+        ASSERT_EQ(found.studies_size(), 1) << name;
+        const pb::StudyRecord& s = found.studies(0);
+        EXPECT_EQ(s.study_instance_uid(), mr.study_uid);
+        EXPECT_EQ(s.patient_name(), mr.patient_name);
+        EXPECT_EQ(s.patient_id(), mr.patient_id);
+        EXPECT_EQ(s.patient_birth_date(), mr.birth_date);
+        EXPECT_EQ(s.patient_sex(), mr.sex);
+        EXPECT_EQ(s.study_date(), mr.study_date);
+        EXPECT_EQ(s.study_description(), "BRAIN MR");
+        EXPECT_EQ(s.accession_number(), mr.accession);
+        EXPECT_EQ(s.instances(), mr.instances);
+        EXPECT_EQ(s.series(), 1);
+        EXPECT_TRUE(s.on_pacs());
+        EXPECT_FALSE(s.local());
+        ASSERT_EQ(s.modalities_size(), 1);
+        EXPECT_EQ(s.modalities(0), "MR");
+    }
+    EXPECT_EQ(Search(*pacs, ByName("Nobody*")).studies_size(), 0);
+    EXPECT_EQ(Search(*pacs, ByDates("20240101", "20241231")).studies_size(), 1);
+    EXPECT_EQ(Search(*pacs, ByDates("20240611", "20240611")).studies_size(), 1);
+    EXPECT_EQ(Search(*pacs, ByDates("20240101", "")).studies_size(), 1);
+    EXPECT_EQ(Search(*pacs, ByDates("20200101", "20201231")).studies_size(), 0);
+    EXPECT_EQ(Search(*pacs, ByDates("", "20240610")).studies_size(), 0);
+    pb::SearchStudiesRequest by_id;
+    by_id.set_patient_id(mr.patient_id);
+    by_id.set_modality("MR");
+    EXPECT_EQ(Search(*pacs, by_id).studies_size(), 1);
+    by_id.set_modality("CT");
+    EXPECT_EQ(Search(*pacs, by_id).studies_size(), 0);
+    pb::SearchStudiesRequest by_acc;
+    by_acc.set_accession_number(mr.accession);
+    EXPECT_EQ(Search(*pacs, by_acc).studies_size(), 1);
+
+    // Bad input: a clear INVALID_ARGUMENT, nothing sent to the PACS.
+    grpc::Status st;
+    Search(*pacs, ByDates("2024-01-01", ""), &st);
+    EXPECT_EQ(st.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+    EXPECT_NE(st.error_message().find("YYYYMMDD"), std::string::npos);
+    Search(*pacs, ByName("a\\b"), &st);
+    EXPECT_EQ(st.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+
+    // The study's series.
+    pb::SearchSeriesRequest sreq;
+    sreq.set_study_instance_uid(mr.study_uid);
+    pb::SearchSeriesResponse series;
+    auto ctx = Ctx();
+    ASSERT_TRUE(pacs->SearchSeries(ctx.get(), sreq, &series).ok());
+    ASSERT_EQ(series.series_size(), 1);
+    EXPECT_EQ(series.series(0).series_instance_uid(), mr.series_uid);
+    EXPECT_EQ(series.series(0).modality(), "MR");
+    EXPECT_EQ(series.series(0).series_description(), mr.series_description);
+    EXPECT_EQ(series.series(0).series_number(), 1);
+    EXPECT_EQ(series.series(0).instances(), mr.instances);
+    EXPECT_EQ(series.series(0).local_instances(), 0);
+    sreq.set_study_instance_uid("1.2.3/../../etc");
+    ctx = Ctx();
+    EXPECT_EQ(pacs->SearchSeries(ctx.get(), sreq, &series).error_code(),
+              grpc::StatusCode::INVALID_ARGUMENT);
+
+    // The same search over the browser's WebSocket.
+    WsClient ws;
+    ASSERT_TRUE(ws.Connect(d.http_port()));
+    ASSERT_TRUE(ws.Read());  // hello
+    ws.SendText(R"({"searchStudies": {"patientName": "doe*", "studyDateFrom": "20240101"}})");
+    auto m = ws.Read(30s);
+    ASSERT_TRUE(m && !m->binary);
+    auto msg = ParseServerMessage(m->data);
+    ASSERT_TRUE(msg && msg->has_studies()) << m->data;
+    ASSERT_EQ(msg->studies().studies_size(), 1);
+    EXPECT_EQ(msg->studies().studies(0).patient_name(), mr.patient_name);
+    ws.SendText(R"({"searchSeries": {"studyInstanceUid": ")" + mr.study_uid + R"("}})");
+    m = ws.Read(30s);
+    ASSERT_TRUE(m);
+    msg = ParseServerMessage(m->data);
+    ASSERT_TRUE(msg && msg->has_series()) << m->data;
+    ASSERT_EQ(msg->series().series_size(), 1);
+    EXPECT_EQ(msg->series().series(0).instances(), mr.instances);
+
+    // Patient identifiers never reach the log.
+    for (const std::string& secret : {mr.patient_name, mr.patient_id, mr.accession}) {
+        EXPECT_EQ(d.Log().find(secret), std::string::npos) << secret;
+    }
+    auto metrics = HttpRequest(d.http_port(), "/metrics");
+    ASSERT_TRUE(metrics);
+    EXPECT_EQ(metrics->body.find(mr.patient_id), std::string::npos);
+
+    // Wrong credentials: PERMISSION_DENIED naming the flag; the local archive still answers
+    // (with a warning) when the caller did not insist on the PACS.
+    DaemonOptions wrong = PacsDaemon(orthanc, dir);
+    wrong.args[3] = WriteCredentials(dir, "basic surlens:wrong").string();
+    Daemon bad(TestName() + "_badcreds", wrong);
+    auto bad_pacs = pb::PacsService::NewStub(bad.Channel());
+    pb::SearchStudiesRequest pacs_only = ByName("doe*");
+    pacs_only.set_source(pb::SEARCH_SOURCE_PACS);
+    Search(*bad_pacs, pacs_only, &st);
+    EXPECT_EQ(st.error_code(), grpc::StatusCode::PERMISSION_DENIED);
+    EXPECT_NE(st.error_message().find("--pacs-credentials"), std::string::npos)
+        << st.error_message();
+    const auto fallback = Search(*bad_pacs, ByName("doe*"));
+    EXPECT_EQ(fallback.studies_size(), 0);
+    EXPECT_EQ(fallback.warnings_size(), 1);
+
+    // A daemon on every interface without a token: no patient fields, no search by them.
+    DaemonOptions open = PacsDaemon(orthanc, dir, {"--host", "0.0.0.0"});
+    Daemon anyone(TestName() + "_open", open);
+    auto anon = pb::PacsService::NewStub(anyone.Channel());
+    Search(*anon, ByName("doe*"), &st);
+    EXPECT_EQ(st.error_code(), grpc::StatusCode::PERMISSION_DENIED);
+    const auto hidden = Search(*anon, ByDates("20240101", "20241231"));
+    ASSERT_EQ(hidden.studies_size(), 1);
+    EXPECT_EQ(hidden.studies(0).patient_name(), "");
+    EXPECT_EQ(hidden.studies(0).patient_id(), "");
+    EXPECT_EQ(hidden.studies(0).accession_number(), "");
+    EXPECT_EQ(hidden.studies(0).study_date(), mr.study_date);
+}
+
+// ---------------------------------------------------------------------------------------------
+// WADO-RS retrieve.
+
+TEST(PacsQuery, WadoRetrieveEqualsFileLoad) {
+    if (!InsidePrivateNetwork()) return;
+    RequireTools();
+    const fs::path dir = Scratch(TestName());
+    const Series mr = MakeSeries("mr");
+    Orthanc orthanc(dir / "orthanc");
+    orthanc.Upload(mr);
+    fs::copy(mr.folder, dir / "mr");
+    const fs::path state = dir / "state";
+    DaemonOptions o = PacsDaemon(orthanc, dir);
+    o.state_dir = state;
+    pb::VolumeInfo retrieved;
+    {
+        Daemon d(TestName(), o);
+        auto volumes = d.Volumes();
+        auto ctx = Ctx(60s);
+        std::unique_ptr<grpc::ClientReader<pb::LoadProgress>> reader(
+            volumes->LoadVolumeWithProgress(ctx.get(), ByUid(mr)));
+        pb::LoadProgress p;
+        std::vector<std::string> stages;
+        double last = 0;
+        while (reader->Read(&p)) {
+            if (stages.empty() || stages.back() != p.stage()) stages.push_back(p.stage());
+            EXPECT_GE(p.fraction(), last);
+            last = p.fraction();
+            if (p.has_volume()) retrieved = p.volume();
+        }
+        const grpc::Status st = reader->Finish();
+        ASSERT_TRUE(st.ok()) << st.error_message() << "\n" << d.Log();
+        EXPECT_EQ(stages, (std::vector<std::string>{"querying", "retrieving", "reading", "storing",
+                                                    "done"}));
+
+        // Every image archived under the shared layout; no temporary file left.
+        const auto files = FilesUnder(state / "dicom" / mr.study_uid / mr.series_uid, ".dcm");
+        EXPECT_EQ(static_cast<std::int64_t>(files.size()), mr.instances);
+        EXPECT_TRUE(FilesUnder(state / "tmp", ".part").empty());
+
+        // The same folder loaded from disk is the same volume: same content id (SHA-256 over
+        // geometry and voxels), same geometry; one volume listed.
+        const pb::VolumeInfo file = LoadOrDie(*volumes, "mr");
+        EXPECT_EQ(file.id(), retrieved.id());
+        EXPECT_EQ(file.dims_size(), 3);
+        for (int a = 0; a < 3; ++a) EXPECT_EQ(file.dims(a), retrieved.dims(a));
+        EXPECT_EQ(retrieved.dims(0), 96);
+        EXPECT_EQ(retrieved.dims(1), 112);
+        EXPECT_EQ(retrieved.dims(2), 40);
+        EXPECT_DOUBLE_EQ(retrieved.spacing().z(), 1.25);
+        EXPECT_EQ(file.origin().DebugString(), retrieved.origin().DebugString());
+        pb::ListVolumesResponse list;
+        ctx = Ctx();
+        ASSERT_TRUE(volumes->ListVolumes(ctx.get(), {}, &list).ok());
+        EXPECT_EQ(list.volumes_size(), 1);
+
+        // The identity travels with the volume.
+        const pb::DicomIdentity& id = retrieved.dicom();
+        EXPECT_EQ(id.study_instance_uid(), mr.study_uid);
+        EXPECT_EQ(id.series_instance_uid(), mr.series_uid);
+        EXPECT_EQ(id.patient_name(), mr.patient_name);
+        EXPECT_EQ(id.patient_id(), mr.patient_id);
+        EXPECT_EQ(id.patient_birth_date(), mr.birth_date);
+        EXPECT_EQ(id.patient_sex(), mr.sex);
+        EXPECT_EQ(id.study_date(), mr.study_date);
+        EXPECT_EQ(id.accession_number(), mr.accession);
+        EXPECT_EQ(id.modality(), "MR");
+        EXPECT_EQ(id.series_description(), mr.series_description);
+        EXPECT_EQ(id.series_number(), 1);
+        EXPECT_EQ(id.instances(), mr.instances);
+
+        // Asked again: from the archive, not the PACS (the log says which).
+        ctx = Ctx(60s);
+        pb::VolumeInfo again;
+        ASSERT_TRUE(volumes->LoadVolume(ctx.get(), ByUid(mr), &again).ok());
+        EXPECT_EQ(again.id(), retrieved.id());
+        const std::string log = d.Log();
+        EXPECT_NE(log.find("from the PACS: 40 images"), std::string::npos) << log;
+        EXPECT_NE(log.find("from the archive: 0 images"), std::string::npos) << log;
+        for (const std::string& secret : {mr.patient_name, mr.patient_id, mr.study_uid}) {
+            EXPECT_EQ(log.find(secret), std::string::npos) << secret;
+        }
+
+        // Unknown series and bad UIDs: clear errors.
+        pb::LoadVolumeRequest unknown = ByUid(mr);
+        unknown.set_series_uid("1.2.3.4");
+        ctx = Ctx(60s);
+        grpc::Status st2 = volumes->LoadVolume(ctx.get(), unknown, &again);
+        EXPECT_EQ(st2.error_code(), grpc::StatusCode::NOT_FOUND) << st2.error_message();
+        unknown.set_series_uid("../../etc");
+        ctx = Ctx(60s);
+        st2 = volumes->LoadVolume(ctx.get(), unknown, &again);
+        EXPECT_EQ(st2.error_code(), grpc::StatusCode::INVALID_ARGUMENT) << st2.error_message();
+        ASSERT_TRUE(d.Terminate() == 0);
+    }
+    // meta.json keeps the identity across a restart, and the PACS is not needed for an archived
+    // series.
+    orthanc.Kill();
+    o.args.resize(0);
+    Daemon d2(TestName() + "_restart", o);
+    auto volumes = d2.Volumes();
+    pb::GetVolumeRequest get;
+    get.set_id(retrieved.id());
+    pb::VolumeInfo info;
+    auto ctx = Ctx();
+    ASSERT_TRUE(volumes->GetVolume(ctx.get(), get, &info).ok());
+    EXPECT_EQ(info.dicom().DebugString(), retrieved.dicom().DebugString());
+    ctx = Ctx(60s);
+    pb::VolumeInfo local;
+    const grpc::Status st3 = volumes->LoadVolume(ctx.get(), ByUid(mr), &local);
+    ASSERT_TRUE(st3.ok()) << st3.error_message();
+    EXPECT_EQ(local.id(), retrieved.id());
+    // ... and the local archive answers a search without a PACS.
+    auto pacs = pb::PacsService::NewStub(d2.Channel());
+    const auto found = Search(*pacs, ByName("DOE*"));
+    ASSERT_EQ(found.studies_size(), 1);
+    EXPECT_TRUE(found.studies(0).local());
+    EXPECT_FALSE(found.studies(0).on_pacs());
+    EXPECT_EQ(found.studies(0).instances(), mr.instances);
+}
+
+// Orthanc stopped mid-retrieve: a clear error, no half volume listed, nothing half-written left;
+// the retry after a restart works and equals the file load.
+TEST(PacsQuery, OrthancStoppedMidRetrieve) {
+    if (!InsidePrivateNetwork()) return;
+    RequireTools();
+    const fs::path dir = Scratch(TestName());
+    const Series ct = MakeSeries("ct");
+    Orthanc orthanc(dir / "orthanc");
+    orthanc.Upload(ct);
+    Daemon d(TestName(), PacsDaemon(orthanc, dir));
+    auto volumes = d.Volumes();
+
+    auto ctx = Ctx(120s);
+    std::unique_ptr<grpc::ClientReader<pb::LoadProgress>> reader(
+        volumes->LoadVolumeWithProgress(ctx.get(), ByUid(ct)));
+    pb::LoadProgress p;
+    bool stopped = false;
+    while (reader->Read(&p)) {
+        // The first image has arrived: freeze Orthanc at once, then kill it.
+        if (!stopped && p.stage() == "retrieving" && p.fraction() > 0.02) {
+            orthanc.Signal(SIGSTOP);
+            orthanc.Kill();
+            stopped = true;
+        }
+    }
+    const grpc::Status st = reader->Finish();
+    ASSERT_TRUE(stopped) << "no retrieve progress came";
+    EXPECT_EQ(st.error_code(), grpc::StatusCode::UNAVAILABLE) << st.error_message();
+    EXPECT_NE(st.error_message().find("retry"), std::string::npos) << st.error_message();
+    EXPECT_NE(st.error_message().find("image(s)"), std::string::npos) << st.error_message();
+
+    pb::ListVolumesResponse list;
+    auto lctx = Ctx();
+    ASSERT_TRUE(volumes->ListVolumes(lctx.get(), {}, &list).ok());
+    EXPECT_EQ(list.volumes_size(), 0) << "a half volume is listed";
+    EXPECT_TRUE(FilesUnder(d.state_dir() / "tmp", ".part").empty());
+    // A retrieve reaches the archive whole or not at all.
+    EXPECT_TRUE(FilesUnder(d.state_dir() / "dicom", ".dcm").empty());
+
+    // While Orthanc is down: UNAVAILABLE again, naming the PACS.
+    ctx = Ctx(60s);
+    pb::VolumeInfo info;
+    const grpc::Status down = volumes->LoadVolume(ctx.get(), ByUid(ct), &info);
+    EXPECT_EQ(down.error_code(), grpc::StatusCode::UNAVAILABLE) << down.error_message();
+    EXPECT_NE(down.error_message().find("127.0.0.1:" + std::to_string(kOrthancHttp)),
+              std::string::npos)
+        << down.error_message();
+
+    // Orthanc back (same storage): the retry fetches the whole series.
+    orthanc.Start();
+    ctx = Ctx(120s);
+    const grpc::Status again = volumes->LoadVolume(ctx.get(), ByUid(ct), &info);
+    ASSERT_TRUE(again.ok()) << again.error_message() << "\n" << d.Log();
+    EXPECT_EQ(info.dims(0), 512);
+    EXPECT_EQ(info.dims(1), 512);
+    EXPECT_EQ(info.dims(2), 200);
+    EXPECT_EQ(info.scalar_type(), pb::SCALAR_TYPE_I16);
+    EXPECT_EQ(FilesUnder(d.state_dir() / "dicom" / ct.study_uid / ct.series_uid, ".dcm").size(),
+              static_cast<std::size_t>(ct.instances));
+    fs::create_symlink(ct.folder, dir / "ct");
+    const pb::VolumeInfo file = LoadOrDie(*volumes, "ct");
+    EXPECT_EQ(file.id(), info.id());
+    lctx = Ctx();
+    ASSERT_TRUE(volumes->ListVolumes(lctx.get(), {}, &list).ok());
+    EXPECT_EQ(list.volumes_size(), 1);
+}
+
+}  // namespace
+}  // namespace surlens::itest
