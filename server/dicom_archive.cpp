@@ -1,6 +1,7 @@
 #include "server/dicom_archive.h"
 
 #include <boost/json.hpp>
+#include <chrono>
 #include <fstream>
 #include <random>
 #include <sstream>
@@ -185,6 +186,12 @@ DicomArchive::StoreResult DicomArchive::StoreFile(const fs::path& temp_file,
         r.message = "the data set's SOP class or instance differs from the C-STORE request's.";
         return r;
     }
+    if ((!expect.study.empty() && expect.study != r.ids.study) ||
+        (!expect.series.empty() && expect.series != r.ids.series)) {
+        r.status = StoreStatus::kMismatch;
+        r.message = "the instance belongs to another series than the one asked for.";
+        return r;
+    }
     if (const std::string p = CheckPixels(*ds, ds->getOriginalXfer()); !p.empty()) {
         r.status = StoreStatus::kInvalid;
         r.message = p;
@@ -236,7 +243,8 @@ DicomArchive::StoreResult DicomArchive::StoreInstance(std::string_view bytes) {
 }
 
 std::shared_ptr<const VolumeEntry> DicomArchive::AssembleSeries(const std::string& study,
-                                                                const std::string& series) {
+                                                                const std::string& series,
+                                                                AssembleTimes* times) {
     const fs::path dir = SeriesDir(study, series);
     std::error_code ec;
     if (!fs::is_directory(dir, ec)) {
@@ -246,6 +254,8 @@ std::shared_ptr<const VolumeEntry> DicomArchive::AssembleSeries(const std::strin
     io::ReadOptions o;
     o.limits.max_bytes = max_volume_bytes_;
     o.series_uid = series;
+    using Ms = std::chrono::duration<double, std::milli>;
+    const auto t0 = std::chrono::steady_clock::now();
     Volume v;
     try {
         v = io::ReadDicomSeries(dir, o);
@@ -258,7 +268,13 @@ std::shared_ptr<const VolumeEntry> DicomArchive::AssembleSeries(const std::strin
         }
         Fail(e.code(), m);
     }
+    const auto t1 = std::chrono::steady_clock::now();
     auto r = store_.Put(std::move(v), series);
+    if (times) {
+        times->read_ms = Ms(t1 - t0).count();
+        times->store_ms = Ms(std::chrono::steady_clock::now() - t1).count();
+        times->created = r.created;
+    }
     // The record of the last assembly (written atomically; read by AssembledId).
     boost::json::object o2;
     o2["volume"] = r.entry->id;

@@ -54,7 +54,7 @@ class DicomArchive {
         kStored,     // renamed into place
         kDuplicate,  // that SOP instance was already stored: the new copy was dropped
         kInvalid,    // not a DICOM file, UIDs missing or malformed, pixel data inconsistent
-        kMismatch,   // the data set's SOP class or instance differs from `expect`
+        kMismatch,   // the data set's SOP class, instance, study or series differs from `expect`
         kQuota,      // storing it would pass the quota
         kIoError,    // the file system refused (disk full, permissions)
     };
@@ -69,8 +69,9 @@ class DicomArchive {
     };
 
     // Checks `temp_file` (a DICOM Part 10 file, normally in TempDir()) and renames it into
-    // place. `expect`: the SOP class and instance the sender announced (C-STORE request), empty
-    // fields unchecked. The temporary file is gone afterwards whatever the outcome.
+    // place. `expect`: the SOP class and instance the sender announced (C-STORE request), or the
+    // study and series a retrieve asked for; empty fields unchecked. The temporary file is gone
+    // afterwards whatever the outcome.
     StoreResult StoreFile(const std::filesystem::path& temp_file,
                           const DicomInstanceIds& expect = {});
     // The same for a Part 10 file held in memory (e.g. one part of a WADO-RS response).
@@ -78,9 +79,15 @@ class DicomArchive {
 
     // Reads the series folder with the DICOM folder reader (series picked by its UID) and puts
     // the volume into the store. Throws surlens::Error (kNotFound: no such series received).
-    // Writes the series' .assembled record.
+    // Writes the series' .assembled record. `times` (optional): where the time went.
+    struct AssembleTimes {
+        double read_ms = 0;    // parsing the files into a volume
+        double store_ms = 0;   // content id, histogram, writing it to the volume store
+        bool created = false;  // false: the store had that volume already
+    };
     std::shared_ptr<const VolumeEntry> AssembleSeries(const std::string& study,
-                                                      const std::string& series);
+                                                      const std::string& series,
+                                                      AssembleTimes* times = nullptr);
 
     // The volume id last assembled from the series; empty when none.
     std::string AssembledId(const std::string& study, const std::string& series) const;

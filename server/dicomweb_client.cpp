@@ -18,7 +18,6 @@
 #include "renderer/error.h"
 #include "server/errors.h"
 #include "server/multipart.h"
-#include "server/pacs_archive.h"
 
 namespace surlens::server {
 
@@ -436,7 +435,7 @@ std::vector<pb::StudyRecord> DicomWebClient::SearchStudies(
         const json::object& o = v.get_object();
         pb::StudyRecord r;
         r.set_study_instance_uid(Attr(o, "0020000D"));
-        if (!ValidDicomUid(r.study_instance_uid())) continue;
+        if (!IsDicomUid(r.study_instance_uid())) continue;
         r.set_patient_name(Attr(o, "00100010"));
         r.set_patient_id(Attr(o, "00100020"));
         r.set_patient_birth_date(Attr(o, "00100030"));
@@ -456,14 +455,14 @@ std::vector<pb::StudyRecord> DicomWebClient::SearchStudies(
 
 std::vector<pb::SeriesRecord> DicomWebClient::SearchSeries(const std::string& study_uid,
                                                            const std::string& series_uid) const {
-    if (!ValidDicomUid(study_uid)) {
+    if (!IsDicomUid(study_uid)) {
         Fail(ErrorCode::kInvalidArgument,
              "study_instance_uid: not a DICOM UID (digits and dots, at most 64 characters).");
     }
     std::string q = "/studies/" + study_uid +
                     "/series?includefield=0008103E&includefield=00200011&includefield=00201209";
     if (!series_uid.empty()) {
-        if (!ValidDicomUid(series_uid)) {
+        if (!IsDicomUid(series_uid)) {
             Fail(ErrorCode::kInvalidArgument, "series_uid: not a DICOM UID.");
         }
         q += "&SeriesInstanceUID=" + series_uid;
@@ -475,7 +474,7 @@ std::vector<pb::SeriesRecord> DicomWebClient::SearchSeries(const std::string& st
         pb::SeriesRecord r;
         r.set_study_instance_uid(study_uid);
         r.set_series_instance_uid(Attr(o, "0020000E"));
-        if (!ValidDicomUid(r.series_instance_uid())) continue;
+        if (!IsDicomUid(r.series_instance_uid())) continue;
         r.set_modality(Attr(o, "00080060").substr(0, 16));
         r.set_series_description(Attr(o, "0008103E"));
         r.set_series_number(IntAttr(o, "00200011"));
@@ -488,9 +487,9 @@ std::vector<pb::SeriesRecord> DicomWebClient::SearchSeries(const std::string& st
 }
 
 DicomWebClient::RetrieveStats DicomWebClient::RetrieveSeries(
-    const std::string& study_uid, const std::string& series_uid, const fs::path& state_dir,
-    const fs::path& tmp_dir, const RetrieveProgress& progress) const {
-    ArchiveSeriesDir(state_dir, study_uid, series_uid);  // validates both UIDs
+    const std::string& study_uid, const std::string& series_uid, DicomArchive& archive,
+    const RetrieveProgress& progress) const {
+    archive.SeriesDir(study_uid, series_uid);  // validates both UIDs
     const auto t0 = std::chrono::steady_clock::now();
     RetrieveStats stats;
     HttpExchange x(*this);
@@ -505,20 +504,20 @@ DicomWebClient::RetrieveStats DicomWebClient::RetrieveSeries(
                  x.Header(http::field::content_type).substr(0, 100) + ").");
     }
 
-    // Each part goes to a temporary file; the series reaches the archive only once complete.
-    RetrieveStaging staging(state_dir, tmp_dir, study_uid, series_uid);
+    // Each part streams into a temporary file of the archive and is stored once complete.
     fs::path current;
     std::ofstream out;
     struct DropCurrent {  // the part being written when something fails
-        RetrieveStaging& staging;
         fs::path& current;
         std::ofstream& out;
         ~DropCurrent() {
             if (current.empty()) return;
             if (out.is_open()) out.close();
-            staging.Discard(current);
+            std::error_code ec;
+            fs::remove(current, ec);
         }
-    } drop{staging, current, out};
+    } drop{current, out};
+    const DicomInstanceIds expect{study_uid, series_uid, {}, {}};
     std::uint64_t parts_done = 0;
     MultipartParser::Callbacks cb;
     cb.begin = [&](const MultipartParser::Part& p) {
@@ -527,7 +526,7 @@ DicomWebClient::RetrieveStats DicomWebClient::RetrieveSeries(
             Fail(ErrorCode::kInvalidArgument,
                  "retrieve: a part is " + ct->second.substr(0, 60) + ", not application/dicom.");
         }
-        current = staging.NewFile();
+        current = archive.NewTempPath();
         out.open(current, std::ios::binary | std::ios::trunc);
         if (!out) {
             Fail(ErrorCode::kUnavailable,
@@ -543,7 +542,17 @@ DicomWebClient::RetrieveStats DicomWebClient::RetrieveSeries(
         if (!out) Fail(ErrorCode::kResourceExhausted, "retrieve: writing failed (disk full?).");
         const fs::path done = current;
         current.clear();
-        staging.Add(done, "retrieve: part " + std::to_string(parts_done + 1));
+        const auto r = archive.StoreFile(done, expect);  // removes `done` whatever the outcome
+        if (!r.ok()) {
+            const ErrorCode code = r.status == DicomArchive::StoreStatus::kQuota ||
+                                           r.status == DicomArchive::StoreStatus::kIoError
+                                       ? ErrorCode::kResourceExhausted
+                                       : ErrorCode::kInvalidArgument;
+            Fail(code, "retrieve: part " + std::to_string(parts_done + 1) +
+                           " of the PACS's answer "
+                           "was refused: " +
+                           r.message);
+        }
         ++parts_done;
         if (progress) progress(parts_done, stats.bytes);
     };
@@ -556,7 +565,6 @@ DicomWebClient::RetrieveStats DicomWebClient::RetrieveSeries(
             parser.Feed(buf.data(), n);
         }
         parser.Finish();
-        staging.Commit();
     } catch (const Error& e) {
         if (e.code() != ErrorCode::kUnavailable) throw;
         Fail(e.code(),

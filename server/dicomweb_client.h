@@ -16,6 +16,7 @@
 #include <string>
 #include <vector>
 
+#include "server/dicom_archive.h"
 #include "surlens/v1/surlens.pb.h"
 
 namespace surlens::server {
@@ -48,14 +49,13 @@ class DicomWebClient {
     };
     // (parts done, bytes of the body so far)
     using RetrieveProgress = std::function<void(std::uint64_t parts, std::uint64_t bytes)>;
-    // WADO-RS /studies/{study}/series/{series}: each part is written to `tmp_dir` and renamed into
-    // the archive under `state_dir` as it completes. On an error (connection lost, a part that is
-    // not of this series, a truncated body) the part being written is removed and Error thrown;
-    // the parts completed before stay archived (each is a whole instance).
+    // WADO-RS /studies/{study}/series/{series}: each part is streamed to a temporary file of
+    // `archive` and stored (checked, renamed into place) as soon as it is complete, so the body is
+    // never held in memory. On an error (connection lost, a part that is not of this series, a
+    // truncated body) the part being written is removed and Error thrown; the parts completed
+    // before stay archived (each is a whole instance).
     RetrieveStats RetrieveSeries(const std::string& study_uid, const std::string& series_uid,
-                                 const std::filesystem::path& state_dir,
-                                 const std::filesystem::path& tmp_dir,
-                                 const RetrieveProgress& progress) const;
+                                 DicomArchive& archive, const RetrieveProgress& progress) const;
 
     // GET base+suffix with an Accept header; the whole body (at most max_bytes). For QIDO and
     // tests.

@@ -1,6 +1,7 @@
 #include "server/pacs_client.h"
 
 #include <cstdlib>
+#include <stdexcept>
 
 #include "server/dicomweb_client.h"
 #include "server/pacs_dimse.h"
@@ -21,10 +22,8 @@ class DicomWebPacs final : public PacsClient {
         return client_.SearchSeries(study_uid, series_uid);
     }
     Retrieved RetrieveSeries(const std::string& study_uid, const std::string& series_uid,
-                             const std::filesystem::path& state_dir,
-                             const std::filesystem::path& tmp_dir,
-                             const Progress& progress) override {
-        const auto s = client_.RetrieveSeries(study_uid, series_uid, state_dir, tmp_dir, progress);
+                             DicomArchive& archive, const Progress& progress) override {
+        const auto s = client_.RetrieveSeries(study_uid, series_uid, archive, progress);
         return {s.parts, s.bytes};
     }
     std::string Display() const override { return "DICOMweb " + client_.display(); }
@@ -41,7 +40,12 @@ std::unique_ptr<PacsClient> MakePacsClient(const Config& config) {
         // DCMTK leaves Nagle's algorithm on unless TCP_NODELAY is set before it opens a socket:
         // with it on, every small PDU waits for an ACK (30x slower on loopback).
         setenv("TCP_NODELAY", "1", 0);
-        return MakeDimseClient("SURLENS", config.pacs_dimse_ae, config.pacs_dimse_host,
+        if (!config.Dicom()) {
+            throw std::runtime_error(
+                "--pacs-dimse needs --dicom-port: the PACS sends the images it is asked for "
+                "(C-MOVE) to SurLens's own storage node (docs/PACS.md).");
+        }
+        return MakeDimseClient(config.ae_title, config.pacs_dimse_ae, config.pacs_dimse_host,
                                config.pacs_dimse_port);
     }
     return nullptr;

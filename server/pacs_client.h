@@ -1,5 +1,6 @@
 // The configured PACS, whichever protocol it speaks: DICOMweb (server/dicomweb_client.h) or DIMSE
-// C-FIND/C-GET (server/pacs_dimse.h). Blocking; run on a worker. Errors as DicomWebClient's.
+// C-FIND/C-MOVE (server/pacs_dimse.h). Blocking; run on a worker. Errors as DicomWebClient's.
+// Retrieved instances go into the daemon's one DICOM archive (server/dicom_archive.h).
 #pragma once
 
 #include <cstdint>
@@ -10,6 +11,7 @@
 #include <vector>
 
 #include "server/config.h"
+#include "server/dicom_archive.h"
 #include "surlens/v1/surlens.pb.h"
 
 namespace surlens::server {
@@ -30,11 +32,11 @@ class PacsClient {
     };
     // (images archived so far, bytes received so far)
     using Progress = std::function<void(std::uint64_t images, std::uint64_t bytes)>;
-    // Retrieves every image of the series into the archive under `state_dir` (through `tmp_dir`).
+    // Retrieves every image of the series into `archive`, each stored as it arrives. On an error
+    // the images stored before it stay archived (each is a whole instance) but the series is not
+    // assembled: the caller makes a volume only after a complete retrieve.
     virtual Retrieved RetrieveSeries(const std::string& study_uid, const std::string& series_uid,
-                                     const std::filesystem::path& state_dir,
-                                     const std::filesystem::path& tmp_dir,
-                                     const Progress& progress) = 0;
+                                     DicomArchive& archive, const Progress& progress) = 0;
 
     // "DICOMweb https://host:port/prefix" or "DIMSE AE@host:port", for messages.
     virtual std::string Display() const = 0;

@@ -1,9 +1,6 @@
 #include "server/pacs_dimse.h"
 
 #include <algorithm>
-#include <fstream>
-#include <mutex>
-#include <random>
 #include <sstream>
 
 #include "dcmtk/config/osconfig.h"  // must come first among the DCMTK headers
@@ -14,31 +11,10 @@
 #include "dcmtk/dcmnet/scu.h"
 #include "renderer/error.h"
 #include "server/errors.h"
-#include "server/pacs_archive.h"
 
 namespace surlens::server {
 
-namespace fs = std::filesystem;
-
 namespace {
-
-// The image storage SOP classes offered for C-GET's C-STORE sub-operations.
-const char* const kStorageClasses[] = {
-    UID_CTImageStorage,
-    UID_EnhancedCTImageStorage,
-    UID_MRImageStorage,
-    UID_EnhancedMRImageStorage,
-    UID_PositronEmissionTomographyImageStorage,
-    UID_EnhancedPETImageStorage,
-    UID_SecondaryCaptureImageStorage,
-    UID_MultiframeGrayscaleByteSecondaryCaptureImageStorage,
-    UID_MultiframeGrayscaleWordSecondaryCaptureImageStorage,
-    UID_NuclearMedicineImageStorage,
-    UID_RTDoseStorage,
-    UID_XRayAngiographicImageStorage,
-    UID_UltrasoundMultiframeImageStorage,
-    UID_DigitalXRayImageStorageForPresentation,
-};
 
 std::string Text(DcmItem* ds, const DcmTagKey& tag, std::size_t max_len = 64) {
     OFString v;
@@ -74,50 +50,21 @@ void CheckKey(const std::string& value, const char* field) {
     }
 }
 
-// C-GET's stores land in the archive through a temporary file.
+// Reports C-MOVE progress: each pending response counts the sub-operations done so far.
 class Scu final : public DcmSCU {
   public:
-    RetrieveStaging* staging = nullptr;
     PacsClient::Progress progress;
-    std::uint64_t images = 0, bytes = 0, refused = 0;
-    std::string first_problem;
+    std::uint64_t completed = 0, failed = 0;
 
-    OFCondition handleSTORERequest(const T_ASC_PresentationContextID, DcmDataset* incoming,
-                                   OFBool& continue_session, Uint16& status) override {
-        continue_session = OFTrue;
-        if (incoming == nullptr) {
-            status = STATUS_STORE_Error_CannotUnderstand;
-            return EC_Normal;
+    OFCondition handleMOVEResponse(const T_ASC_PresentationContextID pc, RetrieveResponse* r,
+                                   OFBool& wait_for_next) override {
+        const OFCondition c = DcmSCU::handleMOVEResponse(pc, r, wait_for_next);
+        if (r != nullptr) {
+            completed = r->m_numberOfCompletedSubops + r->m_numberOfWarningSubops;
+            failed = r->m_numberOfFailedSubops;
+            if (progress) progress(completed, 0);
         }
-        E_TransferSyntax xfer = incoming->getOriginalXfer();
-        if (xfer == EXS_Unknown) xfer = EXS_LittleEndianExplicit;
-        DcmFileFormat ff(incoming, OFFalse);  // takes the dataset over
-        const fs::path tmp = staging->NewFile();
-        if (ff.saveFile(tmp.c_str(), xfer).bad()) {
-            staging->Discard(tmp);
-            status = STATUS_STORE_Refused_OutOfResources;
-            Note("an image could not be written (disk full?)");
-            return EC_Normal;
-        }
-        std::error_code ec;
-        const auto size = fs::file_size(tmp, ec);
-        try {
-            staging->Add(tmp, "C-GET image");
-            ++images;
-            bytes += ec ? 0 : size;
-            status = STATUS_Success;
-            if (progress) progress(images, bytes);
-        } catch (const std::exception& e) {
-            status = STATUS_STORE_Error_CannotUnderstand;
-            Note(e.what());
-        }
-        return EC_Normal;
-    }
-
-  private:
-    void Note(const std::string& why) {
-        ++refused;
-        if (first_problem.empty()) first_problem = why;
+        return c;
     }
 };
 
@@ -167,7 +114,7 @@ class DimseClient final : public PacsClient {
         Find(&q, [&](DcmDataset* ds) {
             pb::StudyRecord r;
             r.set_study_instance_uid(Text(ds, DCM_StudyInstanceUID));
-            if (!ValidDicomUid(r.study_instance_uid()) ||
+            if (!IsDicomUid(r.study_instance_uid()) ||
                 out.size() >= static_cast<std::size_t>(limit))
                 return;
             r.set_patient_name(Text(ds, DCM_PatientName, 324));
@@ -192,7 +139,7 @@ class DimseClient final : public PacsClient {
 
     std::vector<pb::SeriesRecord> SearchSeries(const std::string& study_uid,
                                                const std::string& series_uid) override {
-        if (!ValidDicomUid(study_uid) || (!series_uid.empty() && !ValidDicomUid(series_uid))) {
+        if (!IsDicomUid(study_uid) || (!series_uid.empty() && !IsDicomUid(series_uid))) {
             Fail(ErrorCode::kInvalidArgument,
                  "study_instance_uid: not a DICOM UID (digits and dots, at most 64 characters).");
         }
@@ -209,7 +156,7 @@ class DimseClient final : public PacsClient {
             pb::SeriesRecord r;
             r.set_study_instance_uid(study_uid);
             r.set_series_instance_uid(Text(ds, DCM_SeriesInstanceUID));
-            if (!ValidDicomUid(r.series_instance_uid()) || out.size() >= 10000) return;
+            if (!IsDicomUid(r.series_instance_uid()) || out.size() >= 10000) return;
             r.set_modality(Text(ds, DCM_Modality, 16));
             r.set_series_description(Text(ds, DCM_SeriesDescription));
             r.set_series_number(Number(ds, DCM_SeriesNumber));
@@ -220,24 +167,31 @@ class DimseClient final : public PacsClient {
         return out;
     }
 
+    // C-MOVE to our own AE title: the PACS opens associations to SurLens's storage node
+    // (server/dicom_scp.h), which stores every image in the archive before answering it; the final
+    // C-MOVE response comes after the last of them, so the series is complete when this returns.
     Retrieved RetrieveSeries(const std::string& study_uid, const std::string& series_uid,
-                             const fs::path& state_dir, const fs::path& tmp_dir,
-                             const Progress& progress) override {
-        RetrieveStaging staging(state_dir, tmp_dir, study_uid, series_uid);
+                             DicomArchive& archive, const Progress& progress) override {
+        archive.SeriesDir(study_uid, series_uid);  // validates both UIDs
         Scu scu;
-        scu.staging = &staging;
         scu.progress = progress;
-        Setup(&scu, UID_GETStudyRootQueryRetrieveInformationModel, true);
+        Setup(&scu, UID_MOVEStudyRootQueryRetrieveInformationModel);
         DcmDataset q;
         q.putAndInsertOFStringArray(DCM_QueryRetrieveLevel, "SERIES");
         q.putAndInsertOFStringArray(DCM_StudyInstanceUID, study_uid.c_str());
         q.putAndInsertOFStringArray(DCM_SeriesInstanceUID, series_uid.c_str());
         OFList<RetrieveResponse*> responses;
         const T_ASC_PresentationContextID pc =
-            scu.findPresentationContextID(UID_GETStudyRootQueryRetrieveInformationModel, "");
-        const OFCondition cond = scu.sendCGETRequest(pc, &q, &responses);
+            scu.findPresentationContextID(UID_MOVEStudyRootQueryRetrieveInformationModel, "");
+        const OFCondition cond = scu.sendMOVERequest(pc, calling_.c_str(), &q, &responses);
         Uint16 status = 0xffff;
-        if (!responses.empty()) status = responses.back()->m_status;
+        std::string comment;
+        if (!responses.empty()) {
+            status = responses.back()->m_status;
+            if (DcmDataset* d = responses.back()->m_statusDetail) {
+                comment = Text(d, DCM_ErrorComment, 120);
+            }
+        }
         for (auto* r : responses) delete r;
         if (cond.good()) {
             scu.releaseAssociation();
@@ -246,32 +200,28 @@ class DimseClient final : public PacsClient {
         }
         if (cond.bad()) {
             Fail(ErrorCode::kUnavailable, "retrieve from " + display_ + " failed after " +
-                                              std::to_string(scu.images) + " image(s) (" +
+                                              std::to_string(scu.completed) + " image(s) (" +
                                               cond.text() + "); retry when the PACS is available.");
         }
-        if (status != STATUS_Success &&
-            !(status == STATUS_GET_Warning_SubOperationsCompleteOneOrMoreFailures &&
-              scu.images > 0)) {
+        if (status != STATUS_Success || scu.failed > 0) {
             std::ostringstream hex;
             hex << std::hex << status;
             Fail(ErrorCode::kUnavailable,
-                 "retrieve from " + display_ + ": the PACS ended the C-GET with status 0x" +
-                     hex.str() + " after " + std::to_string(scu.images) + " image(s)" +
-                     (scu.first_problem.empty() ? "" : " (" + scu.first_problem + ")") + ".");
+                 "retrieve from " + display_ + ": the PACS ended the C-MOVE with status 0x" +
+                     hex.str() + " after " + std::to_string(scu.completed) + " image(s), " +
+                     std::to_string(scu.failed) + " failed" +
+                     (comment.empty() ? "" : " (" + comment + ")") +
+                     "; check that the PACS knows the AE title " + calling_ +
+                     " with this daemon's host and --dicom-port, and that SurLens lists the PACS "
+                     "in --dicom-peers (docs/PACS.md).");
         }
-        if (scu.refused > 0) {
-            Fail(ErrorCode::kUnavailable,
-                 "retrieve from " + display_ + ": " + std::to_string(scu.refused) +
-                     " image(s) could not be stored (" + scu.first_problem + ").");
-        }
-        staging.Commit();
-        return {scu.images, scu.bytes};
+        return {scu.completed, 0};
     }
 
     std::string Display() const override { return display_; }
 
   private:
-    void Setup(Scu* scu, const char* model, bool storage) {
+    void Setup(Scu* scu, const char* model) {
         scu->setAETitle(calling_.c_str());
         scu->setPeerAETitle(called_.c_str());
         scu->setPeerHostName(host_.c_str());
@@ -280,16 +230,10 @@ class DimseClient final : public PacsClient {
         scu->setACSETimeout(30);
         scu->setDIMSEBlockingMode(DIMSE_NONBLOCKING);
         scu->setDIMSETimeout(60);
-        scu->setStorageMode(DCMSCU_STORAGE_DISK);
         OFList<OFString> xfers;
         xfers.push_back(UID_LittleEndianExplicitTransferSyntax);
         xfers.push_back(UID_LittleEndianImplicitTransferSyntax);
         scu->addPresentationContext(model, xfers);
-        if (storage) {
-            for (const char* sop : kStorageClasses) {
-                scu->addPresentationContext(sop, xfers, ASC_SC_ROLE_SCP);
-            }
-        }
         OFCondition c = scu->initNetwork();
         if (c.bad()) {
             Fail(ErrorCode::kUnavailable,
@@ -304,16 +248,19 @@ class DimseClient final : public PacsClient {
         }
         if (scu->findPresentationContextID(model, "") == 0) {
             scu->abortAssociation();
-            Fail(ErrorCode::kUnavailable, "the PACS " + display_ +
-                                              " does not offer Study Root query/retrieve (" +
-                                              std::string(storage ? "C-GET" : "C-FIND") + ").");
+            Fail(ErrorCode::kUnavailable,
+                 "the PACS " + display_ + " does not offer Study Root query/retrieve (" +
+                     std::string(model == UID_FINDStudyRootQueryRetrieveInformationModel
+                                     ? "C-FIND"
+                                     : "C-MOVE") +
+                     ").");
         }
     }
 
     template <class F>
     void Find(DcmDataset* q, F&& each) {
         Scu scu;
-        Setup(&scu, UID_FINDStudyRootQueryRetrieveInformationModel, false);
+        Setup(&scu, UID_FINDStudyRootQueryRetrieveInformationModel);
         OFList<QRResponse*> responses;
         const T_ASC_PresentationContextID pc =
             scu.findPresentationContextID(UID_FINDStudyRootQueryRetrieveInformationModel, "");

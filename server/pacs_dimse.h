@@ -1,9 +1,8 @@
 // DIMSE query/retrieve for a PACS without DICOMweb (--pacs-dimse AE@host:port), on DCMTK's DcmSCU:
-// C-FIND (Study Root) at study and series level, and C-GET of a series. C-GET brings the images
-// back over the same association as C-STORE sub-operations, so SurLens needs no inbound port and
-// the PACS needs no entry for SurLens's own SCP (C-MOVE would need both). Each image is written to
-// <state>/tmp and renamed into the archive as it arrives. One association per call; Nagle's
-// algorithm is off (TCP_NODELAY, see docs/PACS.md).
+// C-FIND (Study Root) at study and series level, and C-MOVE of a series to SurLens's own storage
+// node (--dicom-port, server/dicom_scp.h), which stores the images into the archive. The PACS must
+// know SurLens's AE title, host and port, and SurLens must list the PACS in --dicom-peers. One
+// association per call; Nagle's algorithm is off (TCP_NODELAY, see docs/PACS.md).
 #pragma once
 
 #include <memory>
@@ -12,7 +11,7 @@
 
 namespace surlens::server {
 
-// `calling_ae`: SurLens's AE title.
+// `calling_ae`: SurLens's AE title (also the C-MOVE destination).
 std::unique_ptr<PacsClient> MakeDimseClient(const std::string& calling_ae,
                                             const std::string& called_ae, const std::string& host,
                                             int port);

@@ -9,10 +9,12 @@
 #include <set>
 #include <sstream>
 
+#include "dcmtk/config/osconfig.h"  // must come first among the DCMTK headers
+#include "dcmtk/dcmdata/dcdeftag.h"
+#include "dcmtk/dcmdata/dcfilefo.h"
 #include "renderer/error.h"
-#include "renderer/io/reader.h"
+#include "server/dicom_archive.h"
 #include "server/grpc_util.h"
-#include "server/pacs_archive.h"
 #include "server/pacs_client.h"
 
 namespace surlens::server {
@@ -54,6 +56,110 @@ bool Matches(const std::string& pattern, const std::string& value) {
     return pattern.empty() || WildcardMatch(pattern, value);
 }
 
+// The local half of a search: the series folders of the DICOM archive, each described by the
+// header of one of its files (the patient fields included; the caller strips them).
+struct ArchivedSeries {
+    DicomIdentity identity;
+    std::string modality;
+    std::int64_t files = 0;
+};
+
+std::string Printable(const OFString& in, std::size_t max_len) {
+    std::string out;
+    for (std::size_t n = 0; n < in.size() && out.size() < max_len; ++n) {
+        const unsigned char c = static_cast<unsigned char>(in[n]);
+        out.push_back(c >= 0x20 && c < 0x7f ? static_cast<char>(c) : '?');
+    }
+    while (!out.empty() && out.back() == ' ') out.pop_back();
+    while (!out.empty() && out.front() == ' ') out.erase(out.begin());
+    return out;
+}
+
+std::string Get(DcmItem* ds, const DcmTagKey& tag, std::size_t max_len = 64) {
+    OFString v;
+    if (ds == nullptr || ds->findAndGetOFString(tag, v).bad()) return {};
+    return Printable(v, max_len);
+}
+
+std::vector<fs::path> UidFolders(const fs::path& dir) {
+    std::vector<fs::path> out;
+    std::error_code ec;
+    for (fs::directory_iterator it(dir, ec), end; !ec && it != end; it.increment(ec)) {
+        std::error_code e2;
+        if (IsDicomUid(it->path().filename().string()) && it->is_directory(e2)) {
+            out.push_back(it->path());
+        }
+    }
+    std::sort(out.begin(), out.end());
+    return out;
+}
+
+// The .dcm files of one archived series (0 when absent).
+std::int64_t ArchivedInstances(const DicomArchive& archive, const std::string& study,
+                               const std::string& series) {
+    std::error_code ec;
+    std::int64_t n = 0;
+    for (fs::directory_iterator it(archive.SeriesDir(study, series), ec), end; !ec && it != end;
+         it.increment(ec)) {
+        std::error_code e2;
+        if (it->path().extension() == ".dcm" && it->is_regular_file(e2)) ++n;
+    }
+    return n;
+}
+
+// Every series in the archive (at most `max_series`), or those of one study.
+std::vector<ArchivedSeries> ScanArchive(const DicomArchive& archive,
+                                        const std::string& study_uid = {},
+                                        std::size_t max_series = 10000) {
+    std::vector<ArchivedSeries> out;
+    std::vector<fs::path> studies;
+    if (!study_uid.empty()) {
+        if (!IsDicomUid(study_uid)) return out;
+        studies.push_back(archive.Root() / study_uid);
+    } else {
+        studies = UidFolders(archive.Root());
+    }
+    for (const auto& sdir : studies) {
+        for (const auto& dir : UidFolders(sdir)) {
+            if (out.size() >= max_series) return out;
+            ArchivedSeries a;
+            fs::path sample;
+            std::error_code ec;
+            for (fs::directory_iterator it(dir, ec), end; !ec && it != end; it.increment(ec)) {
+                std::error_code e2;
+                if (it->path().extension() != ".dcm" || !it->is_regular_file(e2)) continue;
+                ++a.files;
+                if (sample.empty() || it->path() < sample) sample = it->path();
+            }
+            if (a.files == 0) continue;
+            DcmFileFormat ff;
+            if (ff.loadFileUntilTag(sample.c_str(), EXS_Unknown, EGL_noChange, 4096, ERM_autoDetect,
+                                    DCM_PixelData)
+                    .bad()) {
+                continue;
+            }
+            DcmDataset* ds = ff.getDataset();
+            DicomIdentity& id = a.identity;
+            id.study_uid = sdir.filename().string();
+            id.series_uid = dir.filename().string();
+            id.patient_name = Get(ds, DCM_PatientName, 324);
+            id.patient_id = Get(ds, DCM_PatientID);
+            id.birth_date = Get(ds, DCM_PatientBirthDate, 8);
+            id.sex = Get(ds, DCM_PatientSex, 16);
+            id.study_date = Get(ds, DCM_StudyDate, 8);
+            id.study_description = Get(ds, DCM_StudyDescription);
+            id.accession = Get(ds, DCM_AccessionNumber, 16);
+            id.series_description = Get(ds, DCM_SeriesDescription);
+            Sint32 number = 0;
+            if (ds->findAndGetSint32(DCM_SeriesNumber, number).good()) id.series_number = number;
+            id.instances = a.files;
+            a.modality = Get(ds, DCM_Modality, 16);
+            out.push_back(std::move(a));
+        }
+    }
+    return out;
+}
+
 void StripPatient(pb::StudyRecord* r) {
     r->clear_patient_name();
     r->clear_patient_id();
@@ -87,11 +193,7 @@ void CheckSource(pb::SearchSource s) {
 
 }  // namespace
 
-bool PatientFieldsAllowed(const Config& config) {
-    if (!config.token.empty()) return true;
-    const std::string& h = config.host;
-    return h == "localhost" || h == "::1" || h.rfind("127.", 0) == 0;
-}
+bool PatientFieldsAllowed(const Config& config) { return !config.token.empty(); }
 
 pb::SearchStudiesResponse SearchStudies(Core& core, const pb::SearchStudiesRequest& req) {
     CheckSource(req.source());
@@ -139,7 +241,7 @@ pb::SearchStudiesResponse SearchStudies(Core& core, const pb::SearchStudiesReque
             std::int64_t series = 0, instances = 0;
         };
         std::map<std::string, Local> studies;
-        for (const auto& s : ScanArchive(core.config.state_dir)) {
+        for (const auto& s : ScanArchive(core.dicom_archive)) {
             Local& l = studies[s.identity.study_uid];
             if (l.series == 0) l.id = s.identity;
             ++l.series;
@@ -187,7 +289,7 @@ pb::SearchStudiesResponse SearchStudies(Core& core, const pb::SearchStudiesReque
 pb::SearchSeriesResponse SearchSeries(Core& core, const pb::SearchSeriesRequest& req) {
     CheckSource(req.source());
     const std::string& study = req.study_instance_uid();
-    if (!ValidDicomUid(study)) {
+    if (!IsDicomUid(study)) {
         Fail(ErrorCode::kInvalidArgument,
              "study_instance_uid: not a DICOM UID (digits and dots, at most 64 characters).");
     }
@@ -224,7 +326,7 @@ pb::SearchSeriesResponse SearchSeries(Core& core, const pb::SearchSeriesRequest&
         const DicomIdentity& id = e->header.identity;
         if (id.study_uid == study && !id.series_uid.empty()) volumes.emplace(id.series_uid, e->id);
     }
-    for (const auto& s : ScanArchive(core.config.state_dir, study)) {
+    for (const auto& s : ScanArchive(core.dicom_archive, study)) {
         const std::string& uid = s.identity.series_uid;
         pb::SeriesRecord* r;
         const auto it = index.find(uid);
@@ -242,7 +344,9 @@ pb::SearchSeriesResponse SearchSeries(Core& core, const pb::SearchSeriesRequest&
             index[uid] = out.series_size() - 1;
         }
         r->set_local_instances(s.files);
-        r->set_local(!r->on_pacs() || s.files >= r->instances());
+        // Complete: every image the PACS lists, or (the PACS not asked) assembled once.
+        r->set_local(r->on_pacs() ? s.files >= r->instances()
+                                  : !core.dicom_archive.AssembledId(study, uid).empty());
     }
     for (auto& r : *out.mutable_series()) {
         const auto v = volumes.find(r.series_instance_uid());
@@ -267,19 +371,21 @@ std::shared_ptr<const VolumeEntry> LoadRequested(Core& core, const pb::LoadVolum
              "series_uid: name the series to load with study_uid (search the study's series "
              "first).");
     }
-    const fs::path dir = ArchiveSeriesDir(core.config.state_dir, study, series);  // validates
-    if (req.frame() < 0) {
+    DicomArchive& archive = core.dicom_archive;
+    archive.SeriesDir(study, series);  // validates both UIDs
+    if (req.frame() != 0) {
         Fail(ErrorCode::kInvalidArgument,
-             "frame: must be 0 or more (got " + std::to_string(req.frame()) + ").");
+             "frame: a series named by its UIDs loads its first frame only (frame 0).");
     }
     const auto lock_holder = SeriesLock(study + "/" + series);
     std::lock_guard<std::mutex> lock(*lock_holder);
 
     const auto t0 = Clock::now();
     double query_ms = 0, retrieve_ms = 0;
-    std::uint64_t images = 0, bytes = 0;
-    std::vector<std::string> warnings;
-    std::int64_t local = ArchivedInstances(core.config.state_dir, study, series);
+    std::uint64_t images = 0;
+    std::int64_t local = ArchivedInstances(archive, study, series);
+    // Set once a series was assembled completely (by the storage node, or after a retrieve).
+    const std::string assembled = archive.AssembledId(study, series);
     auto pacs = MakePacsClient(core.config);
     if (pacs) {
         if (progress) progress(0.0, "querying");
@@ -288,25 +394,22 @@ std::shared_ptr<const VolumeEntry> LoadRequested(Core& core, const pb::LoadVolum
             const auto found = pacs->SearchSeries(study, series);
             remote = found.empty() ? 0 : std::max<std::int64_t>(found.front().instances(), 1);
         } catch (const std::exception& e) {
-            // Archived series are complete (retrieves commit whole series): load it regardless.
-            if (local == 0) throw;
-            warnings.push_back(std::string("the PACS did not answer (") + e.what() +
-                               "); loaded the " + std::to_string(local) +
-                               " archived image(s) without checking for newer ones.");
+            // Only a series that was complete once is loaded without the PACS's word.
+            if (assembled.empty()) throw;
+            std::cerr << "surlens-server: warning: the PACS did not answer (" << e.what()
+                      << "); loading an archived series without checking for newer images.\n";
         }
         query_ms = MsSince(t0);
         if (remote == 0 && local == 0) {
             Fail(ErrorCode::kNotFound,
-                 "series_uid: the series is neither in the daemon's archive "
-                 "nor on the PACS (" +
+                 "series_uid: the series is neither in the daemon's archive nor on the PACS (" +
                      pacs->Display() + ").");
         }
         if (remote > local) {
             const auto t1 = Clock::now();
             if (progress) progress(0.02, "retrieving");
-            const auto got = pacs->RetrieveSeries(
-                study, series, core.config.state_dir, core.store.TempDir(),
-                [&](std::uint64_t n, std::uint64_t) {
+            const auto got =
+                pacs->RetrieveSeries(study, series, archive, [&](std::uint64_t n, std::uint64_t) {
                     if (progress) {
                         progress(0.02 + 0.6 * std::min(1.0, static_cast<double>(n) /
                                                                 static_cast<double>(remote)),
@@ -314,62 +417,45 @@ std::shared_ptr<const VolumeEntry> LoadRequested(Core& core, const pb::LoadVolum
                     }
                 });
             images = got.images;
-            bytes = got.bytes;
             retrieve_ms = MsSince(t1);
-            local = ArchivedInstances(core.config.state_dir, study, series);
+            local = ArchivedInstances(archive, study, series);
             if (local < remote) {
-                warnings.push_back("the PACS lists " + std::to_string(remote) +
-                                   " image(s) in the series but sent " + std::to_string(images) +
-                                   "; " + std::to_string(local) + " are in the archive.");
+                std::cerr << "surlens-server: warning: the PACS lists " << remote
+                          << " image(s) in a series but " << local
+                          << " are archived after its retrieve; loading those.\n";
             }
         }
     } else if (local == 0) {
         Fail(ErrorCode::kNotFound,
              "series_uid: the series is not in the daemon's archive and no PACS is configured "
              "(--pacs-dicomweb or --pacs-dimse).");
+    } else if (assembled.empty()) {
+        Fail(ErrorCode::kUnavailable,
+             "series_uid: the series is still arriving or its sender did not complete it; retry "
+             "once the sender has finished.");
     }
     if (local == 0) {
         Fail(ErrorCode::kNotFound, "series_uid: the PACS sent no image of the series.");
     }
 
-    const auto t2 = Clock::now();
-    if (progress) progress(0.65, "reading");
-    io::ReadOptions o;
-    o.limits.max_bytes = core.config.max_volume_bytes;
-    o.frame = req.frame();
-    o.series_uid = series;
-    Volume v;
-    try {
-        v = io::ReadVolume(dir, o);
-    } catch (const Error& e) {
-        // The reader names the folder; show the series instead of the daemon's path.
-        std::string m = e.what();
-        for (std::size_t p; (p = m.find(dir.string())) != std::string::npos;) {
-            m.replace(p, dir.string().size(), "the archived series");
-        }
-        Fail(e.code(), m);
+    std::shared_ptr<const VolumeEntry> entry;
+    DicomArchive::AssembleTimes times;
+    if (images == 0 && !assembled.empty()) entry = core.store.Find(assembled);
+    if (!entry) {
+        if (progress) progress(0.65, "reading");
+        entry = archive.AssembleSeries(study, series, &times);
     }
-    const double read_ms = MsSince(t2);
-    for (auto& w : warnings) v.warnings.push_back(std::move(w));
-    const auto t3 = Clock::now();
-    if (progress) progress(0.8, "storing");
-    std::string name = v.identity.series_description.empty() ? std::string("DICOM series")
-                                                             : v.identity.series_description;
-    if (v.identity.series_number != 0)
-        name += " (series " + std::to_string(v.identity.series_number) + ")";
-    auto r = core.store.Put(std::move(v), name);
-    const double store_ms = MsSince(t3);
-    const auto& h = r.entry->header;
+    const auto& h = entry->header;
     std::ostringstream log;  // ids, sizes and times only
-    log << "surlens-server: volume " << r.entry->id << " " << h.dims[0] << "x" << h.dims[1] << "x"
+    log << "surlens-server: volume " << entry->id << " " << h.dims[0] << "x" << h.dims[1] << "x"
         << h.dims[2] << " " << ScalarTypeName(h.type) << " from "
-        << (images > 0 ? "the PACS" : "the archive") << ": " << images << " images, " << bytes
-        << " bytes retrieved; query " << query_ms << " ms, retrieve " << retrieve_ms << " ms, read "
-        << read_ms << " ms, store " << store_ms << " ms" << (r.created ? "" : " (already stored)")
-        << "\n";
+        << (images > 0 ? "the PACS" : "the archive") << ": " << images
+        << " images retrieved; query " << query_ms << " ms, retrieve " << retrieve_ms
+        << " ms, read " << times.read_ms << " ms, store " << times.store_ms << " ms"
+        << (times.created ? "" : " (already stored)") << "\n";
     std::cerr << log.str();
     if (progress) progress(1.0, "done");
-    return r.entry;
+    return entry;
 }
 
 grpc::ServerUnaryReactor* PacsServiceImpl::SearchStudies(grpc::CallbackServerContext* ctx,

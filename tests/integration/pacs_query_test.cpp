@@ -5,6 +5,8 @@
 //
 // Series (tests/fixtures/make_pacs_series.py, pydicom + numpy): a 40-slice MR cut from Colin27 and
 // a 512 x 512 x 200 int16 CT-like series, uploaded through Orthanc's REST API (POST /instances).
+// The daemons have a token (patient fields go to authenticated clients only) and a DICOM storage
+// node that Orthanc knows as "surlens" (C-MOVE destination, and Orthanc's pushes).
 #include <gtest/gtest.h>
 #include <signal.h>
 #include <sys/wait.h>
@@ -28,6 +30,8 @@ constexpr const char* kDicomWebPlugin = "/usr/share/orthanc/plugins/libOrthancDi
 constexpr const char* kPython = "/usr/bin/python3";
 constexpr int kOrthancHttp = 18042;  // free: the namespace is private
 constexpr int kOrthancDicom = 14242;
+constexpr int kSurlensDicom = 11112;  // the daemon's --dicom-port, as Orthanc's config names it
+constexpr const char* kToken = "pacs-test-token-5f0c2a9e";
 constexpr const char* kUser = "surlens";
 constexpr const char* kPassword = "pa:ss w0rd";  // a ':' and a space, as basic auth allows
 // base64("surlens:pa:ss w0rd")
@@ -137,7 +141,7 @@ class Orthanc {
         c["DicomPort"] = kOrthancDicom;
         c["DicomCheckCalledAet"] = true;
         c["DicomModalities"] =
-            json::object{{"surlens", json::array{"SURLENS", "127.0.0.1", 11112}}};
+            json::object{{"surlens", json::array{"SURLENS", "127.0.0.1", kSurlensDicom}}};
         c["DicomWeb"] = json::object{{"Enable", true}, {"Root", "/dicom-web/"}};
         c["SaveJobs"] = false;
         std::ofstream(dir_ / "orthanc.json") << json::serialize(c);
@@ -189,6 +193,19 @@ class Orthanc {
         return "http://127.0.0.1:" + std::to_string(kOrthancHttp) + "/dicom-web";
     }
 
+    // Orthanc's C-STORE of one series to SurLens's storage node, waiting for the end.
+    void PushSeries(const Series& s) {
+        auto r = HttpPost(kOrthancHttp, "/tools/lookup", s.series_uid, {{"Authorization", kBasic}});
+        ASSERT_TRUE(r && r->status == 200);
+        const json::array found = json::parse(r->body).as_array();
+        ASSERT_EQ(found.size(), 1u) << r->body;
+        const std::string id(found[0].as_object().at("ID").as_string());
+        r = HttpPost(kOrthancHttp, "/modalities/surlens/store",
+                     "{\"Resources\": [\"" + id + "\"], \"Synchronous\": true}",
+                     {{"Authorization", kBasic}});
+        ASSERT_TRUE(r && r->status == 200) << (r ? r->body : "no answer");
+    }
+
   private:
     fs::path dir_;
     pid_t pid_ = -1;
@@ -200,8 +217,22 @@ fs::path WriteCredentials(const fs::path& dir, const std::string& line) {
     return p;
 }
 
+// The daemon's token (patient fields go to authenticated callers only).
+std::vector<std::string> TokenArgs(const fs::path& dir) {
+    std::ofstream(dir / "token") << kToken << "\n";
+    return {"--token-file", (dir / "token").string()};
+}
+
+// The daemon's storage node on kSurlensDicom, with Orthanc as its one peer.
+std::vector<std::string> NodeArgs(const fs::path& dir) {
+    std::ofstream(dir / "peers") << "ORTHANC 127.0.0.1 " << kOrthancDicom << "\n";
+    return {"--dicom-port",    std::to_string(kSurlensDicom),
+            "--dicom-peers",   (dir / "peers").string(),
+            "--dicom-quiet-s", "0.5"};
+}
+
 DaemonOptions PacsDaemon(const Orthanc& orthanc, const fs::path& dir,
-                         const std::vector<std::string>& extra = {}) {
+                         const std::vector<std::string>& extra = {}, bool token = true) {
     DaemonOptions o;
     o.args = {"--pacs-dicomweb",
               orthanc.Url(),
@@ -209,14 +240,29 @@ DaemonOptions PacsDaemon(const Orthanc& orthanc, const fs::path& dir,
               WriteCredentials(dir, std::string("basic ") + kUser + ":" + kPassword).string(),
               "--data-root",
               dir.string()};
+    if (token) {
+        for (auto& a : TokenArgs(dir)) o.args.push_back(std::move(a));
+        o.token = kToken;
+    }
     o.args.insert(o.args.end(), extra.begin(), extra.end());
+    return o;
+}
+
+// The same PACS over DIMSE: C-FIND, and C-MOVE to the daemon's own storage node.
+DaemonOptions DimseDaemon(const fs::path& dir) {
+    DaemonOptions o;
+    o.args = {"--pacs-dimse", "ORTHANC@127.0.0.1:" + std::to_string(kOrthancDicom), "--data-root",
+              dir.string()};
+    for (auto& a : TokenArgs(dir)) o.args.push_back(std::move(a));
+    for (auto& a : NodeArgs(dir)) o.args.push_back(std::move(a));
+    o.token = kToken;
     return o;
 }
 
 pb::SearchStudiesResponse Search(pb::PacsService::Stub& stub, pb::SearchStudiesRequest req,
                                  grpc::Status* status = nullptr) {
     pb::SearchStudiesResponse resp;
-    auto ctx = Ctx();
+    auto ctx = Ctx(30s, kToken);
     const grpc::Status s = stub.SearchStudies(ctx.get(), req, &resp);
     if (status) {
         *status = s;
@@ -412,7 +458,7 @@ TEST(PacsQuery, QidoFindsStudyByPatientNameAndDate) {
     pb::SearchSeriesRequest sreq;
     sreq.set_study_instance_uid(mr.study_uid);
     pb::SearchSeriesResponse series;
-    auto ctx = Ctx();
+    auto ctx = Ctx(30s, kToken);
     ASSERT_TRUE(pacs->SearchSeries(ctx.get(), sreq, &series).ok());
     ASSERT_EQ(series.series_size(), 1);
     EXPECT_EQ(series.series(0).series_instance_uid(), mr.series_uid);
@@ -422,14 +468,16 @@ TEST(PacsQuery, QidoFindsStudyByPatientNameAndDate) {
     EXPECT_EQ(series.series(0).instances(), mr.instances);
     EXPECT_EQ(series.series(0).local_instances(), 0);
     sreq.set_study_instance_uid("1.2.3/../../etc");
-    ctx = Ctx();
+    ctx = Ctx(30s, kToken);
     EXPECT_EQ(pacs->SearchSeries(ctx.get(), sreq, &series).error_code(),
               grpc::StatusCode::INVALID_ARGUMENT);
 
     // The same search over the browser's WebSocket.
     WsClient ws;
     ASSERT_TRUE(ws.Connect(d.http_port()));
-    ASSERT_TRUE(ws.Read());  // hello
+    ASSERT_TRUE(ws.Read());  // hello: a token is required
+    ws.SendText(std::string(R"({"hello": {"token": ")") + kToken + R"("}})");
+    ASSERT_TRUE(ws.Read());  // hello: authenticated
     ws.SendText(R"({"searchStudies": {"patientName": "doe*", "studyDateFrom": "20240101"}})");
     auto m = ws.Read(30s);
     ASSERT_TRUE(m && !m->binary);
@@ -449,8 +497,9 @@ TEST(PacsQuery, QidoFindsStudyByPatientNameAndDate) {
     for (const std::string& secret : {mr.patient_name, mr.patient_id, mr.accession}) {
         EXPECT_EQ(d.Log().find(secret), std::string::npos) << secret;
     }
-    auto metrics = HttpRequest(d.http_port(), "/metrics");
-    ASSERT_TRUE(metrics);
+    auto metrics = HttpRequest(d.http_port(), "/metrics", "GET",
+                               {{"Authorization", std::string("Bearer ") + kToken}});
+    ASSERT_TRUE(metrics && metrics->status == 200);
     EXPECT_EQ(metrics->body.find(mr.patient_id), std::string::npos);
 
     // Wrong credentials: PERMISSION_DENIED naming the flag; the local archive still answers
@@ -469,8 +518,9 @@ TEST(PacsQuery, QidoFindsStudyByPatientNameAndDate) {
     EXPECT_EQ(fallback.studies_size(), 0);
     EXPECT_EQ(fallback.warnings_size(), 1);
 
-    // A daemon on every interface without a token: no patient fields, no search by them.
-    DaemonOptions open = PacsDaemon(orthanc, dir, {"--host", "0.0.0.0"});
+    // A daemon without a token (its callers are not authenticated, even on loopback): no patient
+    // fields, no search by them.
+    DaemonOptions open = PacsDaemon(orthanc, dir, {}, false);
     Daemon anyone(TestName() + "_open", open);
     auto anon = pb::PacsService::NewStub(anyone.Channel());
     Search(*anon, ByName("doe*"), &st);
@@ -495,13 +545,13 @@ TEST(PacsQuery, WadoRetrieveEqualsFileLoad) {
     orthanc.Upload(mr);
     fs::copy(mr.folder, dir / "mr");
     const fs::path state = dir / "state";
-    DaemonOptions o = PacsDaemon(orthanc, dir);
+    DaemonOptions o = PacsDaemon(orthanc, dir, NodeArgs(dir));
     o.state_dir = state;
     pb::VolumeInfo retrieved;
     {
         Daemon d(TestName(), o);
         auto volumes = d.Volumes();
-        auto ctx = Ctx(60s);
+        auto ctx = Ctx(60s, kToken);
         std::unique_ptr<grpc::ClientReader<pb::LoadProgress>> reader(
             volumes->LoadVolumeWithProgress(ctx.get(), ByUid(mr)));
         pb::LoadProgress p;
@@ -515,8 +565,7 @@ TEST(PacsQuery, WadoRetrieveEqualsFileLoad) {
         }
         const grpc::Status st = reader->Finish();
         ASSERT_TRUE(st.ok()) << st.error_message() << "\n" << d.Log();
-        EXPECT_EQ(stages, (std::vector<std::string>{"querying", "retrieving", "reading", "storing",
-                                                    "done"}));
+        EXPECT_EQ(stages, (std::vector<std::string>{"querying", "retrieving", "reading", "done"}));
 
         // Every image archived under the shared layout; no temporary file left.
         const auto files = FilesUnder(state / "dicom" / mr.study_uid / mr.series_uid, ".dcm");
@@ -525,7 +574,7 @@ TEST(PacsQuery, WadoRetrieveEqualsFileLoad) {
 
         // The same folder loaded from disk is the same volume: same content id (SHA-256 over
         // geometry and voxels), same geometry; one volume listed.
-        const pb::VolumeInfo file = LoadOrDie(*volumes, "mr");
+        const pb::VolumeInfo file = LoadOrDie(*volumes, "mr", kToken);
         EXPECT_EQ(file.id(), retrieved.id());
         EXPECT_EQ(file.dims_size(), 3);
         for (int a = 0; a < 3; ++a) EXPECT_EQ(file.dims(a), retrieved.dims(a));
@@ -535,7 +584,7 @@ TEST(PacsQuery, WadoRetrieveEqualsFileLoad) {
         EXPECT_DOUBLE_EQ(retrieved.spacing().z(), 1.25);
         EXPECT_EQ(file.origin().DebugString(), retrieved.origin().DebugString());
         pb::ListVolumesResponse list;
-        ctx = Ctx();
+        ctx = Ctx(30s, kToken);
         ASSERT_TRUE(volumes->ListVolumes(ctx.get(), {}, &list).ok());
         EXPECT_EQ(list.volumes_size(), 1);
 
@@ -554,8 +603,17 @@ TEST(PacsQuery, WadoRetrieveEqualsFileLoad) {
         EXPECT_EQ(id.series_number(), 1);
         EXPECT_EQ(id.instances(), mr.instances);
 
+        // Orthanc pushes the same series to the daemon's storage node: still one volume (the
+        // archive drops the copies; the content address is the same).
+        orthanc.PushSeries(mr);
+        std::this_thread::sleep_for(2s);  // the storage node's quiet time (0.5 s), then assembly
+        ctx = Ctx(30s, kToken);
+        ASSERT_TRUE(volumes->ListVolumes(ctx.get(), {}, &list).ok());
+        EXPECT_EQ(list.volumes_size(), 1);
+        EXPECT_EQ(FilesUnder(state / "dicom", ".dcm").size(), files.size());
+
         // Asked again: from the archive, not the PACS (the log says which).
-        ctx = Ctx(60s);
+        ctx = Ctx(60s, kToken);
         pb::VolumeInfo again;
         ASSERT_TRUE(volumes->LoadVolume(ctx.get(), ByUid(mr), &again).ok());
         EXPECT_EQ(again.id(), retrieved.id());
@@ -569,11 +627,11 @@ TEST(PacsQuery, WadoRetrieveEqualsFileLoad) {
         // Unknown series and bad UIDs: clear errors.
         pb::LoadVolumeRequest unknown = ByUid(mr);
         unknown.set_series_uid("1.2.3.4");
-        ctx = Ctx(60s);
+        ctx = Ctx(60s, kToken);
         grpc::Status st2 = volumes->LoadVolume(ctx.get(), unknown, &again);
         EXPECT_EQ(st2.error_code(), grpc::StatusCode::NOT_FOUND) << st2.error_message();
         unknown.set_series_uid("../../etc");
-        ctx = Ctx(60s);
+        ctx = Ctx(60s, kToken);
         st2 = volumes->LoadVolume(ctx.get(), unknown, &again);
         EXPECT_EQ(st2.error_code(), grpc::StatusCode::INVALID_ARGUMENT) << st2.error_message();
         ASSERT_TRUE(d.Terminate() == 0);
@@ -581,16 +639,16 @@ TEST(PacsQuery, WadoRetrieveEqualsFileLoad) {
     // meta.json keeps the identity across a restart, and the PACS is not needed for an archived
     // series.
     orthanc.Kill();
-    o.args.resize(0);
+    o.args = TokenArgs(dir);
     Daemon d2(TestName() + "_restart", o);
     auto volumes = d2.Volumes();
     pb::GetVolumeRequest get;
     get.set_id(retrieved.id());
     pb::VolumeInfo info;
-    auto ctx = Ctx();
+    auto ctx = Ctx(30s, kToken);
     ASSERT_TRUE(volumes->GetVolume(ctx.get(), get, &info).ok());
     EXPECT_EQ(info.dicom().DebugString(), retrieved.dicom().DebugString());
-    ctx = Ctx(60s);
+    ctx = Ctx(60s, kToken);
     pb::VolumeInfo local;
     const grpc::Status st3 = volumes->LoadVolume(ctx.get(), ByUid(mr), &local);
     ASSERT_TRUE(st3.ok()) << st3.error_message();
@@ -616,7 +674,7 @@ TEST(PacsQuery, OrthancStoppedMidRetrieve) {
     Daemon d(TestName(), PacsDaemon(orthanc, dir));
     auto volumes = d.Volumes();
 
-    auto ctx = Ctx(120s);
+    auto ctx = Ctx(120s, kToken);
     std::unique_ptr<grpc::ClientReader<pb::LoadProgress>> reader(
         volumes->LoadVolumeWithProgress(ctx.get(), ByUid(ct)));
     pb::LoadProgress p;
@@ -636,15 +694,29 @@ TEST(PacsQuery, OrthancStoppedMidRetrieve) {
     EXPECT_NE(st.error_message().find("image(s)"), std::string::npos) << st.error_message();
 
     pb::ListVolumesResponse list;
-    auto lctx = Ctx();
+    auto lctx = Ctx(30s, kToken);
     ASSERT_TRUE(volumes->ListVolumes(lctx.get(), {}, &list).ok());
     EXPECT_EQ(list.volumes_size(), 0) << "a half volume is listed";
     EXPECT_TRUE(FilesUnder(d.state_dir() / "tmp", ".part").empty());
-    // A retrieve reaches the archive whole or not at all.
-    EXPECT_TRUE(FilesUnder(d.state_dir() / "dicom", ".dcm").empty());
+    // The images that arrived whole are archived; the series is not complete and says so.
+    const auto partial = FilesUnder(d.state_dir() / "dicom", ".dcm").size();
+    EXPECT_LT(partial, static_cast<std::size_t>(ct.instances));
+    auto pacs = pb::PacsService::NewStub(d.Channel());
+    pb::SearchSeriesRequest sreq;
+    sreq.set_study_instance_uid(ct.study_uid);
+    sreq.set_source(pb::SEARCH_SOURCE_LOCAL);
+    pb::SearchSeriesResponse local;
+    lctx = Ctx(30s, kToken);
+    ASSERT_TRUE(pacs->SearchSeries(lctx.get(), sreq, &local).ok());
+    if (partial > 0) {
+        ASSERT_EQ(local.series_size(), 1);
+        EXPECT_EQ(local.series(0).local_instances(), static_cast<std::int64_t>(partial));
+        EXPECT_EQ(local.series(0).volume_id(), "");
+        EXPECT_FALSE(local.series(0).local()) << "a half series is called complete";
+    }
 
     // While Orthanc is down: UNAVAILABLE again, naming the PACS.
-    ctx = Ctx(60s);
+    ctx = Ctx(60s, kToken);
     pb::VolumeInfo info;
     const grpc::Status down = volumes->LoadVolume(ctx.get(), ByUid(ct), &info);
     EXPECT_EQ(down.error_code(), grpc::StatusCode::UNAVAILABLE) << down.error_message();
@@ -654,7 +726,7 @@ TEST(PacsQuery, OrthancStoppedMidRetrieve) {
 
     // Orthanc back (same storage): the retry fetches the whole series.
     orthanc.Start();
-    ctx = Ctx(120s);
+    ctx = Ctx(120s, kToken);
     const grpc::Status again = volumes->LoadVolume(ctx.get(), ByUid(ct), &info);
     ASSERT_TRUE(again.ok()) << again.error_message() << "\n" << d.Log();
     EXPECT_EQ(info.dims(0), 512);
@@ -664,11 +736,95 @@ TEST(PacsQuery, OrthancStoppedMidRetrieve) {
     EXPECT_EQ(FilesUnder(d.state_dir() / "dicom" / ct.study_uid / ct.series_uid, ".dcm").size(),
               static_cast<std::size_t>(ct.instances));
     fs::create_symlink(ct.folder, dir / "ct");
-    const pb::VolumeInfo file = LoadOrDie(*volumes, "ct");
+    const pb::VolumeInfo file = LoadOrDie(*volumes, "ct", kToken);
     EXPECT_EQ(file.id(), info.id());
-    lctx = Ctx();
+    lctx = Ctx(30s, kToken);
     ASSERT_TRUE(volumes->ListVolumes(lctx.get(), {}, &list).ok());
     EXPECT_EQ(list.volumes_size(), 1);
+}
+
+// ---------------------------------------------------------------------------------------------
+// DIMSE: C-FIND at study and series level, C-MOVE to the daemon's own storage node.
+
+TEST(PacsQuery, DimseFindAndMoveEqualFileLoad) {
+    if (!InsidePrivateNetwork()) return;
+    RequireTools();
+    const fs::path dir = Scratch(TestName());
+    const Series mr = MakeSeries("mr");
+    Orthanc orthanc(dir / "orthanc");
+    orthanc.Upload(mr);
+    fs::copy(mr.folder, dir / "mr");
+    Daemon d(TestName(), DimseDaemon(dir));
+    auto pacs = pb::PacsService::NewStub(d.Channel());
+
+    pb::SearchStudiesRequest pacs_only = ByName("doe*");
+    pacs_only.set_source(pb::SEARCH_SOURCE_PACS);
+    const auto found = Search(*pacs, pacs_only);
+    ASSERT_EQ(found.studies_size(), 1) << d.Log();
+    const pb::StudyRecord& s = found.studies(0);
+    EXPECT_EQ(s.study_instance_uid(), mr.study_uid);
+    EXPECT_EQ(s.patient_name(), mr.patient_name);
+    EXPECT_EQ(s.patient_id(), mr.patient_id);
+    EXPECT_EQ(s.patient_birth_date(), mr.birth_date);
+    EXPECT_EQ(s.patient_sex(), mr.sex);
+    EXPECT_EQ(s.study_date(), mr.study_date);
+    EXPECT_EQ(s.accession_number(), mr.accession);
+    EXPECT_EQ(s.instances(), mr.instances);
+    EXPECT_EQ(s.series(), 1);
+    EXPECT_TRUE(s.on_pacs());
+    EXPECT_EQ(Search(*pacs, ByName("Nobody*")).studies_size(), 0);
+    EXPECT_EQ(Search(*pacs, ByDates("20240101", "20241231")).studies_size(), 1);
+    EXPECT_EQ(Search(*pacs, ByDates("20240101", "")).studies_size(), 1);
+    EXPECT_EQ(Search(*pacs, ByDates("20200101", "20201231")).studies_size(), 0);
+    pb::SearchStudiesRequest by_id;
+    by_id.set_patient_id(mr.patient_id);
+    EXPECT_EQ(Search(*pacs, by_id).studies_size(), 1);
+
+    pb::SearchSeriesRequest sreq;
+    sreq.set_study_instance_uid(mr.study_uid);
+    pb::SearchSeriesResponse series;
+    auto ctx = Ctx(30s, kToken);
+    ASSERT_TRUE(pacs->SearchSeries(ctx.get(), sreq, &series).ok());
+    ASSERT_EQ(series.series_size(), 1);
+    EXPECT_EQ(series.series(0).series_instance_uid(), mr.series_uid);
+    EXPECT_EQ(series.series(0).modality(), "MR");
+    EXPECT_EQ(series.series(0).series_description(), mr.series_description);
+    EXPECT_EQ(series.series(0).series_number(), 1);
+    EXPECT_EQ(series.series(0).instances(), mr.instances);
+    EXPECT_EQ(series.series(0).local_instances(), 0);
+
+    // C-MOVE: the images come in through the storage node; the volume is the file load's.
+    auto volumes = d.Volumes();
+    ctx = Ctx(120s, kToken);
+    std::unique_ptr<grpc::ClientReader<pb::LoadProgress>> reader(
+        volumes->LoadVolumeWithProgress(ctx.get(), ByUid(mr)));
+    pb::LoadProgress p;
+    std::vector<std::string> stages;
+    pb::VolumeInfo moved;
+    while (reader->Read(&p)) {
+        if (stages.empty() || stages.back() != p.stage()) stages.push_back(p.stage());
+        if (p.has_volume()) moved = p.volume();
+    }
+    const grpc::Status st = reader->Finish();
+    ASSERT_TRUE(st.ok()) << st.error_message() << "\n" << d.Log();
+    EXPECT_EQ(stages, (std::vector<std::string>{"querying", "retrieving", "reading", "done"}));
+    EXPECT_EQ(FilesUnder(d.state_dir() / "dicom" / mr.study_uid / mr.series_uid, ".dcm").size(),
+              static_cast<std::size_t>(mr.instances));
+    const pb::VolumeInfo file = LoadOrDie(*volumes, "mr", kToken);
+    EXPECT_EQ(file.id(), moved.id());
+    EXPECT_EQ(moved.dims(2), 40);
+    EXPECT_EQ(moved.dicom().series_instance_uid(), mr.series_uid);
+    EXPECT_EQ(moved.dicom().patient_id(), mr.patient_id);
+    std::this_thread::sleep_for(1500ms);  // the storage node assembles it too: the same volume
+    pb::ListVolumesResponse list;
+    ctx = Ctx(30s, kToken);
+    ASSERT_TRUE(volumes->ListVolumes(ctx.get(), {}, &list).ok());
+    EXPECT_EQ(list.volumes_size(), 1);
+    const std::string log = d.Log();
+    EXPECT_NE(log.find("from the PACS: 40 images"), std::string::npos) << log;
+    for (const std::string& secret : {mr.patient_name, mr.patient_id, mr.accession}) {
+        EXPECT_EQ(log.find(secret), std::string::npos) << secret;
+    }
 }
 
 }  // namespace
