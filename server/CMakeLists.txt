@@ -18,7 +18,8 @@ target_compile_definitions(surlens_server_lib
 target_link_libraries(surlens_server_lib
   PUBLIC SurLens::backends SurLens::proto SurLens::grpc_reflection OpenSSL::SSL OpenSSL::Crypto Threads::Threads
   PRIVATE SurLens::warnings)
-# The DICOM storage node (dicom_scp.cpp, dicom_archive.cpp): DCMTK's network and data modules.
+# The DICOM storage node (dicom_scp.cpp, dicom_archive.cpp) and PACS query/retrieve
+# (pacs_dimse.cpp, pacs_service.cpp): DCMTK's network and data modules.
 target_link_libraries(surlens_server_lib PRIVATE DCMTK::dcmnet DCMTK::dcmdata)
 
 if(TARGET surlens_cuda)
@@ -28,6 +29,3 @@ endif()
 
 add_executable(surlens-server main.cpp)
 target_link_libraries(surlens-server PRIVATE surlens_server_lib SurLens::warnings)
-
-# PACS query/retrieve (DICOM headers of archived instances, DIMSE C-FIND/C-GET).
-target_link_libraries(surlens_server_lib PRIVATE DCMTK::dcmdata DCMTK::dcmnet)

@@ -10,6 +10,7 @@
 #include <boost/beast/http.hpp>
 #include <boost/beast/ssl.hpp>
 #include <boost/json.hpp>
+#include <algorithm>
 #include <cctype>
 #include <fstream>
 #include <random>

@@ -14,6 +14,7 @@
 
 #include <boost/json.hpp>
 #include <fstream>
+#include <regex>
 #include <thread>
 
 #include "server/dicomweb_client.h"
@@ -62,7 +63,8 @@ bool InsidePrivateNetwork() {
     const std::string self = fs::read_symlink("/proc/self/exe").string();
     const std::string cmd =
         "SURLENS_PACS_NETNS=1 /usr/bin/unshare -n /bin/sh -c "
-        "'/usr/sbin/ip link set lo up && exec \"$0\" --gtest_filter=\"$1\"' " +
+        "'/usr/sbin/ip link set lo up && exec \"$0\" --gtest_also_run_disabled_tests "
+        "--gtest_filter=\"$1\"' " +
         Quote(self) + " " + Quote(filter) + " >" + Quote(out.string()) + " 2>&1";
     const int rc = std::system(cmd.c_str());
     const std::string log = ReadFile(out);
@@ -824,6 +826,106 @@ TEST(PacsQuery, DimseFindAndMoveEqualFileLoad) {
     EXPECT_NE(log.find("from the PACS: 40 images"), std::string::npos) << log;
     for (const std::string& secret : {mr.patient_name, mr.patient_id, mr.accession}) {
         EXPECT_EQ(log.find(secret), std::string::npos) << secret;
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// Figures for docs/BENCHMARKS.md (run by hand: --gtest_also_run_disabled_tests
+// --gtest_filter=PacsQuery.DISABLED_BenchCtRetrieveToFirstFrame). QIDO search latency, and the
+// 512 x 512 x 200 CT from the click (LoadVolumeWithProgress by UID) to the first rendered frame,
+// split by the progress stages and the daemon's own log; Orthanc's raw answers as the baseline.
+
+double MsSince(std::chrono::steady_clock::time_point t0) {
+    return std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+}
+
+double Median(std::vector<double> v) {
+    std::sort(v.begin(), v.end());
+    return v.empty() ? 0 : v[v.size() / 2];
+}
+
+TEST(PacsQuery, DISABLED_BenchCtRetrieveToFirstFrame) {
+    if (!InsidePrivateNetwork()) return;
+    RequireTools();
+    const fs::path dir = Scratch(TestName());
+    const Series ct = MakeSeries("ct");
+    Orthanc orthanc(dir / "orthanc");
+    orthanc.Upload(ct);
+
+    // Baselines: Orthanc's QIDO answer and its WADO-RS body, fetched by the harness's client.
+    std::vector<double> raw_qido, raw_wado;
+    std::size_t body_bytes = 0;
+    for (int i = 0; i < 10; ++i) {
+        const auto t0 = std::chrono::steady_clock::now();
+        auto r = HttpRequest(kOrthancHttp, "/dicom-web/studies?PatientName=roe*", "GET",
+                             {{"Authorization", kBasic}, {"Accept", "application/dicom+json"}});
+        raw_qido.push_back(MsSince(t0));
+        ASSERT_TRUE(r && r->status == 200);
+    }
+    for (int i = 0; i < 3; ++i) {
+        const auto t0 = std::chrono::steady_clock::now();
+        auto r = HttpRequest(
+            kOrthancHttp, "/dicom-web/studies/" + ct.study_uid + "/series/" + ct.series_uid, "GET",
+            {{"Authorization", kBasic},
+             {"Accept", "multipart/related; type=\"application/dicom\""}});
+        raw_wado.push_back(MsSince(t0));
+        ASSERT_TRUE(r && r->status == 200);
+        body_bytes = r->body.size();
+    }
+    std::cout << "BENCH orthanc qido_ms(median of 10)=" << Median(raw_qido)
+              << " wado_body_ms(median of 3)=" << Median(raw_wado) << " body_bytes=" << body_bytes
+              << "\n";
+
+    for (int run = 0; run < 3; ++run) {
+        DaemonOptions o = PacsDaemon(orthanc, dir);
+        o.state_dir = dir / ("state" + std::to_string(run));  // cold: nothing archived
+        Daemon d(TestName() + std::to_string(run), o);
+        auto pacs = pb::PacsService::NewStub(d.Channel());
+        std::vector<double> qido;
+        for (int i = 0; i < 10; ++i) {
+            pb::SearchStudiesRequest req = ByName("roe*");
+            req.set_source(pb::SEARCH_SOURCE_PACS);
+            const auto t0 = std::chrono::steady_clock::now();
+            ASSERT_EQ(Search(*pacs, req).studies_size(), 1);
+            qido.push_back(MsSince(t0));
+        }
+        auto volumes = d.Volumes();
+        auto render = d.Renders();
+        const auto click = std::chrono::steady_clock::now();
+        auto ctx = Ctx(120s, kToken);
+        std::unique_ptr<grpc::ClientReader<pb::LoadProgress>> reader(
+            volumes->LoadVolumeWithProgress(ctx.get(), ByUid(ct)));
+        pb::LoadProgress p;
+        std::map<std::string, double> first_seen;  // stage -> ms since the click
+        pb::VolumeInfo info;
+        while (reader->Read(&p)) {
+            first_seen.emplace(p.stage(), MsSince(click));
+            if (p.has_volume()) info = p.volume();
+        }
+        ASSERT_TRUE(reader->Finish().ok()) << d.Log();
+        const double loaded = MsSince(click);
+        pb::RenderRequest rr;
+        *rr.mutable_scene() = SmallScene(info.id(), 512, 512, pb::QUALITY_INTERACTIVE);
+        pb::Frame f;
+        const auto t_render = std::chrono::steady_clock::now();
+        auto rctx = Ctx(60s, kToken);
+        ASSERT_TRUE(render->Render(rctx.get(), rr, &f).ok());
+        const double render_ms = MsSince(t_render);
+        const double first_frame = MsSince(click);
+        std::smatch m;
+        const std::string log = d.Log();
+        ASSERT_TRUE(std::regex_search(log, m,
+                                      std::regex("query ([0-9.]+) ms, retrieve ([0-9.]+) ms, read "
+                                                 "([0-9.]+) ms, store ([0-9.]+) ms")))
+            << log;
+        std::cout << "BENCH run " << run << " qido_ms(median of 10)=" << Median(qido)
+                  << " | click->first frame " << first_frame << " ms: query " << m[1]
+                  << ", retrieve " << m[2] << ", parse " << m[3] << ", assemble " << m[4]
+                  << " (daemon log); stages at " << first_seen["retrieving"] << "/"
+                  << first_seen["reading"] << "/" << loaded << " ms; render " << render_ms
+                  << " ms (render " << f.stats().render_ms() << ", encode " << f.stats().encode_ms()
+                  << ", " << f.stats().backend() << ")\n";
+        EXPECT_EQ(info.dims(2), 200);
     }
 }
 
