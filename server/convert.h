@@ -5,6 +5,7 @@
 #include <memory>
 #include <string>
 
+#include "renderer/io/reader.h"
 #include "renderer/mesh/mesh.h"
 #include "renderer/renderer.h"
 #include "renderer/slice.h"
@@ -27,6 +28,7 @@ void ToProto(const Histogram& h, pb::Histogram* out);
 // The histogram is filled only when `with_histogram` (GetVolume). `dicom` (UIDs and identifying
 // fields) is set for DICOM series; its patient fields only after SetPatientFieldsShown(true).
 void ToProto(const VolumeEntry& e, bool with_histogram, pb::VolumeInfo* out);
+void ToProto(const io::DicomSeriesInfo& s, pb::DicomSeriesInfo* out);
 // Whether VolumeInfo.dicom carries the patient fields (name, ID, birth date, sex); set once by the
 // daemon at start-up (server/pacs_service.h: PatientFieldsAllowed). Off until then.
 void SetPatientFieldsShown(bool shown);
