@@ -35,9 +35,17 @@ inline constexpr Prerequisite kAdmesh{"admesh", "command -v admesh", "admesh"};
 inline constexpr Prerequisite kDcmtkTools{"DCMTK's command-line tools (dcmcjpeg, dcmcjpls)",
                                           "command -v dcmcjpeg && command -v dcmcjpls", "dcmtk"};
 inline constexpr Prerequisite kOpenssl{"the openssl command", "command -v openssl", "openssl"};
+inline constexpr Prerequisite kOrthanc{"Orthanc", "test -x /usr/sbin/Orthanc", "orthanc"};
+inline constexpr Prerequisite kOrthancDicomWeb{
+    "Orthanc's DICOMweb plugin", "test -f /usr/share/orthanc/plugins/libOrthancDicomWeb.so",
+    "orthanc-dicomweb"};
+// Orthanc listens on every interface: tests run it in a private network namespace.
+inline constexpr Prerequisite kUnshare{"unshare", "test -x /usr/bin/unshare", "util-linux"};
+inline constexpr Prerequisite kIp{"the ip command", "test -x /usr/sbin/ip", "iproute2"};
 
 inline constexpr Prerequisite kAllPrerequisites[] = {
-    kPython, kNumpy, kPydicom, kPillow, kVtkPython, kAdmesh, kDcmtkTools, kOpenssl,
+    kPython,     kNumpy,   kPydicom, kPillow,          kVtkPython, kAdmesh,
+    kDcmtkTools, kOpenssl, kOrthanc, kOrthancDicomWeb, kUnshare,   kIp,
 };
 
 // Empty when `p` is there; otherwise one sentence naming the package to install.

@@ -20,6 +20,7 @@
 #include "server/dicomweb_client.h"
 #include "server/multipart.h"
 #include "tests/integration/harness.h"
+#include "tests/prerequisites.h"
 
 namespace surlens::itest {
 namespace {
@@ -50,12 +51,10 @@ bool InNamespace() { return std::getenv("SURLENS_PACS_NETNS") != nullptr; }
 // Runs this test again inside `unshare -n`; true when this process is the one inside.
 bool InsidePrivateNetwork() {
     if (InNamespace()) return true;
-    for (const auto& [tool, pkg] :
-         {std::pair{"/usr/bin/unshare", "util-linux"}, std::pair{"/usr/sbin/ip", "iproute2"}}) {
-        if (!fs::exists(tool)) {
-            ADD_FAILURE() << tool << " is missing: apt-get install " << pkg;
-            return false;
-        }
+    const auto have = test::Have({test::kUnshare, test::kIp});
+    if (!have) {
+        ADD_FAILURE() << have.message();
+        return false;
     }
     const auto* info = ::testing::UnitTest::GetInstance()->current_test_info();
     const std::string filter = std::string(info->test_suite_name()) + "." + info->name();
@@ -79,14 +78,8 @@ bool InsidePrivateNetwork() {
 }
 
 void RequireTools() {
-    for (const auto& [tool, pkg] :
-         {std::pair{kOrthanc, "orthanc"}, std::pair{kDicomWebPlugin, "orthanc-dicomweb"},
-          std::pair{kPython, "python3"}}) {
-        ASSERT_TRUE(fs::exists(tool)) << tool << " is missing: apt-get install " << pkg;
-    }
-    ASSERT_EQ(
-        std::system((std::string(kPython) + " -c 'import pydicom, numpy' 2>/dev/null").c_str()), 0)
-        << "pydicom or numpy is missing: apt-get install python3-pydicom python3-numpy";
+    ASSERT_TRUE(test::Have(
+        {test::kOrthanc, test::kOrthancDicomWeb, test::kPython, test::kNumpy, test::kPydicom}));
 }
 
 // The test series, written once per build tree (the script's output is deterministic).
@@ -484,16 +477,16 @@ TEST(PacsQuery, QidoFindsStudyByPatientNameAndDate) {
     auto m = ws.Read(30s);
     ASSERT_TRUE(m && !m->binary);
     auto msg = ParseServerMessage(m->data);
-    ASSERT_TRUE(msg && msg->has_studies()) << m->data;
-    ASSERT_EQ(msg->studies().studies_size(), 1);
-    EXPECT_EQ(msg->studies().studies(0).patient_name(), mr.patient_name);
+    ASSERT_TRUE(msg && msg->has_study_results()) << m->data;
+    ASSERT_EQ(msg->study_results().studies_size(), 1);
+    EXPECT_EQ(msg->study_results().studies(0).patient_name(), mr.patient_name);
     ws.SendText(R"({"searchSeries": {"studyInstanceUid": ")" + mr.study_uid + R"("}})");
     m = ws.Read(30s);
     ASSERT_TRUE(m);
     msg = ParseServerMessage(m->data);
-    ASSERT_TRUE(msg && msg->has_series()) << m->data;
-    ASSERT_EQ(msg->series().series_size(), 1);
-    EXPECT_EQ(msg->series().series(0).instances(), mr.instances);
+    ASSERT_TRUE(msg && msg->has_series_results()) << m->data;
+    ASSERT_EQ(msg->series_results().series_size(), 1);
+    EXPECT_EQ(msg->series_results().series(0).instances(), mr.instances);
 
     // Patient identifiers never reach the log.
     for (const std::string& secret : {mr.patient_name, mr.patient_id, mr.accession}) {
