@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <sstream>
+#include <string_view>
 
 #include "dcmtk/config/osconfig.h"  // must come first among the DCMTK headers
 #include "dcmtk/dcmdata/dcdeftag.h"
@@ -250,7 +251,8 @@ class DimseClient final : public PacsClient {
             scu->abortAssociation();
             Fail(ErrorCode::kUnavailable,
                  "the PACS " + display_ + " does not offer Study Root query/retrieve (" +
-                     std::string(model == UID_FINDStudyRootQueryRetrieveInformationModel
+                     std::string(std::string_view(model) ==
+                                         UID_FINDStudyRootQueryRetrieveInformationModel
                                      ? "C-FIND"
                                      : "C-MOVE") +
                      ").");

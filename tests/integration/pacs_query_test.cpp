@@ -730,7 +730,7 @@ TEST(PacsQuery, OrthancStoppedMidRetrieve) {
     EXPECT_EQ(info.scalar_type(), pb::SCALAR_TYPE_I16);
     EXPECT_EQ(FilesUnder(d.state_dir() / "dicom" / ct.study_uid / ct.series_uid, ".dcm").size(),
               static_cast<std::size_t>(ct.instances));
-    fs::create_symlink(ct.folder, dir / "ct");
+    fs::copy(ct.folder, dir / "ct");  // a link out of the data root would be refused
     const pb::VolumeInfo file = LoadOrDie(*volumes, "ct", kToken);
     EXPECT_EQ(file.id(), info.id());
     lctx = Ctx(30s, kToken);
@@ -869,7 +869,7 @@ TEST(PacsQuery, DISABLED_BenchCtRetrieveToFirstFrame) {
               << " wado_body_ms(median of 3)=" << Median(raw_wado) << " body_bytes=" << body_bytes
               << "\n";
 
-    for (int run = 0; run < 3; ++run) {
+    for (int run = 0; run < 2; ++run) {
         DaemonOptions o = PacsDaemon(orthanc, dir);
         o.state_dir = dir / ("state" + std::to_string(run));  // cold: nothing archived
         Daemon d(TestName() + std::to_string(run), o);
