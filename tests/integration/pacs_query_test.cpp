@@ -826,7 +826,7 @@ TEST(PacsQuery, DimseFindAndMoveEqualFileLoad) {
 // Figures for docs/BENCHMARKS.md (run by hand: --gtest_also_run_disabled_tests
 // --gtest_filter=PacsQuery.DISABLED_BenchCtRetrieveToFirstFrame). QIDO search latency, and the
 // 512 x 512 x 200 CT from the click (LoadVolumeWithProgress by UID) to the first rendered frame,
-// split by the progress stages and the daemon's own log; Orthanc's raw answers as the baseline.
+// split by the progress stages and the daemon's own log; Orthanc's raw QIDO answer as the baseline.
 
 double MsSince(std::chrono::steady_clock::time_point t0) {
     return std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
@@ -845,9 +845,8 @@ TEST(PacsQuery, DISABLED_BenchCtRetrieveToFirstFrame) {
     Orthanc orthanc(dir / "orthanc");
     orthanc.Upload(ct);
 
-    // Baselines: Orthanc's QIDO answer and its WADO-RS body, fetched by the harness's client.
-    std::vector<double> raw_qido, raw_wado;
-    std::size_t body_bytes = 0;
+    // Baseline: Orthanc's QIDO answer fetched by the harness's HTTP client.
+    std::vector<double> raw_qido;
     for (int i = 0; i < 10; ++i) {
         const auto t0 = std::chrono::steady_clock::now();
         auto r = HttpRequest(kOrthancHttp, "/dicom-web/studies?PatientName=roe*", "GET",
@@ -855,19 +854,7 @@ TEST(PacsQuery, DISABLED_BenchCtRetrieveToFirstFrame) {
         raw_qido.push_back(MsSince(t0));
         ASSERT_TRUE(r && r->status == 200);
     }
-    for (int i = 0; i < 3; ++i) {
-        const auto t0 = std::chrono::steady_clock::now();
-        auto r = HttpRequest(
-            kOrthancHttp, "/dicom-web/studies/" + ct.study_uid + "/series/" + ct.series_uid, "GET",
-            {{"Authorization", kBasic},
-             {"Accept", "multipart/related; type=\"application/dicom\""}});
-        raw_wado.push_back(MsSince(t0));
-        ASSERT_TRUE(r && r->status == 200);
-        body_bytes = r->body.size();
-    }
-    std::cout << "BENCH orthanc qido_ms(median of 10)=" << Median(raw_qido)
-              << " wado_body_ms(median of 3)=" << Median(raw_wado) << " body_bytes=" << body_bytes
-              << "\n";
+    std::cout << "BENCH orthanc qido_ms(median of 10)=" << Median(raw_qido) << "\n";
 
     for (int run = 0; run < 2; ++run) {
         DaemonOptions o = PacsDaemon(orthanc, dir);
