@@ -241,11 +241,18 @@ void WebSocketSession<Stream>::Handle(const std::string& text) {
                 post(std::move(out), true);
             });
             return;
+        case pb::ClientMessage::kPing: {
+            // Answered at once on this strand, whatever the render workers are doing.
+            pb::ServerMessage pong;
+            pong.mutable_pong();
+            Enqueue(Out{ServerMessageJson(pong), false, "", false});
+            return;
+        }
         default:
             SendError(core_.Count({grpc::StatusCode::INVALID_ARGUMENT,
                                    "message: empty; send one of hello, update, slice, "
                                    "listVolumes, getVolume, loadVolume, listSeries, "
-                                   "searchStudies, searchSeries."}));
+                                   "searchStudies, searchSeries, ping."}));
             return;
     }
 }

@@ -35,17 +35,25 @@ inline constexpr Prerequisite kAdmesh{"admesh", "command -v admesh", "admesh"};
 inline constexpr Prerequisite kDcmtkTools{"DCMTK's command-line tools (dcmcjpeg, dcmcjpls)",
                                           "command -v dcmcjpeg && command -v dcmcjpls", "dcmtk"};
 inline constexpr Prerequisite kOpenssl{"the openssl command", "command -v openssl", "openssl"};
-inline constexpr Prerequisite kOrthanc{"Orthanc", "test -x /usr/sbin/Orthanc", "orthanc"};
+// The DICOM network tools: senders (storescu, echoscu) and DCMTK's own receiver (storescp).
+inline constexpr Prerequisite kDcmtkNetwork{
+    "DCMTK's network tools (storescu, echoscu, storescp)",
+    "command -v storescu && command -v echoscu && command -v storescp", "dcmtk"};
+inline constexpr Prerequisite kDcmtkConvert{
+    "DCMTK's dcmconv, dcmcrle and dcmdump",
+    "command -v dcmconv && command -v dcmcrle && command -v dcmdump", "dcmtk"};
+inline constexpr Prerequisite kOrthanc{"Orthanc", "test -x /usr/sbin/Orthanc || command -v Orthanc",
+                                       "orthanc"};
+// Orthanc binds every interface: its tests run it in a private network namespace.
+inline constexpr Prerequisite kUnshare{"unshare", "command -v unshare", "util-linux"};
+inline constexpr Prerequisite kIproute{"the ip command", "command -v ip", "iproute2"};
 inline constexpr Prerequisite kOrthancDicomWeb{
     "Orthanc's DICOMweb plugin", "test -f /usr/share/orthanc/plugins/libOrthancDicomWeb.so",
     "orthanc-dicomweb"};
-// Orthanc listens on every interface: tests run it in a private network namespace.
-inline constexpr Prerequisite kUnshare{"unshare", "test -x /usr/bin/unshare", "util-linux"};
-inline constexpr Prerequisite kIp{"the ip command", "test -x /usr/sbin/ip", "iproute2"};
 
 inline constexpr Prerequisite kAllPrerequisites[] = {
-    kPython,     kNumpy,   kPydicom, kPillow,          kVtkPython, kAdmesh,
-    kDcmtkTools, kOpenssl, kOrthanc, kOrthancDicomWeb, kUnshare,   kIp,
+    kPython,  kNumpy,        kPydicom,      kPillow,  kVtkPython, kAdmesh,  kDcmtkTools,
+    kOpenssl, kDcmtkNetwork, kDcmtkConvert, kOrthanc, kUnshare,   kIproute, kOrthancDicomWeb,
 };
 
 // Empty when `p` is there; otherwise one sentence naming the package to install.

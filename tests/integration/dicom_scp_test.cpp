@@ -6,11 +6,13 @@
 // "The same volume" below means the same volume id: the id is the SHA-256 of the geometry, the
 // scalar type, the rescale and every voxel byte (server/volume_store.h), so equal ids are equal
 // geometry and voxels; dims, spacing and origin are compared as well to say what differs.
+#include <arpa/inet.h>
 #include <fcntl.h>
 #include <gtest/gtest.h>
 #include <openssl/evp.h>
 #include <signal.h>
 #include <spawn.h>
+#include <sys/socket.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -26,6 +28,7 @@
 
 #include "renderer/io/reader.h"
 #include "tests/integration/harness.h"
+#include "tests/prerequisites.h"
 
 extern char** environ;
 
@@ -55,26 +58,16 @@ Ran Shell(const std::string& cmd) {
     return r;
 }
 
-bool Have(const std::string& program) {
-    return Shell("command -v '" + program + "' >/dev/null").rc == 0;
-}
-
-// Fails the test (returning from it) when a helper program is missing.
-#define REQUIRE_PROGRAM(program, package)                                                   \
-    do {                                                                                    \
-        if (!Have(program)) {                                                               \
-            FAIL() << (program) << " is missing: install the Debian package " << (package); \
-        }                                                                                   \
-    } while (0)
-
-#define REQUIRE_PYDICOM()                                                                     \
-    do {                                                                                      \
-        REQUIRE_PROGRAM("/usr/bin/python3", "python3");                                       \
-        if (Shell("/usr/bin/python3 -c 'import numpy, pydicom'").rc != 0) {                   \
-            FAIL() << "python3 cannot import numpy and pydicom: install the Debian packages " \
-                      "python3-numpy and python3-pydicom";                                    \
-        }                                                                                     \
-    } while (0)
+using test::Have;
+using test::kDcmtkConvert;
+using test::kDcmtkNetwork;
+using test::kDcmtkTools;
+using test::kIproute;
+using test::kNumpy;
+using test::kOrthanc;
+using test::kPydicom;
+using test::kPython;
+using test::kUnshare;
 
 const fs::path kFixtures = fs::path(SURLENS_SOURCE_DIR) / "tests" / "fixtures";
 
@@ -182,9 +175,7 @@ DaemonOptions Receiver(const fs::path& series_root, std::vector<std::string> ext
 // 1. storescu -> SurLens: the volume appears, equal to loading the folder from disk.
 
 TEST(DicomScp, StorescuSeriesBecomesTheVolumeOfTheFolder) {
-    REQUIRE_PROGRAM("storescu", "dcmtk");
-    REQUIRE_PROGRAM("echoscu", "dcmtk");
-    REQUIRE_PYDICOM();
+    ASSERT_TRUE(Have({kDcmtkNetwork, kPython, kNumpy, kPydicom}));
     const fs::path series = Scratch(TestName() + "-series");
     MakeSeries(series, "axial ct");
     Daemon d(TestName(), Receiver(series, {"--dicom-accept-any"}));
@@ -232,12 +223,7 @@ TEST(DicomScp, StorescuSeriesBecomesTheVolumeOfTheFolder) {
 // The usual transfer syntaxes: each lossless encoding of the same series gives the same volume
 // (one daemon each, since a second copy of an SOP instance is dropped as a duplicate).
 TEST(DicomScp, CompressedTransferSyntaxesGiveTheSameVolume) {
-    REQUIRE_PROGRAM("storescu", "dcmtk");
-    REQUIRE_PROGRAM("dcmcrle", "dcmtk");
-    REQUIRE_PROGRAM("dcmcjpls", "dcmtk");
-    REQUIRE_PROGRAM("dcmcjpeg", "dcmtk");
-    REQUIRE_PROGRAM("dcmconv", "dcmtk");
-    REQUIRE_PYDICOM();
+    ASSERT_TRUE(Have({kDcmtkNetwork, kDcmtkConvert, kDcmtkTools, kPython, kNumpy, kPydicom}));
     const fs::path series = Scratch(TestName() + "-series");
     MakeSeries(series, "ct");
     struct Variant {
@@ -286,7 +272,7 @@ TEST(DicomScp, CompressedTransferSyntaxesGiveTheSameVolume) {
 
 // pydicom's test files, one series each: the received volume equals the file loaded from disk.
 TEST(DicomScp, PydicomTestFilesBecomeTheirVolumes) {
-    REQUIRE_PROGRAM("storescu", "dcmtk");
+    ASSERT_TRUE(Have({kDcmtkNetwork}));
     const fs::path root = Scratch(TestName() + "-files");
     // Explicit LE CT, big endian MR, RLE MR, JPEG extended (12-bit), deflated.
     const std::vector<std::pair<std::string, std::string>> files = {
@@ -336,9 +322,7 @@ TEST(DicomScp, PydicomTestFilesBecomeTheirVolumes) {
 // Faults.
 
 TEST(DicomScp, UnknownCallingAeCalledAeAndHostAreRefused) {
-    REQUIRE_PROGRAM("storescu", "dcmtk");
-    REQUIRE_PROGRAM("echoscu", "dcmtk");
-    REQUIRE_PYDICOM();
+    ASSERT_TRUE(Have({kDcmtkNetwork, kPython, kNumpy, kPydicom}));
     const fs::path series = Scratch(TestName() + "-series");
     MakeSeries(series, "ct");
     {
@@ -393,8 +377,7 @@ TEST(DicomScp, BadPeersFileOrAeTitleStopsTheStart) {
 }
 
 TEST(DicomScp, MalformedInstancesAreRefusedAndTheRestKept) {
-    REQUIRE_PROGRAM("storescu", "dcmtk");
-    REQUIRE_PYDICOM();
+    ASSERT_TRUE(Have({kDcmtkNetwork, kPython, kNumpy, kPydicom}));
     const fs::path series = Scratch(TestName() + "-series");
     MakeSeries(series, "axial");
     const fs::path mixed = series / "mixed";
@@ -443,8 +426,7 @@ TEST(DicomScp, MalformedInstancesAreRefusedAndTheRestKept) {
 }
 
 TEST(DicomScp, AbortedAssociationLeavesTheSeriesUnlistedUntilCompleted) {
-    REQUIRE_PROGRAM("storescu", "dcmtk");
-    REQUIRE_PYDICOM();
+    ASSERT_TRUE(Have({kDcmtkNetwork, kPython, kNumpy, kPydicom}));
     const fs::path series = Scratch(TestName() + "-series");
     MakeSeries(series, "axial");
     const fs::path half = series / "half";
@@ -471,8 +453,7 @@ TEST(DicomScp, AbortedAssociationLeavesTheSeriesUnlistedUntilCompleted) {
 }
 
 TEST(DicomScp, LateInstancesAssembleTheSeriesAgain) {
-    REQUIRE_PROGRAM("storescu", "dcmtk");
-    REQUIRE_PYDICOM();
+    ASSERT_TRUE(Have({kDcmtkNetwork, kPython, kNumpy, kPydicom}));
     const fs::path series = Scratch(TestName() + "-series");
     MakeSeries(series, "axial");
     const fs::path first = series / "first", rest = series / "rest";
@@ -498,8 +479,7 @@ TEST(DicomScp, LateInstancesAssembleTheSeriesAgain) {
 }
 
 TEST(DicomScp, QuotaAnswersA700AndKeepsWhatWasStored) {
-    REQUIRE_PROGRAM("storescu", "dcmtk");
-    REQUIRE_PYDICOM();
+    ASSERT_TRUE(Have({kDcmtkNetwork, kPython, kNumpy, kPydicom}));
     const fs::path series = Scratch(TestName() + "-series");
     MakeSeries(series, "axial");
     const fs::path state = Scratch(TestName() + "-state");
@@ -543,8 +523,7 @@ TEST(DicomScp, QuotaAnswersA700AndKeepsWhatWasStored) {
 }
 
 TEST(DicomScp, OversizedInstanceEndsTheAssociationAndIsNotStored) {
-    REQUIRE_PROGRAM("storescu", "dcmtk");
-    REQUIRE_PYDICOM();
+    ASSERT_TRUE(Have({kDcmtkNetwork, kPython, kNumpy, kPydicom}));
     const fs::path series = Scratch(TestName() + "-series");
     MakeSeries(series, "axial");  // ~22 KB per instance
     Daemon d(TestName(),
@@ -562,9 +541,98 @@ TEST(DicomScp, OversizedInstanceEndsTheAssociationAndIsNotStored) {
     EXPECT_EQ(echo.rc, 0) << echo.out;
 }
 
+// A raw TCP connection to the DICOM port (-1 on failure).
+int Connect(int port) {
+    const int fd = ::socket(AF_INET, SOCK_STREAM, 0);
+    sockaddr_in a{};
+    a.sin_family = AF_INET;
+    a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+    a.sin_port = htons(static_cast<std::uint16_t>(port));
+    if (fd >= 0 && ::connect(fd, reinterpret_cast<sockaddr*>(&a), sizeof a) == 0) return fd;
+    if (fd >= 0) ::close(fd);
+    return -1;
+}
+
+// Peers that connect and then send nothing, or half an association request, must not hold up
+// the others: DCMTK reads the request on the accepting thread, with a 10 s ACSE timeout each.
+TEST(DicomScp, SilentConnectionsDoNotHoldUpOtherSenders) {
+    ASSERT_TRUE(Have({kDcmtkNetwork}));
+    Daemon d(TestName(), Receiver(Scratch(TestName() + "-root"), {"--dicom-accept-any"}));
+    const int port = DicomPort(d);
+    std::vector<int> silent;
+    for (int i = 0; i < 4; ++i) {
+        const int fd = Connect(port);
+        ASSERT_GE(fd, 0);
+        silent.push_back(fd);
+    }
+    // An A-ASSOCIATE-RQ header announcing 200 bytes, then nothing more.
+    const unsigned char half[] = {0x01, 0x00, 0x00, 0x00, 0x00, 0xc8, 0x00, 0x01};
+    ASSERT_EQ(::send(silent[0], half, sizeof half, 0), static_cast<ssize_t>(sizeof half));
+    // A connection that hangs up halfway.
+    const int gone = Connect(port);
+    ASSERT_GE(gone, 0);
+    ASSERT_EQ(::send(gone, half, 3, 0), 3);
+    ::close(gone);
+    std::this_thread::sleep_for(100ms);
+    for (int i = 0; i < 3; ++i) {
+        const auto t0 = std::chrono::steady_clock::now();
+        const Ran echo = Shell("TCP_NODELAY=1 echoscu -to 5 -ta 5 -aec SURLENS 127.0.0.1 " +
+                               std::to_string(port));
+        const double s =
+            std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+        EXPECT_EQ(echo.rc, 0) << echo.out;
+        EXPECT_LT(s, 1.0) << "the echo waited behind the silent connections";
+    }
+    for (const int fd : silent) ::close(fd);
+    // The daemon still serves after they are gone.
+    EXPECT_EQ(Shell("echoscu -aec SURLENS 127.0.0.1 " + std::to_string(port)).rc, 0);
+    ExpectNoPatientData(d.Log());
+}
+
+// --dicom-max-associations: one more is rejected "local limit exceeded" while the others run,
+// and served once they are done.
+TEST(DicomScp, AssociationLimitRejectsTheOneTooMany) {
+    ASSERT_TRUE(Have({kDcmtkNetwork, kPython, kNumpy, kPydicom}));
+    const fs::path series = Scratch(TestName() + "-series");
+    MakeSeries(series, "axial");
+    Daemon d(TestName(), Receiver(series, {"--dicom-accept-any", "--dicom-max-associations", "1"}));
+    const int port = DicomPort(d);
+    // Nagle's algorithm left on on the sender: ~40 ms per instance, so the association lasts
+    // more than a second.
+    const fs::path log = Scratch(TestName() + "-sender") / "storescu.log";
+    const std::string cmd = "(storescu -aec SURLENS +sd +r 127.0.0.1 " + std::to_string(port) +
+                            " '" + (series / "axial").string() + "' >'" + log.string() +
+                            "' 2>&1; echo $? >'" + log.string() + ".rc') &";
+    ASSERT_EQ(std::system(cmd.c_str()), 0);
+    const auto deadline = std::chrono::steady_clock::now() + 10s;
+    while (ArchivedFiles(d.state_dir()).empty() && std::chrono::steady_clock::now() < deadline) {
+        std::this_thread::sleep_for(5ms);
+    }
+    ASSERT_FALSE(ArchivedFiles(d.state_dir()).empty()) << d.Log();
+    const Ran busy = Shell("echoscu -aec SURLENS 127.0.0.1 " + std::to_string(port));
+    const bool still_sending = ArchivedFiles(d.state_dir()).size() < 40;
+    ASSERT_TRUE(still_sending) << "the sender finished before the second association: "
+                                  "nothing was tested";
+    EXPECT_NE(busy.rc, 0) << busy.out;
+    EXPECT_NE(busy.out.find("Local Limit Exceeded"), std::string::npos) << busy.out;
+    while (!fs::exists(log.string() + ".rc") && std::chrono::steady_clock::now() < deadline + 20s) {
+        std::this_thread::sleep_for(20ms);
+    }
+    EXPECT_EQ(ReadFile(log.string() + ".rc"), "0\n") << ReadFile(log);
+    EXPECT_EQ(ArchivedFiles(d.state_dir()).size(), 40u);
+    const std::string m = Metrics(d);
+    EXPECT_EQ(MetricValue(m, "surlens_dicom_refusals_total{reason=\"busy\"}").value_or(0), 1) << m;
+    EXPECT_NE(d.Log().find("--dicom-max-associations (1) already running"), std::string::npos)
+        << d.Log();
+    // The limit counts running associations: now there is room again.
+    std::this_thread::sleep_for(200ms);
+    const Ran echo = Shell("echoscu -aec SURLENS 127.0.0.1 " + std::to_string(port));
+    EXPECT_EQ(echo.rc, 0) << echo.out;
+    EXPECT_TRUE(WaitForNewVolume(d, {})) << d.Log();
+}
+
 TEST(DicomScp, KillDuringReceiveLeavesNothingHalfWritten) {
-    REQUIRE_PROGRAM("storescu", "dcmtk");
-    REQUIRE_PYDICOM();
+    ASSERT_TRUE(Have({kDcmtkNetwork, kPython, kNumpy, kPydicom}));
     const fs::path series = Scratch(TestName() + "-series");
     MakeSeries(series, "axial");
     const fs::path state = Scratch(TestName() + "-state");
@@ -624,10 +692,7 @@ std::string Base64(const std::string& s) {
 }
 
 TEST(DicomScpOrthanc, OrthancPushesTheStudy) {
-    REQUIRE_PROGRAM("unshare", "util-linux");
-    REQUIRE_PROGRAM("ip", "iproute2");
-    REQUIRE_PROGRAM("Orthanc", "orthanc");
-    REQUIRE_PYDICOM();
+    ASSERT_TRUE(Have({kUnshare, kIproute, kOrthanc, kPython, kNumpy, kPydicom}));
     const Ran probe = Shell("unshare -n true");
     ASSERT_EQ(probe.rc, 0) << "cannot make a network namespace (unshare -n needs root or user "
                               "namespaces): "

@@ -51,7 +51,7 @@ bool InNamespace() { return std::getenv("SURLENS_PACS_NETNS") != nullptr; }
 // Runs this test again inside `unshare -n`; true when this process is the one inside.
 bool InsidePrivateNetwork() {
     if (InNamespace()) return true;
-    const auto have = test::Have({test::kUnshare, test::kIp});
+    const auto have = test::Have({test::kUnshare, test::kIproute});
     if (!have) {
         ADD_FAILURE() << have.message();
         return false;
