@@ -9,6 +9,7 @@
 
 #include "renderer/transfer_function.h"
 #include "server/frames.h"
+#include "server/pacs_service.h"
 #include "server/volume_ops.h"
 
 namespace surlens::server {
@@ -294,7 +295,7 @@ void WebSocketSession<Stream>::Handle(const std::string& text) {
         }
         case pb::ClientMessage::kLoadVolume:
             StartJob("loadVolume", [req = m.load_volume()](Core& core, const JobPost& post) {
-                auto entry = LoadFromDataRoot(core, req, [&post](double f, const char* stage) {
+                auto entry = LoadRequested(core, req, [&post](double f, const char* stage) {
                     if (std::string(stage) == "done") return;
                     pb::ServerMessage p;
                     p.mutable_progress()->set_fraction(f);
@@ -321,6 +322,20 @@ void WebSocketSession<Stream>::Handle(const std::string& text) {
         case pb::ClientMessage::kProbe:
             Probe(m.probe());
             return;
+        case pb::ClientMessage::kSearchStudies:
+            StartJob("searchStudies", [req = m.search_studies()](Core& core, const JobPost& post) {
+                pb::ServerMessage out;
+                *out.mutable_study_results() = SearchStudies(core, req);
+                post(std::move(out), true);
+            });
+            return;
+        case pb::ClientMessage::kSearchSeries:
+            StartJob("searchSeries", [req = m.search_series()](Core& core, const JobPost& post) {
+                pb::ServerMessage out;
+                *out.mutable_series_results() = SearchSeries(core, req);
+                post(std::move(out), true);
+            });
+            return;
         case pb::ClientMessage::kPing: {
             // Answered at once on this strand, whatever the render workers are doing.
             pb::ServerMessage pong;
@@ -329,10 +344,10 @@ void WebSocketSession<Stream>::Handle(const std::string& text) {
             return;
         }
         default:
-            SendError(
-                core_.Count({grpc::StatusCode::INVALID_ARGUMENT,
-                             "message: empty; send one of hello, update, slice, "
-                             "listVolumes, getVolume, loadVolume, listSeries, ping, probe."}));
+            SendError(core_.Count({grpc::StatusCode::INVALID_ARGUMENT,
+                                   "message: empty; send one of hello, update, slice, "
+                                   "listVolumes, getVolume, loadVolume, listSeries, "
+                                   "searchStudies, searchSeries, ping, probe."}));
             return;
     }
 }

@@ -48,10 +48,13 @@ inline constexpr Prerequisite kOrthanc{"Orthanc", "test -x /usr/sbin/Orthanc || 
 // tests give the daemon a tiny tmpfs in a private mount namespace.
 inline constexpr Prerequisite kUnshare{"unshare", "command -v unshare", "util-linux"};
 inline constexpr Prerequisite kIproute{"the ip command", "command -v ip", "iproute2"};
+inline constexpr Prerequisite kOrthancDicomWeb{
+    "Orthanc's DICOMweb plugin", "test -f /usr/share/orthanc/plugins/libOrthancDicomWeb.so",
+    "orthanc-dicomweb"};
 
 inline constexpr Prerequisite kAllPrerequisites[] = {
     kPython,  kNumpy,        kPydicom,      kPillow,  kVtkPython, kAdmesh,  kDcmtkTools,
-    kOpenssl, kDcmtkNetwork, kDcmtkConvert, kOrthanc, kUnshare,   kIproute,
+    kOpenssl, kDcmtkNetwork, kDcmtkConvert, kOrthanc, kUnshare,   kIproute, kOrthancDicomWeb,
 };
 
 // Empty when `p` is there; otherwise one sentence naming the package to install.
