@@ -62,42 +62,8 @@ bool ParsePreintegration(const std::string& s, Preintegration* p) {
 LabelColours LabelColours::Default(int count) {
     LabelColours c;
     c.rgba.resize(static_cast<std::size_t>(std::max(count, 1)));
-    c.rgba[0] = {0, 0, 0, 0};
-    for (int n = 1; n < count; ++n) {
-        // Golden-angle hues at fixed saturation and value: neighbours differ.
-        const double h = std::fmod(n * 137.50776405, 360.0) / 60.0;
-        const double s = 0.65, v = 0.95;
-        const double cc = v * s, x = cc * (1 - std::fabs(std::fmod(h, 2.0) - 1)), m = v - cc;
-        double r = 0, g = 0, b = 0;
-        switch (static_cast<int>(h)) {
-            case 0:
-                r = cc;
-                g = x;
-                break;
-            case 1:
-                r = x;
-                g = cc;
-                break;
-            case 2:
-                g = cc;
-                b = x;
-                break;
-            case 3:
-                g = x;
-                b = cc;
-                break;
-            case 4:
-                r = x;
-                b = cc;
-                break;
-            default:
-                r = cc;
-                b = x;
-                break;
-        }
-        c.rgba[static_cast<std::size_t>(n)] = {static_cast<float>(r + m), static_cast<float>(g + m),
-                                               static_cast<float>(b + m), 1.0f};
-    }
+    for (std::size_t n = 0; n < c.rgba.size(); ++n)
+        c.rgba[n] = DefaultLabelColour(static_cast<int>(n));
     return c;
 }
 

@@ -8,6 +8,42 @@
 
 namespace surlens {
 
+std::array<float, 4> DefaultLabelColour(int n) {
+    if (n <= 0) return {0, 0, 0, 0};
+    // Golden-angle hues at fixed saturation and value: neighbours differ.
+    const double h = std::fmod(n * 137.50776405, 360.0) / 60.0;
+    const double s = 0.65, v = 0.95;
+    const double cc = v * s, x = cc * (1 - std::fabs(std::fmod(h, 2.0) - 1)), m = v - cc;
+    double r = 0, g = 0, b = 0;
+    switch (static_cast<int>(h)) {
+        case 0:
+            r = cc;
+            g = x;
+            break;
+        case 1:
+            r = x;
+            g = cc;
+            break;
+        case 2:
+            g = cc;
+            b = x;
+            break;
+        case 3:
+            g = x;
+            b = cc;
+            break;
+        case 4:
+            r = x;
+            b = cc;
+            break;
+        default:
+            r = cc;
+            b = x;
+            break;
+    }
+    return {static_cast<float>(r + m), static_cast<float>(g + m), static_cast<float>(b + m), 1.0f};
+}
+
 std::size_t ScalarSize(ScalarType type) {
     switch (type) {
         case ScalarType::kU8:

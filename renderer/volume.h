@@ -71,6 +71,10 @@ struct LabelInfo {
     }
 };
 
+// The fixed, distinguishable colour of label value `n` where no table gives one (golden-angle hues;
+// 0 and below: transparent). RGBA in 0..1. LabelColours::Default and the label readers share it.
+std::array<float, 4> DefaultLabelColour(int n);
+
 // Who and what a DICOM series is, read from its first image (empty for other formats). The patient
 // fields are identifiers: readers never copy them into description, warnings or errors, and the
 // server decides who may see them.

@@ -8,7 +8,6 @@
 #include <map>
 
 #include "renderer/error.h"
-#include "renderer/scene.h"
 
 namespace surlens::io {
 
@@ -330,8 +329,6 @@ std::vector<LabelInfo> ReadLabelSidecars(const LabelSidecars& given, double max_
     attempt(&files.text, [&](const fs::path& p) { text = ReadLabelText(p); });
     std::vector<LabelInfo> table;
     if (!files.text.empty()) {
-        const auto top = text.labels.back().value;
-        const LabelColours palette = LabelColours::Default(static_cast<int>(top) + 1);
         for (std::size_t i = 0; i < text.labels.size(); ++i) {
             LabelInfo l = text.labels[i];
             const auto v = static_cast<std::size_t>(l.value);
@@ -339,7 +336,7 @@ std::vector<LabelInfo> ReadLabelSidecars(const LabelSidecars& given, double max_
             if (!text.has_colour[i] && !lut.empty() && v < lut.size()) {
                 l.rgba = {lut[v][0], lut[v][1], lut[v][2], static_cast<std::uint8_t>(v ? 255 : 0)};
             } else if (!text.has_colour[i]) {
-                const auto& c = palette.rgba[v];
+                const auto c = DefaultLabelColour(static_cast<int>(v));
                 l.rgba = {static_cast<std::uint8_t>(std::lround(c[0] * 255)),
                           static_cast<std::uint8_t>(std::lround(c[1] * 255)),
                           static_cast<std::uint8_t>(std::lround(c[2] * 255)),
