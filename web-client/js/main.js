@@ -1192,7 +1192,7 @@ conn.on('volumes', (answer) => {
         // Reconnected, or opened from a link: keep the view, fetch the volume's details again.
         if (!fetched || info?.id !== state.volumeId) selectVolume(state.volumeId, true);
     } else if (volumes.length) {
-        if (state.volumeId) {
+        if (state.volumeId && !fresh.length) {   // a fresh integrity notice already says why
             showError('Volume not found.', 'The volume this view showed is not on the daemon any more; showing the first loaded volume instead.');
         }
         selectVolume(volumes[0].id, false);
