@@ -4,6 +4,7 @@
 #include <chrono>
 #include <cmath>
 
+#include "renderer/cancel.h"
 #include "renderer/core/march.h"
 #include "renderer/core/sampler.h"
 #include "renderer/error.h"
@@ -29,7 +30,10 @@ template <typename T, class S, class L>
 void RenderTiles(ThreadPool& pool, const core::FrameParams<T>& P, const S& sampler, const L& labels,
                  ImageF* out, TileCounters* counters) {
     const int tx = (P.width + kTile - 1) / kTile, ty = (P.height + kTile - 1) / kTile;
+    // Read on the calling thread (the token is thread-local there); checked before every tile.
+    const CancelToken* cancel = CurrentCancelToken();
     pool.ParallelFor(tx * ty, [&](int tile) {
+        if (cancel && cancel->cancelled()) throw RenderCancelled();
         const int x0 = (tile % tx) * kTile, y0 = (tile / tx) * kTile;
         const int x1 = std::min(x0 + kTile, P.width), y1 = std::min(y0 + kTile, P.height);
         std::uint64_t samples = 0, skipped = 0;

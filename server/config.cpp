@@ -71,6 +71,11 @@ const std::vector<Flag>& Flags() {
          "scene updates rendered per session per second; more are coalesced (default 60)"},
         {"still-delay-ms", "MS",
          "quiet time after the last update before the lossless still frame (default 150)"},
+        {"progressive-still-ms", "MS",
+         "a view whose last interactive frame took at least MS to render gets its still frame in "
+         "two passes: first at full resolution with the interactive step, then the refined still; "
+         "a new update cancels a still in flight either way (default 20; 0: always two passes; "
+         "off: one pass)"},
         {"render-workers", "N", "frames rendered at once (default 2)"},
         {"large-frame-pixels", "N",
          "frames of more pixels than this are large: they render on at most render-workers - 1 "
@@ -262,6 +267,9 @@ void Apply(const std::string& name, const std::string& value, Config* c) {
         c->max_update_rate = ParseDouble(name, value, 0.1, 10000);
     } else if (name == "still-delay-ms") {
         c->still_delay_ms = static_cast<int>(ParseInt(name, value, 0, 600000));
+    } else if (name == "progressive-still-ms") {
+        c->progressive_still_ms =
+            value == "off" ? -1 : static_cast<int>(ParseInt(name, value, 0, 600000));
     } else if (name == "render-workers") {
         c->render_workers = static_cast<int>(ParseInt(name, value, 1, 256));
     } else if (name == "large-frame-pixels") {

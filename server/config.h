@@ -40,6 +40,8 @@ struct Config {
     std::uint64_t max_ws_message_bytes = 1ull << 20;  // WebSocket control messages
     double max_update_rate = 60;                      // scene updates rendered per session per s
     int still_delay_ms = 150;
+    // Two-pass stills for views whose interactive frame takes at least this long (-1: never).
+    int progressive_still_ms = 20;
     int render_workers = 2;
     // Frames of more pixels are large: at most render_workers - 1 (at least 1) render at once.
     std::int64_t large_frame_pixels = 2097152;

@@ -20,8 +20,10 @@ Quality FinalQuality(const pb::Scene& scene) {
 }
 
 pb::Frame RenderSceneFrame(Core& core, const pb::Scene& scene, Quality quality,
-                           std::uint64_t update_id, Clock::time_point since) {
-    const Scene s = SceneFromProto(scene, core.store, core.limits, quality);
+                           std::uint64_t update_id, Clock::time_point since, bool preview) {
+    if (preview) quality = Quality::kInteractive;
+    Scene s = SceneFromProto(scene, core.store, core.limits, quality);
+    if (preview && !(s.settings.resolution_scale > 0)) s.settings.resolution_scale = 1;
     const Encoding enc = EncodingFor(scene.settings(), quality);
     RenderStats stats;
     const EncodedFrame ef = core.renderer->RenderEncoded(s, {enc.png, enc.jpeg_quality}, &stats);
@@ -36,6 +38,10 @@ pb::Frame RenderSceneFrame(Core& core, const pb::Scene& scene, Quality quality,
     if (stats.backend.empty()) stats.backend = core.renderer->Name();
     ToProto(stats, ef.encode_ms, MsSince(since), f.mutable_stats());
     f.mutable_stats()->set_encoder(ef.encoder);
+    if (preview) {
+        f.mutable_stats()->set_preview(true);
+        core.metrics.StillPreview();
+    }
     // The error this quality level is expected to show (renderer/calibration.h: 99 % of pixels
     // within this many 8-bit levels of the converged image), from the catalogue's value range.
     if (const auto entry = core.store.Find(scene.volume_id())) {

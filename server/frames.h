@@ -10,9 +10,11 @@
 namespace surlens::server {
 
 // `since`: when the request (or the update it answers) arrived; FrameStats.total_ms counts from
-// there to the encoded frame.
+// there to the encoded frame. `preview`: the first pass of a progressive still
+// (server/view_scheduler.h): the interactive step and encoding at full resolution (unless the
+// scene sets its own resolution scale), marked FrameStats.preview.
 pb::Frame RenderSceneFrame(Core& core, const pb::Scene& scene, Quality quality,
-                           std::uint64_t update_id, Clock::time_point since);
+                           std::uint64_t update_id, Clock::time_point since, bool preview = false);
 
 // Slices are always lossless PNG. The frame's pane is the request's pane, or the orientation's
 // name ("axial", "coronal", "sagittal", "oblique") when empty.

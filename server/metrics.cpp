@@ -101,6 +101,14 @@ std::string Metrics::Render(const Gauges& g) const {
          "# TYPE surlens_scene_updates_coalesced_total counter\n"
          "surlens_scene_updates_coalesced_total "
       << coalesced_.load() << "\n";
+    o << "# HELP surlens_still_previews_total Still frames sent in two passes: first passes sent.\n"
+         "# TYPE surlens_still_previews_total counter\n"
+         "surlens_still_previews_total "
+      << still_previews_.load() << "\n";
+    o << "# HELP surlens_stills_cancelled_total Still frames abandoned for a newer update.\n"
+         "# TYPE surlens_stills_cancelled_total counter\n"
+         "surlens_stills_cancelled_total "
+      << stills_cancelled_.load() << "\n";
     o << "# HELP surlens_mesh_jobs_total Mesh jobs that ran, by API and outcome.\n"
          "# TYPE surlens_mesh_jobs_total counter\n";
     for (std::size_t i = 0; i < mesh_jobs_.size(); ++i) {

@@ -22,6 +22,10 @@ class Metrics {
     void SessionClosed() { --sessions_; }
     void UpdateReceived() { ++updates_; }
     void UpdateCoalesced() { ++coalesced_; }
+    // Progressive stills (server/view_scheduler.h): first passes sent, stills cancelled by a newer
+    // update before they were done.
+    void StillPreview() { ++still_previews_; }
+    void StillCancelled() { ++stills_cancelled_; }
     // A mesh job that ran (refusals before it was queued count as errors only), from the HTTP
     // route or gRPC; `ms` from the start of the job to the file written.
     void MeshDone(bool http, bool ok, double ms, std::uint64_t triangles);
@@ -40,6 +44,8 @@ class Metrics {
     std::uint64_t Frames(Quality q) const { return frames_[static_cast<int>(q)]; }
     std::uint64_t Updates() const { return updates_; }
     std::uint64_t Coalesced() const { return coalesced_; }
+    std::uint64_t StillPreviews() const { return still_previews_; }
+    std::uint64_t StillsCancelled() const { return stills_cancelled_; }
 
     struct Gauges {
         std::size_t volumes = 0;
@@ -57,6 +63,8 @@ class Metrics {
                                                         100, 200, 500, 1000, 2000, 5000};
     std::array<std::atomic<std::uint64_t>, 3> frames_{};
     std::atomic<std::uint64_t> bytes_sent_{0};
+    std::atomic<std::uint64_t> still_previews_{0};
+    std::atomic<std::uint64_t> stills_cancelled_{0};
     std::atomic<std::int64_t> sessions_{0};
     std::atomic<std::uint64_t> updates_{0};
     std::atomic<std::uint64_t> coalesced_{0};

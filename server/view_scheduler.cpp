@@ -23,6 +23,7 @@ ViewScheduler::Options ViewScheduler::OptionsFor(const Config& c, bool still_fra
     o.still_delay = std::chrono::milliseconds(c.still_delay_ms);
     o.min_interval = std::chrono::duration_cast<Clock::duration>(
         std::chrono::duration<double>(1.0 / c.max_update_rate));
+    o.progressive_still_ms = c.progressive_still_ms;
     return o;
 }
 
@@ -33,6 +34,8 @@ void ViewScheduler::Update(ViewRequest request) {
         if (closed_ || input_ended_) return;
         core_.metrics.UpdateReceived();
         if (pending_) core_.metrics.UpdateCoalesced();
+        // A still pass of a scene the view has left is not worth finishing.
+        if (in_flight_cancel_) in_flight_cancel_->Cancel();
         pending_ = std::move(request);
         last_update_ = Clock::now();
         a = PumpLocked();
@@ -90,6 +93,7 @@ ViewScheduler::Action ViewScheduler::PumpLocked() {
         if (options_.still_frames) {
             last_ = a.request;
             still_sent_ = final;
+            preview_sent_ = false;
         }
         return a;
     }
@@ -100,8 +104,15 @@ ViewScheduler::Action ViewScheduler::PumpLocked() {
             a.request = *last_;
             a.request.received = now;
             a.quality = a.request.scene ? FinalQuality(*a.request.scene) : Quality::kStill;
+            if (!input_ended_ && !preview_sent_ && WantsPreviewLocked()) {
+                a.preview = true;
+                preview_sent_ = true;
+            } else {
+                still_sent_ = true;
+            }
+            a.cancel = std::make_shared<CancelToken>();
+            in_flight_cancel_ = a.cancel;
             busy_ = true;
-            still_sent_ = true;
             return a;
         }
         ArmLocked(due);
@@ -112,6 +123,11 @@ ViewScheduler::Action ViewScheduler::PumpLocked() {
         a.kind = Action::kIdle;
     }
     return a;
+}
+
+bool ViewScheduler::WantsPreviewLocked() const {
+    return options_.progressive_still_ms >= 0 && last_ && last_->scene &&
+           last_interactive_ms_ >= options_.progressive_still_ms;
 }
 
 void ViewScheduler::ArmLocked(Clock::time_point at) {
@@ -163,7 +179,9 @@ void ViewScheduler::Run(Action a) {
     }
     auto self = shared_from_this();
     const Quality q = a.quality;
-    auto job = [self, request = a.request, q]() mutable { self->Render(std::move(request), q); };
+    auto job = [self, request = a.request, q, preview = a.preview, cancel = a.cancel]() mutable {
+        self->Render(std::move(request), q, preview, std::move(cancel));
+    };
     const bool large =
         a.request.scene && core_.LargeFrame(a.request.scene->width(), a.request.scene->height());
     if (!core_.render_pool.Submit(std::move(job), large)) {
@@ -173,22 +191,41 @@ void ViewScheduler::Run(Action a) {
                            : ApiStatus{grpc::StatusCode::RESOURCE_EXHAUSTED,
                                        "the daemon's render queue is full; retry shortly."});
         std::unique_lock<std::mutex> lock(mutex_);
+        if (in_flight_cancel_ == a.cancel) in_flight_cancel_.reset();
         CallHook(lock, [&] { hooks_.failed(s, a.request.update_id); });
     }
 }
 
-void ViewScheduler::Render(ViewRequest request, Quality quality) {
+void ViewScheduler::Render(ViewRequest request, Quality quality, bool preview,
+                           std::shared_ptr<CancelToken> cancel) {
     pb::Frame frame;
     ApiStatus error;
+    bool cancelled = false;
     try {
+        const CancelScope scope(cancel.get());
         frame = request.scene
                     ? RenderSceneFrame(core_, *request.scene, quality, request.update_id,
-                                       request.received)
+                                       request.received, preview)
                     : RenderSliceFrame(core_, *request.slice, request.update_id, request.received);
+    } catch (const RenderCancelled&) {
+        cancelled = true;
     } catch (...) {
         error = core_.Count(StatusOf(std::current_exception()));
     }
     std::unique_lock<std::mutex> lock(mutex_);
+    if (cancel && in_flight_cancel_ == cancel) in_flight_cancel_.reset();
+    if (cancelled) {
+        // Nothing to write: the update that cancelled it is pending and renders now.
+        core_.metrics.StillCancelled();
+        busy_ = false;
+        Action next = PumpLocked();
+        lock.unlock();
+        Run(std::move(next));
+        return;
+    }
+    if (error.ok() && request.scene && quality == Quality::kInteractive) {
+        last_interactive_ms_ = frame.stats().render_ms();
+    }
     if (!error.ok()) {
         // No still frame of a scene that cannot be rendered.
         if (last_ && last_->scene == request.scene && last_->slice == request.slice) {

@@ -6,7 +6,12 @@
 //   - renders start at most max-update-rate times per second (excess updates coalesce);
 //   - 3-D views: when no update came for still_delay, one still-quality frame of the last scene
 //     ends the burst; when the client ends its input, the pending scene is rendered straight at
-//     still quality and then Idle() is called.
+//     still quality and then Idle() is called;
+//   - progressive stills: where the view's last interactive frame took at least
+//     progressive_still_ms to render (a slow backend, a large view), the still comes in two
+//     passes, first at full resolution with the interactive step (FrameStats.preview), then the
+//     refined still with the same update id; a new update cancels a still pass in flight
+//     (renderer/cancel.h), so the next interactive frame never waits for a still nobody wants.
 // Renders run on the core's render pool; timers on its io_context.
 #pragma once
 
@@ -18,6 +23,7 @@
 #include <mutex>
 #include <optional>
 
+#include "renderer/cancel.h"
 #include "server/core.h"
 
 namespace surlens::server {
@@ -43,6 +49,7 @@ class ViewScheduler : public std::enable_shared_from_this<ViewScheduler> {
         bool still_frames = true;  // false for slice panes: every request is final
         Clock::duration still_delay = std::chrono::milliseconds(150);
         Clock::duration min_interval = std::chrono::milliseconds(16);
+        double progressive_still_ms = -1;  // negative: stills in one pass
     };
 
     static std::shared_ptr<ViewScheduler> Create(Core& core, Options options, Hooks hooks);
@@ -61,11 +68,15 @@ class ViewScheduler : public std::enable_shared_from_this<ViewScheduler> {
         enum Kind { kNone, kRender, kIdle } kind = kNone;
         ViewRequest request;
         Quality quality = Quality::kStill;
+        bool preview = false;                 // a still's first pass
+        std::shared_ptr<CancelToken> cancel;  // still passes: cancelled by a newer update
     };
     Action PumpLocked();
+    bool WantsPreviewLocked() const;
     void Run(Action a);
     void ArmLocked(Clock::time_point at);
-    void Render(ViewRequest request, Quality quality);
+    void Render(ViewRequest request, Quality quality, bool preview,
+                std::shared_ptr<CancelToken> cancel);
     template <typename F>
     void CallHook(std::unique_lock<std::mutex>& lock, F&& f);
 
@@ -84,6 +95,9 @@ class ViewScheduler : public std::enable_shared_from_this<ViewScheduler> {
     std::optional<ViewRequest> pending_;
     std::optional<ViewRequest> last_;  // the last scene rendered (for the still frame)
     bool still_sent_ = true;
+    bool preview_sent_ = false;                      // the last scene's first still pass
+    double last_interactive_ms_ = 0;                 // render time of the last interactive frame
+    std::shared_ptr<CancelToken> in_flight_cancel_;  // the still pass rendering now
     Clock::time_point last_update_{};
     Clock::time_point next_start_{};
     std::optional<Clock::time_point> timer_at_;

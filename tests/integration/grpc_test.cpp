@@ -435,7 +435,10 @@ TEST(Grpc, StreamCoalescesUpdatesAndEndsWithAStill) {
         if (i + 1 < frames.size()) {
             EXPECT_EQ(frames[i].stats().quality(), pb::QUALITY_INTERACTIVE);
             EXPECT_EQ(frames[i].format(), pb::IMAGE_FORMAT_JPEG);
-            EXPECT_GT(frames[i].update_id(), i == 0 ? 0u : frames[i - 1].update_id());
+            // A progressive still's first pass repeats its update's id (a slow, loaded machine).
+            if (!frames[i].stats().preview()) {
+                EXPECT_GT(frames[i].update_id(), i == 0 ? 0u : frames[i - 1].update_id());
+            }
         }
     }
     const std::string metrics = Metrics(d);
@@ -493,6 +496,76 @@ TEST(Grpc, StreamKeepsOneFrameInFlightForAStalledClient) {
     EXPECT_EQ(frames.back().update_id(), static_cast<std::uint64_t>(sent));
     EXPECT_EQ(frames.back().stats().quality(), pb::QUALITY_STILL);
     EXPECT_LE(frames.size(), static_cast<std::size_t>(rendered) + 2);
+}
+
+// Progressive stills (--progressive-still-ms 0: always two passes): a still comes first as a
+// full-resolution pass at the interactive step (FrameStats.preview), then as the refined still of
+// the same update. An update that arrives while a still pass renders cancels it: that frame never
+// comes, and the new update's frame does not wait for it. The CPU backend, whose reference still
+// of a 384x384 view takes seconds, so that the update surely lands during the refined pass.
+TEST(Grpc, StillsComeInTwoPassesAndANewUpdateCancelsOne) {
+    DaemonOptions o;
+    o.args = {"--backend", "cpu", "--progressive-still-ms", "0"};
+    Daemon d(TestName(), o);
+    const pb::VolumeInfo info = LoadOrDie(*d.Volumes(), kCh2);
+    auto render = d.Renders();
+    auto ctx = Ctx(180s);
+    auto stream = render->Stream(ctx.get());
+    auto update = [&](std::uint64_t id, int size, pb::Quality quality) {
+        pb::SceneUpdate u;
+        u.set_update_id(id);
+        *u.mutable_scene() = SmallScene(info.id(), size, size, quality);
+        return u;
+    };
+    pb::Frame f;
+    ASSERT_TRUE(stream->Write(update(1, 160, pb::QUALITY_STILL)));
+    ASSERT_TRUE(stream->Read(&f));
+    EXPECT_EQ(f.update_id(), 1u);
+    EXPECT_EQ(f.stats().quality(), pb::QUALITY_INTERACTIVE);
+    EXPECT_FALSE(f.stats().preview());
+    EXPECT_LT(f.stats().render_width(), 160) << "interactive frames render at reduced resolution";
+    ASSERT_TRUE(stream->Read(&f));
+    EXPECT_EQ(f.update_id(), 1u);
+    EXPECT_TRUE(f.stats().preview());
+    EXPECT_EQ(f.stats().quality(), pb::QUALITY_INTERACTIVE);
+    EXPECT_EQ(f.format(), pb::IMAGE_FORMAT_JPEG);
+    EXPECT_EQ(f.stats().render_width(), 160) << "the first still pass is at full resolution";
+    const double preview_step = f.stats().step_mm();
+    ASSERT_TRUE(stream->Read(&f));
+    EXPECT_EQ(f.update_id(), 1u);
+    EXPECT_FALSE(f.stats().preview());
+    EXPECT_EQ(f.stats().quality(), pb::QUALITY_STILL);
+    EXPECT_EQ(f.format(), pb::IMAGE_FORMAT_PNG);
+    EXPECT_EQ(f.stats().render_width(), 160);
+    EXPECT_LT(f.stats().step_mm(), preview_step) << "the refined pass takes finer steps";
+
+    ASSERT_TRUE(stream->Write(update(2, 384, pb::QUALITY_REFERENCE)));
+    ASSERT_TRUE(stream->Read(&f));
+    EXPECT_EQ(f.update_id(), 2u);
+    EXPECT_FALSE(f.stats().preview());
+    ASSERT_TRUE(stream->Read(&f));
+    EXPECT_EQ(f.update_id(), 2u);
+    EXPECT_TRUE(f.stats().preview());
+    std::this_thread::sleep_for(300ms);  // the refined (reference) pass is rendering now
+    const auto sent = std::chrono::steady_clock::now();
+    ASSERT_TRUE(stream->Write(update(3, 96, pb::QUALITY_STILL)));
+    ASSERT_TRUE(stream->WritesDone());
+    std::vector<pb::Frame> rest;
+    while (stream->Read(&f)) rest.push_back(f);
+    const double waited_ms =
+        std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - sent).count();
+    ASSERT_TRUE(stream->Finish().ok());
+    ASSERT_FALSE(rest.empty());
+    for (const pb::Frame& r : rest) {
+        EXPECT_NE(r.update_id(), 2u) << "the cancelled still of update 2 must not be sent";
+    }
+    EXPECT_EQ(rest.back().update_id(), 3u);
+    EXPECT_EQ(rest.back().stats().quality(), pb::QUALITY_STILL);
+    std::cout << "update 3 answered " << waited_ms << " ms after it was sent, during update 2's "
+              << "reference pass\n";
+    const std::string metrics = Metrics(d);
+    EXPECT_GE(MetricValue(metrics, "surlens_stills_cancelled_total").value_or(0), 1);
+    EXPECT_GE(MetricValue(metrics, "surlens_still_previews_total").value_or(0), 2);
 }
 
 TEST(Grpc, StreamBadUpdateEndsWithInvalidArgument) {

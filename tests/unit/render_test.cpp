@@ -5,6 +5,7 @@
 #include <cmath>
 #include <cstdio>
 
+#include "renderer/cancel.h"
 #include "renderer/cpu_renderer.h"
 #include "renderer/error.h"
 #include "renderer/frame_plan.h"
@@ -467,6 +468,30 @@ TEST(Quality, InteractiveRendersFewerPixelsAndUpscales) {
     EXPECT_EQ(img.width, 128);
     EXPECT_EQ(st.render_width, 64);
     EXPECT_DOUBLE_EQ(st.step_mm, 1.0);
+}
+
+// A render whose thread's token is cancelled stops with RenderCancelled; the token of another
+// scope, or none, leaves renders alone, and the renderer keeps working afterwards.
+TEST(Cancel, ACancelledTokenStopsTheRenderAndNothingElse) {
+    auto v = SpherePhantom(32, 10);
+    const Scene s = BaseScene(v, StepTf(0.5, 0.1), 96);
+    CpuRenderer r(2);
+    const Image before = r.Render(s);
+    CancelToken cancelled;
+    cancelled.Cancel();
+    {
+        const CancelScope scope(&cancelled);
+        EXPECT_THROW(r.Render(s), RenderCancelled);
+        {
+            const CancelScope inner(nullptr);  // scopes nest: no token here
+            EXPECT_EQ(r.Render(s).rgba, before.rgba);
+        }
+        EXPECT_THROW(r.Render(s), RenderCancelled);
+    }
+    EXPECT_EQ(CurrentCancelToken(), nullptr);
+    CancelToken live;
+    const CancelScope scope(&live);
+    EXPECT_EQ(r.Render(s).rgba, before.rgba);
 }
 
 }  // namespace

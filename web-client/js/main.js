@@ -982,6 +982,9 @@ async function frameArrived({ header, image, latencyMs, bytes }) {
     noteAnswer(name, updateId);
     const quality = header.stats?.quality ?? 'QUALITY_STILL';
     const still = quality !== 'QUALITY_INTERACTIVE';
+    // A progressive still's first pass (full resolution, interactive step): the refined still
+    // with the same updateId follows unless the view moves.
+    const preview = Boolean(header.stats?.preview);
     const type = mimeOf(image);
     debug.counts[name] = (debug.counts[name] ?? 0) + 1;
     debug.frames[name] = {
@@ -990,7 +993,8 @@ async function frameArrived({ header, image, latencyMs, bytes }) {
         latencyMs, at: performance.now(), stats: header.stats ?? {},
     };
     if (name === '3d') {
-        if (!still) debug.interactives = (debug.interactives ?? 0) + 1;
+        if (preview) debug.previews = (debug.previews ?? 0) + 1;
+        else if (!still) debug.interactives = (debug.interactives ?? 0) + 1;
         if (still) {
             debug.stills += 1;
             if (type === 'image/png') {
@@ -998,8 +1002,9 @@ async function frameArrived({ header, image, latencyMs, bytes }) {
             }
         }
         frameTimes.push(performance.now());
-        statusFrame(header, latencyMs, bytes, still);
-        shown3dQuality = still ? 'still' : 'interactive';
+        const kind = preview ? 'refining' : still ? 'still' : 'interactive';
+        statusFrame(header, latencyMs, bytes, kind);
+        shown3dQuality = kind;
     }
     if (!type) {
         showError('Unreadable frame.', 'The daemon sent an image that is neither PNG nor JPEG.');
@@ -1028,14 +1033,14 @@ let shown3dQuality = '';
 // The 3-D pane's badge: the shown frame's quality, or why there is no current frame.
 function setBadge(kind) {
     const badge = $('badge');
-    const text = { stale: 'waiting for the server…', loading: 'loading' }[kind] ?? kind;
+    const text = { stale: 'waiting for the server…', loading: 'loading', refining: 'refining…' }[kind] ?? kind;
     badge.textContent = text;
     badge.className = `badge ${kind}`;
 }
 
-function statusFrame(header, latencyMs, bytes, still) {
-    if (!view3d.stale) setBadge(still ? 'still' : 'interactive');
-    $('st-quality').textContent = still ? 'still' : 'interactive';
+function statusFrame(header, latencyMs, bytes, kind) {
+    if (!view3d.stale) setBadge(kind);
+    $('st-quality').textContent = kind === 'refining' ? 'refining (full-resolution first pass)' : kind;
     $('st-size').textContent = `${header.width}×${header.height}, ${(bytes / 1024).toFixed(1)} KiB`;
     const s = header.stats ?? {};
     if (s.renderMs !== undefined) $('st-render').textContent = `${Number(s.renderMs).toFixed(0)} ms`;
