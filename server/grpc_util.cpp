@@ -33,6 +33,10 @@ ApiStatus AdmitCall(Core& core, const grpc::CallbackServerContext* ctx) {
     return core.Count(core.Admit(AuthorizationOf(ctx)));
 }
 
+const ApiStatus kJobQueueFull{grpc::StatusCode::RESOURCE_EXHAUSTED,
+                              "the daemon's job queue is full (loads, uploads, searches); retry "
+                              "shortly."};
+
 void FinishWithCurrentException(Core& core, grpc::ServerUnaryReactor* reactor) {
     reactor->Finish(core.Count(StatusOf(std::current_exception())).ToGrpc());
 }

@@ -27,6 +27,32 @@ ApiStatus AdmitCall(Core& core, const grpc::CallbackServerContext* ctx);
 // Finishes a unary reactor with the status of the exception being handled (counted).
 void FinishWithCurrentException(Core& core, grpc::ServerUnaryReactor* reactor);
 
+// The answer when the job pool (loads, uploads, folder listings, PACS searches) is full.
+extern const ApiStatus kJobQueueFull;
+
+// A unary call whose work reads files or waits on a PACS, so it runs on the job pool: admits the
+// call (AdmitCall), then runs `work()` there, which fills the response or throws, and finishes
+// with OK or the exception's status; a full queue is kJobQueueFull (all counted in /metrics).
+template <typename Work>
+grpc::ServerUnaryReactor* UnaryOnJobPool(Core& core, grpc::CallbackServerContext* ctx, Work work) {
+    auto* reactor = ctx->DefaultReactor();
+    const ApiStatus admitted = AdmitCall(core, ctx);
+    if (!admitted.ok()) {
+        reactor->Finish(admitted.ToGrpc());
+        return reactor;
+    }
+    const bool queued = core.job_pool.Submit([&core, reactor, work = std::move(work)]() mutable {
+        try {
+            work();
+            reactor->Finish(grpc::Status::OK);
+        } catch (...) {
+            FinishWithCurrentException(core, reactor);
+        }
+    });
+    if (!queued) reactor->Finish(core.Count(kJobQueueFull).ToGrpc());
+    return reactor;
+}
+
 // A server-streaming reactor that owns itself: a producer (a pool job) Push()es messages from any
 // thread and ends with Close(status); the stream finishes once the producer has closed and every
 // queued message is written. It is never finished (hence never deleted) before Close, so the

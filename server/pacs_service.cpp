@@ -461,53 +461,15 @@ std::shared_ptr<const VolumeEntry> LoadRequested(Core& core, const pb::LoadVolum
 grpc::ServerUnaryReactor* PacsServiceImpl::SearchStudies(grpc::CallbackServerContext* ctx,
                                                          const pb::SearchStudiesRequest* req,
                                                          pb::SearchStudiesResponse* resp) {
-    auto* reactor = ctx->DefaultReactor();
-    const ApiStatus s = AdmitCall(core_, ctx);
-    if (!s.ok()) {
-        reactor->Finish(s.ToGrpc());
-        return reactor;
-    }
-    const bool queued = core_.job_pool.Submit([this, reactor, req, resp] {
-        try {
-            *resp = server::SearchStudies(core_, *req);
-            reactor->Finish(grpc::Status::OK);
-        } catch (...) {
-            FinishWithCurrentException(core_, reactor);
-        }
-    });
-    if (!queued) {
-        reactor->Finish(core_
-                            .Count({grpc::StatusCode::RESOURCE_EXHAUSTED,
-                                    "the daemon's job queue is full; retry shortly."})
-                            .ToGrpc());
-    }
-    return reactor;
+    return UnaryOnJobPool(core_, ctx,
+                          [this, req, resp] { *resp = server::SearchStudies(core_, *req); });
 }
 
 grpc::ServerUnaryReactor* PacsServiceImpl::SearchSeries(grpc::CallbackServerContext* ctx,
                                                         const pb::SearchSeriesRequest* req,
                                                         pb::SearchSeriesResponse* resp) {
-    auto* reactor = ctx->DefaultReactor();
-    const ApiStatus s = AdmitCall(core_, ctx);
-    if (!s.ok()) {
-        reactor->Finish(s.ToGrpc());
-        return reactor;
-    }
-    const bool queued = core_.job_pool.Submit([this, reactor, req, resp] {
-        try {
-            *resp = server::SearchSeries(core_, *req);
-            reactor->Finish(grpc::Status::OK);
-        } catch (...) {
-            FinishWithCurrentException(core_, reactor);
-        }
-    });
-    if (!queued) {
-        reactor->Finish(core_
-                            .Count({grpc::StatusCode::RESOURCE_EXHAUSTED,
-                                    "the daemon's job queue is full; retry shortly."})
-                            .ToGrpc());
-    }
-    return reactor;
+    return UnaryOnJobPool(core_, ctx,
+                          [this, req, resp] { *resp = server::SearchSeries(core_, *req); });
 }
 
 }  // namespace surlens::server

@@ -23,9 +23,6 @@ std::string UniquePrefix() {
     return s.str();
 }
 
-const ApiStatus kBusy{grpc::StatusCode::RESOURCE_EXHAUSTED,
-                      "the daemon's job queue is full (loads, uploads); retry shortly."};
-
 // Client stream of file chunks -> a temporary file in the state folder -> the readers -> store.
 class UploadReactor final : public grpc::ServerReadReactor<pb::UploadVolumeChunk> {
   public:
@@ -153,7 +150,7 @@ class UploadReactor final : public grpc::ServerReadReactor<pb::UploadVolumeChunk
             Cleanup();
             Finish(s.ToGrpc());
         });
-        if (!queued) Fail(kBusy);
+        if (!queued) Fail(kJobQueueFull);
     }
 
     void Fail(const ApiStatus& s) {
@@ -196,23 +193,10 @@ class UploadReactor final : public grpc::ServerReadReactor<pb::UploadVolumeChunk
 grpc::ServerUnaryReactor* VolumeServiceImpl::LoadVolume(grpc::CallbackServerContext* ctx,
                                                         const pb::LoadVolumeRequest* req,
                                                         pb::VolumeInfo* resp) {
-    auto* reactor = ctx->DefaultReactor();
-    const ApiStatus s = AdmitCall(core_, ctx);
-    if (!s.ok()) {
-        reactor->Finish(s.ToGrpc());
-        return reactor;
-    }
-    const bool queued = core_.job_pool.Submit([this, reactor, req, resp] {
-        try {
-            auto entry = LoadRequested(core_, *req);
-            ToProto(*entry, false, resp);
-            reactor->Finish(grpc::Status::OK);
-        } catch (...) {
-            FinishWithCurrentException(core_, reactor);
-        }
+    return UnaryOnJobPool(core_, ctx, [this, req, resp] {
+        auto entry = LoadRequested(core_, *req);
+        ToProto(*entry, false, resp);
     });
-    if (!queued) reactor->Finish(core_.Count(kBusy).ToGrpc());
-    return reactor;
 }
 
 grpc::ServerWriteReactor<pb::LoadProgress>* VolumeServiceImpl::LoadVolumeWithProgress(
@@ -243,7 +227,7 @@ grpc::ServerWriteReactor<pb::LoadProgress>* VolumeServiceImpl::LoadVolumeWithPro
         }
         writer->Close(status);
     });
-    if (!queued) writer->Close(kBusy);
+    if (!queued) writer->Close(kJobQueueFull);
     return writer;
 }
 
@@ -308,23 +292,9 @@ grpc::ServerUnaryReactor* VolumeServiceImpl::DeleteVolume(grpc::CallbackServerCo
 grpc::ServerUnaryReactor* VolumeServiceImpl::ListSeries(grpc::CallbackServerContext* ctx,
                                                         const pb::ListSeriesRequest* req,
                                                         pb::ListSeriesResponse* resp) {
-    auto* reactor = ctx->DefaultReactor();
-    const ApiStatus s = AdmitCall(core_, ctx);
-    if (!s.ok()) {
-        reactor->Finish(s.ToGrpc());
-        return reactor;
-    }
     // Reading every header of a folder is slow: on the job pool, like a load.
-    const bool queued = core_.job_pool.Submit([this, reactor, req, resp] {
-        try {
-            ListSeriesInDataRoot(core_, *req, resp);
-            reactor->Finish(grpc::Status::OK);
-        } catch (...) {
-            FinishWithCurrentException(core_, reactor);
-        }
-    });
-    if (!queued) reactor->Finish(core_.Count(kBusy).ToGrpc());
-    return reactor;
+    return UnaryOnJobPool(core_, ctx,
+                          [this, req, resp] { ListSeriesInDataRoot(core_, *req, resp); });
 }
 
 }  // namespace surlens::server
