@@ -57,7 +57,8 @@ const std::vector<Flag>& Flags() {
          "sending hello; it holds no session slot meanwhile and is closed after (default 5)"},
         {"max-sessions-per-address", "N",
          "interactive sessions one client address may hold at once, so that one client cannot "
-         "take every slot (default 16)"},
+         "take every slot; also the WebSockets one address may have waiting for their hello "
+         "(default 16)"},
         {"max-uploads", "N", "UploadVolume streams received at once; more are refused (default 4)"},
         {"max-upload-spool-bytes", "BYTES",
          "upload bytes held on disk at once, all uploads together, while they arrive and are "

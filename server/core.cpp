@@ -107,6 +107,7 @@ Core::SessionSlot& Core::SessionSlot::operator=(SessionSlot&& o) noexcept {
         Release();
         core_ = o.core_;
         address_ = std::move(o.address_);
+        hello_wait_ = o.hello_wait_;
         o.core_ = nullptr;
     }
     return *this;
@@ -116,14 +117,32 @@ void Core::SessionSlot::Release() {
     if (!core_) return;
     {
         std::lock_guard<std::mutex> lock(core_->sessions_mutex_);
-        core_->sessions_--;
-        auto it = core_->sessions_by_address_.find(address_);
-        if (it != core_->sessions_by_address_.end() && --it->second <= 0) {
-            core_->sessions_by_address_.erase(it);
-        }
+        if (!hello_wait_) core_->sessions_--;
+        auto& by_address =
+            hello_wait_ ? core_->hello_waits_by_address_ : core_->sessions_by_address_;
+        auto it = by_address.find(address_);
+        if (it != by_address.end() && --it->second <= 0) by_address.erase(it);
     }
-    core_->metrics.SessionClosed();
+    if (!hello_wait_) core_->metrics.SessionClosed();
     core_ = nullptr;
+}
+
+Core::SessionSlot Core::AcquireHelloWait(std::string_view address) {
+    std::lock_guard<std::mutex> lock(sessions_mutex_);
+    auto it = hello_waits_by_address_.find(address);
+    const int mine = it == hello_waits_by_address_.end() ? 0 : it->second;
+    if (mine >= config.max_sessions_per_address) {
+        Refuse(grpc::StatusCode::RESOURCE_EXHAUSTED,
+               "your address already has " + std::to_string(mine) +
+                   " connections waiting to send their hello with the token "
+                   "(--max-sessions-per-address); send the hello, or retry in a few seconds.");
+    }
+    if (it == hello_waits_by_address_.end()) {
+        hello_waits_by_address_.emplace(std::string(address), 1);
+    } else {
+        it->second++;
+    }
+    return SessionSlot(this, std::string(address), true);
 }
 
 Core::SessionSlot Core::AcquireSession(std::string_view address) {

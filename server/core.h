@@ -53,6 +53,7 @@ class Core {
     std::mutex sessions_mutex_;
     int sessions_ = 0;
     std::map<std::string, int, std::less<>> sessions_by_address_;
+    std::map<std::string, int, std::less<>> hello_waits_by_address_;  // AcquireHelloWait
     std::atomic<int> mesh_jobs_{0};  // queued or running on mesh_pool
 
   public:
@@ -91,8 +92,10 @@ class Core {
     class SessionSlot {
       public:
         SessionSlot() = default;
-        SessionSlot(Core* core, std::string address) : core_(core), address_(std::move(address)) {}
-        SessionSlot(SessionSlot&& o) noexcept : core_(o.core_), address_(std::move(o.address_)) {
+        SessionSlot(Core* core, std::string address, bool hello_wait = false)
+            : core_(core), address_(std::move(address)), hello_wait_(hello_wait) {}
+        SessionSlot(SessionSlot&& o) noexcept
+            : core_(o.core_), address_(std::move(o.address_)), hello_wait_(o.hello_wait_) {
             o.core_ = nullptr;
         }
         SessionSlot& operator=(SessionSlot&& o) noexcept;
@@ -105,10 +108,16 @@ class Core {
       private:
         Core* core_ = nullptr;
         std::string address_;
+        bool hello_wait_ = false;  // an AcquireHelloWait place, not a session
     };
     // `address`: the client's IP address without the port ("" when unknown: counted together).
     // Throws ApiError when no slot is free for it.
     SessionSlot AcquireSession(std::string_view address);
+    // A place for a WebSocket that waits for its hello (a token is required and was not sent with
+    // the handshake): it holds no session slot, only this until the hello or the hello deadline;
+    // one address holds at most --max-sessions-per-address of them, so that one client cannot
+    // keep a flood of unauthenticated sockets open. Throws RESOURCE_EXHAUSTED when over.
+    SessionSlot AcquireHelloWait(std::string_view address);
 
     // One of the mesh_workers + max_mesh_queue places of mesh jobs, held from SubmitMesh until the
     // job releases it (once its mesh is made, before answering) or ends.

@@ -127,6 +127,14 @@ void WebSocketSession<Stream>::OnAccept(beast::error_code ec) {
     if (authed_) {
         if (!TakeSlot()) return;
     } else {
+        try {
+            hello_wait_ = core_.AcquireHelloWait(address_);
+        } catch (...) {
+            SendError(core_.Count(StatusOf(std::current_exception())));
+            CloseWith(websocket::close_code::try_again_later,
+                      "too many connections waiting for hello from your address");
+            return;
+        }
         StartHelloDeadline();
     }
     SendHello();
@@ -220,6 +228,7 @@ void WebSocketSession<Stream>::Handle(const std::string& text) {
             if (!authed_) {
                 authed_ = true;
                 hello_deadline_.cancel();
+                hello_wait_.Release();
                 if (!TakeSlot()) return;
             }
             SendHello();
@@ -597,6 +606,7 @@ void WebSocketSession<Stream>::End() {
     ended_ = true;
     for (auto& [pane, view] : views_) view->Close();
     hello_deadline_.cancel();
+    hello_wait_.Release();
     slot_.Release();
     state_->Leave(this);
 }

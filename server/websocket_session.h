@@ -76,6 +76,7 @@ class WebSocketSession final : public WsSessionBase {
     std::shared_ptr<SharedState> state_;
     Core& core_;
     Core::SessionSlot slot_;
+    Core::SessionSlot hello_wait_;  // while unauthenticated: a place among those waiting for hello
     std::string address_;
     net::steady_timer hello_deadline_;
     bool authed_ = false;

@@ -167,6 +167,77 @@ TEST(Security, UnauthenticatedWebSocketsHoldNoSessionSlots) {
     EXPECT_LT(Clock::now() - attack_start, 15s);
 }
 
+// Unauthenticated sockets hold no session slot, but one address cannot keep a flood of them open
+// either: at most --max-sessions-per-address wait for their hello at once; authenticated users
+// of that address, and other addresses, still get in; places free up as the waiting ones go.
+TEST(Security, OneAddressCannotFloodUnauthenticatedWebSockets) {
+    DaemonOptions o;
+    o.args = {"--token-file",
+              WriteToken(TestName()).string(),
+              "--max-sessions-per-address",
+              "2",
+              "--hello-timeout-s",
+              "2"};
+    Daemon d(TestName(), o);
+    std::vector<std::unique_ptr<WsClient>> idle;
+    for (int i = 0; i < 2; ++i) {
+        auto ws = std::make_unique<WsClient>();
+        ASSERT_TRUE(ws->Connect(d.http_port()));
+        auto hello = FirstMessage(*ws);
+        ASSERT_TRUE(hello && hello->has_hello()) << (hello ? hello->error().message() : "");
+        EXPECT_FALSE(hello->hello().authenticated());
+        idle.push_back(std::move(ws));
+    }
+    // The attack: a third that never sends hello, from the same address.
+    {
+        WsClient ws;
+        ASSERT_TRUE(ws.Connect(d.http_port()));
+        auto first = FirstMessage(ws);
+        ASSERT_TRUE(first);
+        ASSERT_TRUE(first->has_error()) << "a third unauthenticated socket from one address waits";
+        EXPECT_EQ(first->error().code(), "RESOURCE_EXHAUSTED");
+        EXPECT_NE(first->error().message().find("--max-sessions-per-address"), std::string::npos)
+            << first->error().message();
+        EXPECT_TRUE(WaitClosed(ws, 10s));
+        EXPECT_EQ(ws.CloseCode(), 1013);
+        EXPECT_EQ(ws.CloseReason(), "too many connections waiting for hello from your address");
+    }
+    // Authenticated by the header: no hello to wait for, so it gets in.
+    {
+        WsClient ws;
+        WsConnectOptions c;
+        c.authorization = Bearer();
+        std::string err;
+        ASSERT_TRUE(ws.Connect(d.http_port(), c, &err)) << err;
+        auto first = FirstMessage(ws);
+        ASSERT_TRUE(first);
+        EXPECT_TRUE(first->has_hello()) << "refused: " << first->error().message();
+        EXPECT_TRUE(first->hello().authenticated());
+    }
+    // Another address may wait for its hello.
+    {
+        WsClient other;
+        WsConnectOptions c;
+        c.local_address = "127.0.0.2";
+        std::string err;
+        ASSERT_TRUE(other.Connect(d.http_port(), c, &err)) << err;
+        auto hello = FirstMessage(other);
+        ASSERT_TRUE(hello);
+        EXPECT_TRUE(hello->has_hello()) << hello->error().message();
+    }
+    // One that sends its hello frees its waiting place at once.
+    idle[0]->SendText(std::string("{\"hello\": {\"token\": \"") + kToken + "\"}}");
+    auto answer = FirstMessage(*idle[0]);
+    ASSERT_TRUE(answer && answer->has_hello());
+    EXPECT_TRUE(answer->hello().authenticated());
+    WsClient again;
+    ASSERT_TRUE(again.Connect(d.http_port()));
+    auto hello = FirstMessage(again);
+    ASSERT_TRUE(hello);
+    EXPECT_TRUE(hello->has_hello())
+        << "the place of an authenticated socket was not freed: " << hello->error().message();
+}
+
 TEST(Security, OneAddressCannotTakeEverySessionSlot) {
     DaemonOptions o;
     o.args = {"--max-sessions", "4", "--max-sessions-per-address", "2"};
