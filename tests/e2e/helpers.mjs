@@ -137,6 +137,31 @@ export async function launchBrowser({ width = 1200, height = 760 } = {}) {
     };
 }
 
+// One daemon with a fresh state folder and one viewer page on it, for a describe() block: the page
+// opens the viewer and waits for `ready` (a page function). close() closes the browser, stops the
+// daemon, removes the state folder and fails when the page threw an uncaught error.
+export async function openViewer({ name, demo, extra, ready, readyWhat = 'the viewer', readyTimeout = 60000 }) {
+    const stateDir = fs.mkdtempSync(path.join(os.tmpdir(), `surlens-e2e-${name}-`));
+    const daemon = new Daemon({ httpPort: await freePort(), grpcPort: await freePort(), stateDir, demo, extra });
+    const pageErrors = [];
+    const session = {
+        daemon, stateDir, pageErrors, browser: null, page: null,
+        async close() {
+            await session.browser?.close();
+            await daemon.stop('SIGTERM');
+            fs.rmSync(stateDir, { recursive: true, force: true });
+            if (pageErrors.length) throw new Error(`uncaught errors in the page: ${pageErrors.join('; ')}`);
+        },
+    };
+    await daemon.start();
+    session.browser = await launchBrowser();
+    session.page = await session.browser.context.newPage();
+    session.page.on('pageerror', (e) => pageErrors.push(e.message));
+    await session.page.goto(daemon.url);
+    await waitFor(session.page, ready, undefined, readyTimeout, readyWhat);
+    return session;
+}
+
 // Width and height from a PNG's IHDR; throws when the signature or the first chunk is wrong.
 export function pngSize(buf) {
     const sig = [0x89, 0x50, 0x4e, 0x47, 0x0d, 0x0a, 0x1a, 0x0a];

@@ -4,19 +4,14 @@
 // the cursor in a slice pane.
 
 import assert from 'node:assert/strict';
-import fs from 'node:fs';
-import os from 'node:os';
 import path from 'node:path';
 import { after, before, describe, it } from 'node:test';
 
-import { Daemon, freePort, launchBrowser, screenshotDir, sliceDigest, stillDigest, waitFor } from './helpers.mjs';
+import { openViewer, screenshotDir, sliceDigest, stillDigest, waitFor } from './helpers.mjs';
 
 const shots = screenshotDir();
-let daemon;
-let browser;
+let viewer;
 let page;
-let stateDir;
-const pageErrors = [];
 
 // Samples of an RGB digest that are clearly coloured (not grey), and their distinct colours.
 function colours(digest) {
@@ -34,25 +29,16 @@ function colours(digest) {
 
 describe('Label maps', { timeout: 170000 }, () => {
     before(async () => {
-        stateDir = fs.mkdtempSync(path.join(os.tmpdir(), 'surlens-e2e-labels-'));
-        daemon = new Daemon({
-            httpPort: await freePort(), grpcPort: await freePort(), stateDir,
-            demo: 'data/mricron/aal.nii.gz',
+        viewer = await openViewer({
+            name: 'labels', demo: 'data/mricron/aal.nii.gz',
+            ready: () => (window.__surlens.info?.labels?.length ?? 0) > 0, readyWhat: 'aal with its label table',
+            readyTimeout: 30000,
         });
-        await daemon.start();
-        browser = await launchBrowser();
-        page = await browser.context.newPage();
-        page.on('pageerror', (e) => pageErrors.push(e.message));
-        await page.goto(daemon.url);
-        await waitFor(page, () => (window.__surlens.info?.labels?.length ?? 0) > 0, undefined, 30000,
-            'aal with its label table');
+        ({ page } = viewer);
     });
 
     after(async () => {
-        await browser?.close();
-        await daemon?.stop('SIGTERM');
-        if (stateDir) fs.rmSync(stateDir, { recursive: true, force: true });
-        assert.deepEqual(pageErrors, [], 'uncaught errors in the page');
+        await viewer?.close();
     });
 
     it('knows the table: 116 named labels from aal.nii.lut + aal.nii.txt', async () => {

@@ -6,40 +6,26 @@
 
 import assert from 'node:assert/strict';
 import fs from 'node:fs';
-import os from 'node:os';
 import path from 'node:path';
 import { after, before, describe, it } from 'node:test';
 
-import { Daemon, freePort, launchBrowser, screenshotDir, waitFor } from './helpers.mjs';
+import { openViewer, screenshotDir, waitFor } from './helpers.mjs';
 
 const shots = screenshotDir();
-let daemon;
-let browser;
+let viewer;
 let page;
-let stateDir;
-const pageErrors = [];
 
 describe('Several series in a folder, a damaged stored copy', { timeout: 240000 }, () => {
     before(async () => {
-        stateDir = fs.mkdtempSync(path.join(os.tmpdir(), 'surlens-e2e-series-'));
-        daemon = new Daemon({
-            httpPort: await freePort(), grpcPort: await freePort(), stateDir,
-            demo: 'data/mricron/ch2.nii.gz',
+        viewer = await openViewer({
+            name: 'series', demo: 'data/mricron/ch2.nii.gz',
+            ready: () => window.__surlens.info?.histogram?.counts?.length > 0, readyWhat: 'the demo volume',
         });
-        await daemon.start();
-        browser = await launchBrowser();
-        page = await browser.context.newPage();
-        page.on('pageerror', (e) => pageErrors.push(e.message));
-        await page.goto(daemon.url);
-        await waitFor(page, () => window.__surlens.info?.histogram?.counts?.length > 0, undefined, 60000,
-            'the demo volume');
+        ({ page } = viewer);
     });
 
     after(async () => {
-        await browser?.close();
-        await daemon?.stop('SIGTERM');
-        if (stateDir) fs.rmSync(stateDir, { recursive: true, force: true });
-        assert.deepEqual(pageErrors, [], 'uncaught errors in the page');
+        await viewer?.close();
     });
 
     it('offers every series of a mixed folder and opens the chosen one', async () => {
@@ -79,19 +65,19 @@ describe('Several series in a folder, a damaged stored copy', { timeout: 240000 
     });
 
     it('says so when a stored volume was found damaged after a restart', async () => {
-        await daemon.stop('SIGTERM');
-        const volumes = path.join(stateDir, 'volumes');
+        await viewer.daemon.stop('SIGTERM');
+        const volumes = path.join(viewer.stateDir, 'volumes');
         const ids = fs.readdirSync(volumes);
         assert.ok(ids.length >= 2, `stored: ${ids.join(', ')}`);
         const victim = ids[0];
         fs.writeFileSync(path.join(volumes, victim, 'meta.json'), '{"format": "damaged by the test"');
-        await daemon.start();
+        await viewer.daemon.start();
         await page.reload();
         await page.waitForSelector('#error:not([hidden])', { timeout: 30000 });
         const text = await page.textContent('#error');
         assert.match(text, /integrity check/);
         assert.ok(text.includes(victim.slice(0, 12)), `the notice does not name ${victim}: ${text}`);
-        assert.ok(fs.readdirSync(path.join(stateDir, 'quarantine')).some((d) => d.startsWith(victim)),
+        assert.ok(fs.readdirSync(path.join(viewer.stateDir, 'quarantine')).some((d) => d.startsWith(victim)),
             'the damaged entry was not kept aside');
     });
 });
