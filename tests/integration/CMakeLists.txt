@@ -34,7 +34,7 @@ target_include_directories(surlens_itest_proto SYSTEM PUBLIC ${SURLENS_ITEST_GEN
 target_link_libraries(surlens_itest_proto PUBLIC SurLens::proto)
 
 # Shared harness: spawning the daemon, HTTP/WebSocket clients, helpers.
-add_library(surlens_itest_harness STATIC harness.cpp)
+add_library(surlens_itest_harness STATIC harness.cpp orthanc.cpp)
 target_include_directories(surlens_itest_harness PUBLIC ${PROJECT_SOURCE_DIR})
 target_include_directories(surlens_itest_harness SYSTEM PUBLIC ${Boost_INCLUDE_DIRS})
 target_compile_definitions(surlens_itest_harness PUBLIC

@@ -7,11 +7,8 @@
 // scalar type, the rescale and every voxel byte (server/volume_store.h), so equal ids are equal
 // geometry and voxels; dims, spacing and origin are compared as well to say what differs.
 #include <arpa/inet.h>
-#include <fcntl.h>
 #include <gtest/gtest.h>
-#include <openssl/evp.h>
 #include <signal.h>
-#include <spawn.h>
 #include <sys/socket.h>
 #include <sys/wait.h>
 #include <unistd.h>
@@ -28,6 +25,7 @@
 
 #include "renderer/io/reader.h"
 #include "tests/integration/harness.h"
+#include "tests/integration/orthanc.h"
 #include "tests/prerequisites.h"
 
 extern char** environ;
@@ -62,12 +60,10 @@ using test::Have;
 using test::kDcmtkConvert;
 using test::kDcmtkNetwork;
 using test::kDcmtkTools;
-using test::kIproute;
 using test::kNumpy;
 using test::kOrthanc;
 using test::kPydicom;
 using test::kPython;
-using test::kUnshare;
 
 const fs::path kFixtures = fs::path(SURLENS_SOURCE_DIR) / "tests" / "fixtures";
 
@@ -678,123 +674,34 @@ TEST(DicomScp, KillDuringReceiveLeavesNothingHalfWritten) {
 }
 
 // ---------------------------------------------------------------------------------------------
-// 2. A real Orthanc pushes the study. Orthanc 1.10 listens on every interface and has no bind
-// option, so the test runs itself again inside a private network namespace (only loopback, up)
-// where it starts Orthanc and the daemon.
-
-std::string Base64(const std::string& s) {
-    std::string out(4 * ((s.size() + 2) / 3) + 1, '\0');
-    const int n = EVP_EncodeBlock(reinterpret_cast<unsigned char*>(out.data()),
-                                  reinterpret_cast<const unsigned char*>(s.data()),
-                                  static_cast<int>(s.size()));
-    out.resize(static_cast<std::size_t>(n));
-    return out;
-}
+// 2. A real Orthanc pushes the study (tests/integration/orthanc.h: inside a private network).
 
 TEST(DicomScpOrthanc, OrthancPushesTheStudy) {
-    ASSERT_TRUE(Have({kUnshare, kIproute, kOrthanc, kPython, kNumpy, kPydicom}));
-    const Ran probe = Shell("unshare -n true");
-    ASSERT_EQ(probe.rc, 0) << "cannot make a network namespace (unshare -n needs root or user "
-                              "namespaces): "
-                           << probe.out;
-    char self[4096] = {};
-    const ssize_t len = ::readlink("/proc/self/exe", self, sizeof self - 1);
-    ASSERT_GT(len, 0);
-    const Ran inner = Shell(
-        "SURLENS_ITEST_NETNS=1 unshare -n sh -c 'ip link set lo up && exec \"$0\" "
-        "--gtest_also_run_disabled_tests --gtest_filter=DicomScpOrthanc.DISABLED_InNamespace' '" +
-        std::string(self) + "'");
-    std::cout << inner.out;
-    EXPECT_EQ(inner.rc, 0);
-    EXPECT_NE(inner.out.find("[  PASSED  ] 1 test"), std::string::npos);
-}
-
-TEST(DicomScpOrthanc, DISABLED_InNamespace) {
-    if (!std::getenv("SURLENS_ITEST_NETNS")) GTEST_SKIP() << "runs inside OrthancPushesTheStudy";
+    ASSERT_TRUE(Have({kOrthanc, kPython, kNumpy, kPydicom}));
+    if (!InsidePrivateNetwork(TestName())) return;
     const fs::path series = Scratch(TestName() + "-series");
     MakeSeries(series, "axial");
-    const fs::path orthanc = Scratch(TestName() + "-orthanc");
-    const int kOrthancHttp = 8042, kOrthancDicom = 4242, kSurlensDicom = 11112;
+    OrthancOptions oo;
+    oo.dicomweb = false;
     {
         std::ofstream peers(series / "peers.txt");
-        peers << "ORTHANC 127.0.0.1 " << kOrthancDicom << "\n";
-        std::ofstream cfg(orthanc / "orthanc.json");
-        cfg << "{\"Name\": \"surlens-test\", \"StorageDirectory\": \"" << orthanc.string()
-            << "/db\", \"IndexDirectory\": \"" << orthanc.string()
-            << "/db\", \"HttpPort\": " << kOrthancHttp
-            << ", \"RemoteAccessAllowed\": false, \"AuthenticationEnabled\": true,"
-               " \"RegisteredUsers\": {\"surlens\": \"secret\"}, \"DicomAet\": \"ORTHANC\","
-               " \"DicomPort\": "
-            << kOrthancDicom
-            << ", \"DicomCheckCalledAet\": true, \"DicomModalities\": {\"surlens\": {\"AET\": "
-               "\"SURLENS\", \"Host\": \"127.0.0.1\", \"Port\": "
-            << kSurlensDicom << "}}, \"SaveJobs\": false, \"Plugins\": []}\n";
+        peers << oo.aet << " 127.0.0.1 " << oo.dicom_port << "\n";
     }
     DaemonOptions o = Receiver(series, {"--dicom-peers", (series / "peers.txt").string()});
-    o.args[3] = std::to_string(kSurlensDicom);  // --dicom-port
+    o.args[3] = std::to_string(oo.surlens_port);  // --dicom-port
     Daemon d(TestName(), o);
-    ASSERT_EQ(DicomPort(d), kSurlensDicom);
+    ASSERT_EQ(DicomPort(d), oo.surlens_port);
+    Orthanc orthanc(Scratch(TestName() + "-orthanc"), oo);
 
-    pid_t pid = -1;
-    {
-        std::vector<std::string> args = {"/usr/sbin/Orthanc", (orthanc / "orthanc.json").string()};
-        std::vector<char*> argv;
-        for (auto& a : args) argv.push_back(a.data());
-        argv.push_back(nullptr);
-        std::vector<std::string> envs = {"TCP_NODELAY=1", "PATH=/usr/bin:/bin"};
-        std::vector<char*> envp;
-        for (auto& e : envs) envp.push_back(e.data());
-        envp.push_back(nullptr);
-        posix_spawn_file_actions_t fa;
-        posix_spawn_file_actions_init(&fa);
-        posix_spawn_file_actions_addopen(&fa, 1, (orthanc / "log.txt").c_str(),
-                                         O_WRONLY | O_CREAT | O_TRUNC, 0644);
-        posix_spawn_file_actions_adddup2(&fa, 1, 2);
-        ASSERT_EQ(posix_spawn(&pid, argv[0], &fa, nullptr, argv.data(), envp.data()), 0);
-        posix_spawn_file_actions_destroy(&fa);
-    }
-    struct Stop {
-        pid_t pid;
-        ~Stop() {
-            ::kill(pid, SIGTERM);
-            int st = 0;
-            for (int i = 0; i < 100 && ::waitpid(pid, &st, WNOHANG) == 0; ++i) {
-                std::this_thread::sleep_for(50ms);
-            }
-            ::kill(pid, SIGKILL);
-            ::waitpid(pid, &st, WNOHANG);
-        }
-    } stop{pid};
-    const std::map<std::string, std::string> auth = {
-        {"authorization", "Basic " + Base64("surlens:secret")}};
-    bool up = false;
-    for (int i = 0; i < 200 && !up; ++i) {
-        const auto r = HttpRequest(kOrthancHttp, "/system", "GET", auth);
-        up = r && r->status == 200;
-        if (!up) std::this_thread::sleep_for(50ms);
-    }
-    ASSERT_TRUE(up) << ReadFile(orthanc / "log.txt");
-
-    std::string study;
-    for (const auto& e : fs::directory_iterator(series / "axial")) {
-        auto h = auth;
-        h["content-type"] = "application/dicom";
-        const auto r = HttpPost(kOrthancHttp, "/instances", ReadFile(e.path()), h);
-        ASSERT_TRUE(r && r->status == 200) << (r ? r->body : "no answer");
-        std::smatch m;
-        if (std::regex_search(r->body, m, std::regex("\"ParentStudy\"\\s*:\\s*\"([^\"]+)\""))) {
-            study = m[1];
-        }
-    }
-    ASSERT_FALSE(study.empty());
+    int uploaded = 0;
+    const std::vector<std::string> studies = orthanc.UploadFolder(series / "axial", &uploaded);
+    ASSERT_EQ(uploaded, 40);
+    ASSERT_EQ(studies.size(), 1u);
     const auto t0 = std::chrono::steady_clock::now();
-    const auto pushed =
-        HttpPost(kOrthancHttp, "/modalities/surlens/store",
-                 "{\"Resources\": [\"" + study + "\"], \"Synchronous\": true}", auth);
+    std::string answer;
+    ASSERT_TRUE(orthanc.PushToSurlens(studies[0], &answer)) << answer << orthanc.Log();
     const double push_s =
         std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-    ASSERT_TRUE(pushed && pushed->status == 200)
-        << (pushed ? pushed->body : "no answer") << ReadFile(orthanc / "log.txt");
     std::cout << "Orthanc pushed 40 instances in " << push_s << " s\n";
     EXPECT_EQ(ArchivedFiles(d.state_dir()).size(), 40u);
     const auto received = WaitForNewVolume(d, {});
@@ -805,7 +712,8 @@ TEST(DicomScpOrthanc, DISABLED_InNamespace) {
         << d.Log();
     ExpectNoPatientData(d.Log());
     // C-ECHO from Orthanc (a listed peer) works too.
-    const auto echo = HttpPost(kOrthancHttp, "/modalities/surlens/echo", "{}", auth);
+    const auto echo =
+        HttpPost(orthanc.http_port(), "/modalities/surlens/echo", "{}", orthanc.Auth());
     ASSERT_TRUE(echo);
     EXPECT_EQ(echo->status, 200) << echo->body;
 }

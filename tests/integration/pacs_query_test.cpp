@@ -20,6 +20,7 @@
 #include "server/dicomweb_client.h"
 #include "server/multipart.h"
 #include "tests/integration/harness.h"
+#include "tests/integration/orthanc.h"
 #include "tests/prerequisites.h"
 
 namespace surlens::itest {
@@ -27,54 +28,19 @@ namespace {
 
 namespace json = boost::json;
 
-constexpr const char* kOrthanc = "/usr/sbin/Orthanc";
-constexpr const char* kDicomWebPlugin = "/usr/share/orthanc/plugins/libOrthancDicomWeb.so";
 constexpr const char* kPython = "/usr/bin/python3";
-constexpr int kOrthancHttp = 18042;  // free: the namespace is private
-constexpr int kOrthancDicom = 14242;
-constexpr int kSurlensDicom = 11112;  // the daemon's --dicom-port, as Orthanc's config names it
 constexpr const char* kToken = "pacs-test-token-5f0c2a9e";
-constexpr const char* kUser = "surlens";
-constexpr const char* kPassword = "pa:ss w0rd";  // a ':' and a space, as basic auth allows
-// base64("surlens:pa:ss w0rd")
-constexpr const char* kBasic = "Basic c3VybGVuczpwYTpzcyB3MHJk";
+// The harness's Orthanc (tests/integration/orthanc.h): its ports, user and modality "surlens".
+const OrthancOptions kPacs;
+const int kOrthancHttp = kPacs.http_port;
+const int kOrthancDicom = kPacs.dicom_port;
+const int kSurlensDicom = kPacs.surlens_port;  // the daemon's --dicom-port, as Orthanc knows it
 
 std::string Quote(const std::string& s) { return "'" + s + "'"; }
 
 std::string TestName() {
     const auto* info = ::testing::UnitTest::GetInstance()->current_test_info();
     return std::string("pacs_") + info->name();
-}
-
-bool InNamespace() { return std::getenv("SURLENS_PACS_NETNS") != nullptr; }
-
-// Runs this test again inside `unshare -n`; true when this process is the one inside.
-bool InsidePrivateNetwork() {
-    if (InNamespace()) return true;
-    const auto have = test::Have({test::kUnshare, test::kIproute});
-    if (!have) {
-        ADD_FAILURE() << have.message();
-        return false;
-    }
-    const auto* info = ::testing::UnitTest::GetInstance()->current_test_info();
-    const std::string filter = std::string(info->test_suite_name()) + "." + info->name();
-    const fs::path out = Scratch(TestName() + "_outer") / "inner.txt";
-    const std::string self = fs::read_symlink("/proc/self/exe").string();
-    const std::string cmd =
-        "SURLENS_PACS_NETNS=1 /usr/bin/unshare -n /bin/sh -c "
-        "'/usr/sbin/ip link set lo up && exec \"$0\" --gtest_also_run_disabled_tests "
-        "--gtest_filter=\"$1\"' " +
-        Quote(self) + " " + Quote(filter) + " >" + Quote(out.string()) + " 2>&1";
-    const int rc = std::system(cmd.c_str());
-    const std::string log = ReadFile(out);
-    EXPECT_TRUE(WIFEXITED(rc) && WEXITSTATUS(rc) == 0)
-        << "the test failed inside the network namespace (unshare -n needs root or user "
-           "namespaces):\n"
-        << log;
-    if (log.find("[  PASSED  ] 1 test") == std::string::npos) {
-        ADD_FAILURE() << "the inner run did not pass exactly one test:\n" << log;
-    }
-    return false;
 }
 
 void RequireTools() {
@@ -118,93 +84,20 @@ Series MakeSeries(const std::string& name) {
     return s;
 }
 
-// Orthanc on loopback ports with a temporary configuration; killed with the test.
-class Orthanc {
-  public:
-    explicit Orthanc(const fs::path& dir) : dir_(dir) {
-        fs::create_directories(dir_ / "db");
-        json::object c;
-        c["Name"] = "SurLensTest";
-        c["StorageDirectory"] = (dir_ / "db").string();
-        c["IndexDirectory"] = (dir_ / "db").string();
-        c["Plugins"] = json::array{kDicomWebPlugin};
-        c["HttpPort"] = kOrthancHttp;
-        c["RemoteAccessAllowed"] = false;
-        c["AuthenticationEnabled"] = true;
-        c["RegisteredUsers"] = json::object{{kUser, kPassword}};
-        c["DicomAet"] = "ORTHANC";
-        c["DicomPort"] = kOrthancDicom;
-        c["DicomCheckCalledAet"] = true;
-        c["DicomModalities"] =
-            json::object{{"surlens", json::array{"SURLENS", "127.0.0.1", kSurlensDicom}}};
-        c["DicomWeb"] = json::object{{"Enable", true}, {"Root", "/dicom-web/"}};
-        c["SaveJobs"] = false;
-        std::ofstream(dir_ / "orthanc.json") << json::serialize(c);
-        Start();
-    }
-    ~Orthanc() { Kill(); }
+// Every image of a test series into Orthanc (POST /instances).
+void Upload(Orthanc& orthanc, const Series& s) {
+    int n = 0;
+    orthanc.UploadFolder(s.folder, &n);
+    ASSERT_EQ(n, s.instances);
+}
 
-    void Start() {
-        pid_ = fork();
-        if (pid_ == 0) {
-            const std::string log = (dir_ / "orthanc.log").string();
-            std::freopen(log.c_str(), "a", stdout);
-            std::freopen(log.c_str(), "a", stderr);
-            setenv("TCP_NODELAY", "1", 1);
-            execl(kOrthanc, kOrthanc, (dir_ / "orthanc.json").c_str(), nullptr);
-            _exit(127);
-        }
-        for (int i = 0; i < 300; ++i) {
-            auto r = HttpRequest(kOrthancHttp, "/system", "GET", {{"Authorization", kBasic}});
-            if (r && r->status == 200) return;
-            std::this_thread::sleep_for(50ms);
-        }
-        ADD_FAILURE() << "Orthanc did not answer within 15 s:\n" << ReadFile(dir_ / "orthanc.log");
-    }
-    void Signal(int sig) {
-        if (pid_ > 0) ::kill(pid_, sig);
-    }
-    void Kill() {
-        if (pid_ <= 0) return;
-        ::kill(pid_, SIGKILL);
-        int st = 0;
-        ::waitpid(pid_, &st, 0);
-        pid_ = -1;
-    }
-
-    void Upload(const Series& s) {
-        int n = 0;
-        for (const auto& e : fs::directory_iterator(s.folder)) {
-            if (e.path().extension() != ".dcm") continue;
-            auto r = HttpPost(kOrthancHttp, "/instances", ReadFile(e.path()),
-                              {{"Authorization", kBasic}, {"Content-Type", "application/dicom"}});
-            ASSERT_TRUE(r && r->status == 200) << "upload of " << e.path() << " failed";
-            ++n;
-        }
-        ASSERT_EQ(n, s.instances);
-    }
-
-    std::string Url() const {
-        return "http://127.0.0.1:" + std::to_string(kOrthancHttp) + "/dicom-web";
-    }
-
-    // Orthanc's C-STORE of one series to SurLens's storage node, waiting for the end.
-    void PushSeries(const Series& s) {
-        auto r = HttpPost(kOrthancHttp, "/tools/lookup", s.series_uid, {{"Authorization", kBasic}});
-        ASSERT_TRUE(r && r->status == 200);
-        const json::array found = json::parse(r->body).as_array();
-        ASSERT_EQ(found.size(), 1u) << r->body;
-        const std::string id(found[0].as_object().at("ID").as_string());
-        r = HttpPost(kOrthancHttp, "/modalities/surlens/store",
-                     "{\"Resources\": [\"" + id + "\"], \"Synchronous\": true}",
-                     {{"Authorization", kBasic}});
-        ASSERT_TRUE(r && r->status == 200) << (r ? r->body : "no answer");
-    }
-
-  private:
-    fs::path dir_;
-    pid_t pid_ = -1;
-};
+// Orthanc's C-STORE of one series to SurLens's storage node, waiting for the end.
+void PushSeries(Orthanc& orthanc, const Series& s) {
+    const std::string id = orthanc.Lookup(s.series_uid);
+    ASSERT_FALSE(id.empty());
+    std::string answer;
+    ASSERT_TRUE(orthanc.PushToSurlens(id, &answer)) << answer;
+}
 
 fs::path WriteCredentials(const fs::path& dir, const std::string& line) {
     const fs::path p = dir / "pacs-credentials";
@@ -230,9 +123,9 @@ DaemonOptions PacsDaemon(const Orthanc& orthanc, const fs::path& dir,
                          const std::vector<std::string>& extra = {}, bool token = true) {
     DaemonOptions o;
     o.args = {"--pacs-dicomweb",
-              orthanc.Url(),
+              orthanc.DicomWebUrl(),
               "--pacs-credentials",
-              WriteCredentials(dir, std::string("basic ") + kUser + ":" + kPassword).string(),
+              WriteCredentials(dir, "basic " + kPacs.user + ":" + kPacs.password).string(),
               "--data-root",
               dir.string()};
     if (token) {
@@ -326,17 +219,18 @@ std::vector<std::string> ParseParts(const std::string& boundary, const std::stri
 }
 
 TEST(PacsQuery, MultipartParserReadsOrthancsWadoAnswer) {
-    if (!InsidePrivateNetwork()) return;
+    if (!InsidePrivateNetwork(TestName())) return;
     RequireTools();
     const fs::path dir = Scratch(TestName());
     const Series mr = MakeSeries("mr");
     Orthanc orthanc(dir / "orthanc");
-    orthanc.Upload(mr);
+    Upload(orthanc, mr);
 
     // The answer exactly as Orthanc sends it: Connection: close, no Content-Length, no chunking.
     const auto r = HttpRequest(
         kOrthancHttp, "/dicom-web/studies/" + mr.study_uid + "/series/" + mr.series_uid, "GET",
-        {{"Authorization", kBasic}, {"Accept", "multipart/related; type=\"application/dicom\""}});
+        {{"Authorization", orthanc.Authorization()},
+         {"Accept", "multipart/related; type=\"application/dicom\""}});
     ASSERT_TRUE(r && r->status == 200);
     EXPECT_EQ(r->headers.count("content-length"), 0u);
     EXPECT_EQ(r->headers.count("transfer-encoding"), 0u);
@@ -397,12 +291,12 @@ TEST(PacsQuery, MultipartParserReadsOrthancsWadoAnswer) {
 // QIDO-RS from the daemon.
 
 TEST(PacsQuery, QidoFindsStudyByPatientNameAndDate) {
-    if (!InsidePrivateNetwork()) return;
+    if (!InsidePrivateNetwork(TestName())) return;
     RequireTools();
     const fs::path dir = Scratch(TestName());
     const Series mr = MakeSeries("mr");
     Orthanc orthanc(dir / "orthanc");
-    orthanc.Upload(mr);
+    Upload(orthanc, mr);
     Daemon d(TestName(), PacsDaemon(orthanc, dir));
     auto pacs = pb::PacsService::NewStub(d.Channel());
 
@@ -532,12 +426,12 @@ TEST(PacsQuery, QidoFindsStudyByPatientNameAndDate) {
 // WADO-RS retrieve.
 
 TEST(PacsQuery, WadoRetrieveEqualsFileLoad) {
-    if (!InsidePrivateNetwork()) return;
+    if (!InsidePrivateNetwork(TestName())) return;
     RequireTools();
     const fs::path dir = Scratch(TestName());
     const Series mr = MakeSeries("mr");
     Orthanc orthanc(dir / "orthanc");
-    orthanc.Upload(mr);
+    Upload(orthanc, mr);
     fs::copy(mr.folder, dir / "mr");
     const fs::path state = dir / "state";
     DaemonOptions o = PacsDaemon(orthanc, dir, NodeArgs(dir));
@@ -600,7 +494,7 @@ TEST(PacsQuery, WadoRetrieveEqualsFileLoad) {
 
         // Orthanc pushes the same series to the daemon's storage node: still one volume (the
         // archive drops the copies; the content address is the same).
-        orthanc.PushSeries(mr);
+        PushSeries(orthanc, mr);
         std::this_thread::sleep_for(2s);  // the storage node's quiet time (0.5 s), then assembly
         ctx = Ctx(30s, kToken);
         ASSERT_TRUE(volumes->ListVolumes(ctx.get(), {}, &list).ok());
@@ -660,12 +554,12 @@ TEST(PacsQuery, WadoRetrieveEqualsFileLoad) {
 // Orthanc stopped mid-retrieve: a clear error, no half volume listed, nothing half-written left;
 // the retry after a restart works and equals the file load.
 TEST(PacsQuery, OrthancStoppedMidRetrieve) {
-    if (!InsidePrivateNetwork()) return;
+    if (!InsidePrivateNetwork(TestName())) return;
     RequireTools();
     const fs::path dir = Scratch(TestName());
     const Series ct = MakeSeries("ct");
     Orthanc orthanc(dir / "orthanc");
-    orthanc.Upload(ct);
+    Upload(orthanc, ct);
     Daemon d(TestName(), PacsDaemon(orthanc, dir));
     auto volumes = d.Volumes();
 
@@ -742,12 +636,12 @@ TEST(PacsQuery, OrthancStoppedMidRetrieve) {
 // DIMSE: C-FIND at study and series level, C-MOVE to the daemon's own storage node.
 
 TEST(PacsQuery, DimseFindAndMoveEqualFileLoad) {
-    if (!InsidePrivateNetwork()) return;
+    if (!InsidePrivateNetwork(TestName())) return;
     RequireTools();
     const fs::path dir = Scratch(TestName());
     const Series mr = MakeSeries("mr");
     Orthanc orthanc(dir / "orthanc");
-    orthanc.Upload(mr);
+    Upload(orthanc, mr);
     fs::copy(mr.folder, dir / "mr");
     Daemon d(TestName(), DimseDaemon(dir));
     auto pacs = pb::PacsService::NewStub(d.Channel());
@@ -838,19 +732,20 @@ double Median(std::vector<double> v) {
 }
 
 TEST(PacsQuery, DISABLED_BenchCtRetrieveToFirstFrame) {
-    if (!InsidePrivateNetwork()) return;
+    if (!InsidePrivateNetwork(TestName())) return;
     RequireTools();
     const fs::path dir = Scratch(TestName());
     const Series ct = MakeSeries("ct");
     Orthanc orthanc(dir / "orthanc");
-    orthanc.Upload(ct);
+    Upload(orthanc, ct);
 
     // Baseline: Orthanc's QIDO answer fetched by the harness's HTTP client.
     std::vector<double> raw_qido;
     for (int i = 0; i < 10; ++i) {
         const auto t0 = std::chrono::steady_clock::now();
-        auto r = HttpRequest(kOrthancHttp, "/dicom-web/studies?PatientName=roe*", "GET",
-                             {{"Authorization", kBasic}, {"Accept", "application/dicom+json"}});
+        auto r = HttpRequest(
+            kOrthancHttp, "/dicom-web/studies?PatientName=roe*", "GET",
+            {{"Authorization", orthanc.Authorization()}, {"Accept", "application/dicom+json"}});
         raw_qido.push_back(MsSince(t0));
         ASSERT_TRUE(r && r->status == 200);
     }
