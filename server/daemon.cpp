@@ -21,6 +21,7 @@
 #include "server/services.h"
 #include "server/shared_state.h"
 #include "server/volume_ops.h"
+#include "server/websocket_session.h"
 
 namespace surlens::server {
 
@@ -198,7 +199,18 @@ void Daemon::Start(std::ostream& out) {
         o.max_associations = config_.dicom_max_associations;
         o.max_instance_bytes = config_.dicom_max_instance_bytes;
         const std::size_t peers = o.peers.size();
-        dicom_ = std::make_unique<DicomScp>(std::move(o), core.dicom_archive, core.metrics);
+        // Live arrivals: every authenticated viewer hears of a series that became a volume (the
+        // patient fields follow ToProto's rule, as in every other VolumeInfo).
+        std::weak_ptr<SharedState> weak_state = state_;
+        auto on_volume = [weak_state](const VolumeEntry& e) {
+            auto state = weak_state.lock();
+            if (!state) return;
+            pb::ServerMessage m;
+            ToProto(e, false, m.mutable_series_arrived()->mutable_volume());
+            state->NotifyAuthenticated(ServerMessageJson(m));
+        };
+        dicom_ = std::make_unique<DicomScp>(std::move(o), core.dicom_archive, core.metrics,
+                                            std::move(on_volume));
         dicom_->Start();
         dicom_port_ = dicom_->Port();
         dicom_line = "DICOM " + config_.ae_title + " on " + HostPort(config_.host, dicom_port_) +

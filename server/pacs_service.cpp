@@ -16,6 +16,7 @@
 #include "server/dicom_archive.h"
 #include "server/grpc_util.h"
 #include "server/pacs_client.h"
+#include "server/thumbnail.h"
 
 namespace surlens::server {
 
@@ -496,6 +497,32 @@ grpc::ServerUnaryReactor* PacsServiceImpl::SearchSeries(grpc::CallbackServerCont
     const bool queued = core_.job_pool.Submit([this, reactor, req, resp] {
         try {
             *resp = server::SearchSeries(core_, *req);
+            reactor->Finish(grpc::Status::OK);
+        } catch (...) {
+            FinishWithCurrentException(core_, reactor);
+        }
+    });
+    if (!queued) {
+        reactor->Finish(core_
+                            .Count({grpc::StatusCode::RESOURCE_EXHAUSTED,
+                                    "the daemon's job queue is full; retry shortly."})
+                            .ToGrpc());
+    }
+    return reactor;
+}
+
+grpc::ServerUnaryReactor* PacsServiceImpl::GetThumbnail(grpc::CallbackServerContext* ctx,
+                                                        const pb::ThumbnailRequest* req,
+                                                        pb::Thumbnail* resp) {
+    auto* reactor = ctx->DefaultReactor();
+    const ApiStatus s = AdmitCall(core_, ctx);
+    if (!s.ok()) {
+        reactor->Finish(s.ToGrpc());
+        return reactor;
+    }
+    const bool queued = core_.job_pool.Submit([this, reactor, req, resp] {
+        try {
+            *resp = MakeThumbnail(core_, *req);
             reactor->Finish(grpc::Status::OK);
         } catch (...) {
             FinishWithCurrentException(core_, reactor);

@@ -41,6 +41,9 @@ class PacsServiceImpl final : public pb::PacsService::CallbackService {
     grpc::ServerUnaryReactor* SearchSeries(grpc::CallbackServerContext* ctx,
                                            const pb::SearchSeriesRequest* req,
                                            pb::SearchSeriesResponse* resp) override;
+    grpc::ServerUnaryReactor* GetThumbnail(grpc::CallbackServerContext* ctx,
+                                           const pb::ThumbnailRequest* req,
+                                           pb::Thumbnail* resp) override;
 
   private:
     Core& core_;

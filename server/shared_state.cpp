@@ -45,6 +45,18 @@ void SharedState::CloseAll() {
     for (auto& s : live) s->CloseForShutdown();
 }
 
+void SharedState::NotifyAuthenticated(const std::string& json) {
+    auto shared = std::make_shared<const std::string>(json);
+    std::vector<std::shared_ptr<WsSessionBase>> live;
+    {
+        std::lock_guard<std::mutex> lock(mutex_);
+        for (auto& [p, w] : sessions_) {
+            if (auto s = w.lock()) live.push_back(std::move(s));
+        }
+    }
+    for (auto& s : live) s->NotifyIfAuthenticated(shared);
+}
+
 namespace {
 
 std::string Lower(std::string_view s) {

@@ -20,6 +20,9 @@ class WsSessionBase : public std::enable_shared_from_this<WsSessionBase> {
     virtual ~WsSessionBase() = default;
     // Sends a going-away close (thread-safe; the session ends on its own strand).
     virtual void CloseForShutdown() = 0;
+    // Sends a ServerMessage JSON text the client did not ask for, if the session is authenticated
+    // by the time its strand runs it (thread-safe).
+    virtual void NotifyIfAuthenticated(std::shared_ptr<const std::string> json) = 0;
 };
 
 class SharedState {
@@ -33,6 +36,8 @@ class SharedState {
     void Leave(WsSessionBase* s);
     std::size_t Sessions() const;
     void CloseAll();
+    // NotifyIfAuthenticated on every live session (e.g. ServerMessage.series_arrived).
+    void NotifyAuthenticated(const std::string& json);
 
     // The origins the daemon serves itself, from the address it listens on and its bound HTTP
     // port, with its own scheme (https with TLS, else http): for a loopback or wildcard address,

@@ -10,6 +10,7 @@
 #include "renderer/transfer_function.h"
 #include "server/frames.h"
 #include "server/pacs_service.h"
+#include "server/thumbnail.h"
 #include "server/volume_ops.h"
 
 namespace surlens::server {
@@ -22,6 +23,7 @@ namespace {
 constexpr std::size_t kMaxQueued = 512;  // messages waiting for a client that stopped reading
 constexpr std::size_t kMaxPanes = 16;
 constexpr int kMaxLoadsPerSession = 2;
+constexpr int kMaxThumbnailsPerSession = 2;
 
 std::string ToJson(const google::protobuf::Message& m) {
     google::protobuf::util::JsonPrintOptions o;
@@ -336,6 +338,9 @@ void WebSocketSession<Stream>::Handle(const std::string& text) {
                 post(std::move(out), true);
             });
             return;
+        case pb::ClientMessage::kThumbnail:
+            ThumbnailJob(m.thumbnail());
+            return;
         case pb::ClientMessage::kPing: {
             // Answered at once on this strand, whatever the render workers are doing.
             pb::ServerMessage pong;
@@ -347,7 +352,7 @@ void WebSocketSession<Stream>::Handle(const std::string& text) {
             SendError(core_.Count({grpc::StatusCode::INVALID_ARGUMENT,
                                    "message: empty; send one of hello, update, slice, "
                                    "listVolumes, getVolume, loadVolume, listSeries, "
-                                   "searchStudies, searchSeries, ping, probe."}));
+                                   "searchStudies, searchSeries, thumbnail, ping, probe."}));
             return;
     }
 }
@@ -401,9 +406,39 @@ std::shared_ptr<ViewScheduler> WebSocketSession<Stream>::SchedulerFor(const std:
 }
 
 template <class Stream>
+void WebSocketSession<Stream>::ThumbnailJob(const pb::ThumbnailRequest& req) {
+    const std::uint64_t id = req.request_id();
+    if (thumbnails_running_ >= kMaxThumbnailsPerSession) {
+        SendError(core_.Count({grpc::StatusCode::RESOURCE_EXHAUSTED,
+                               "thumbnail: this session already waits for " +
+                                   std::to_string(kMaxThumbnailsPerSession) +
+                                   " thumbnails; ask for the next when one has come."}),
+                  id);
+        return;
+    }
+    StartJob(
+        "thumbnail",
+        [req, id](Core& core, const JobPost& post) {
+            pb::ServerMessage out;
+            try {
+                *out.mutable_thumbnail() = MakeThumbnail(core, req);
+            } catch (...) {
+                // The request id goes with the error, so that the page knows which series failed.
+                const ApiStatus s = core.Count(StatusOf(std::current_exception()));
+                out.mutable_error()->set_code(StatusCodeName(s.code));
+                out.mutable_error()->set_message(BoundedMessage(s.message));
+                out.mutable_error()->set_update_id(id);
+            }
+            post(std::move(out), true);
+        },
+        true);
+}
+
+template <class Stream>
 void WebSocketSession<Stream>::StartJob(const char* what,
-                                        std::function<void(Core&, const JobPost&)> job) {
-    if (loads_running_ >= kMaxLoadsPerSession) {
+                                        std::function<void(Core&, const JobPost&)> job,
+                                        bool thumbnail) {
+    if (!thumbnail && loads_running_ >= kMaxLoadsPerSession) {
         SendError(core_.Count({grpc::StatusCode::RESOURCE_EXHAUSTED,
                                std::string(what) + ": this session already runs " +
                                    std::to_string(kMaxLoadsPerSession) +
@@ -412,12 +447,12 @@ void WebSocketSession<Stream>::StartJob(const char* what,
     }
     std::weak_ptr<WsSessionBase> weak = weak_from_this();
     auto executor = ws_.get_executor();
-    JobPost post = [weak, executor](pb::ServerMessage m, bool finished) {
-        net::post(executor, [weak, m = std::move(m), finished] {
+    JobPost post = [weak, executor, thumbnail](pb::ServerMessage m, bool finished) {
+        net::post(executor, [weak, m = std::move(m), finished, thumbnail] {
             auto base = weak.lock();
             if (!base) return;
             auto self = std::static_pointer_cast<WebSocketSession>(base);
-            if (finished) self->loads_running_--;
+            if (finished) (thumbnail ? self->thumbnails_running_ : self->loads_running_)--;
             if (m.kind_case() == pb::ServerMessage::kError) {
                 self->Enqueue(Out{ServerMessageJson(m), false, "", false});
             } else {
@@ -442,7 +477,7 @@ void WebSocketSession<Stream>::StartJob(const char* what,
                                "the daemon's job queue is full; retry shortly."}));
         return;
     }
-    loads_running_++;
+    (thumbnail ? thumbnails_running_ : loads_running_)++;
 }
 
 // Answered on the strand when the voxels are in memory (they are while a pane shows them), else
@@ -588,6 +623,14 @@ template <class Stream>
 void WebSocketSession<Stream>::CloseForShutdown() {
     net::post(ws_.get_executor(), [self = Self()] {
         self->CloseWith(websocket::close_code::going_away, "the daemon is shutting down");
+    });
+}
+
+template <class Stream>
+void WebSocketSession<Stream>::NotifyIfAuthenticated(std::shared_ptr<const std::string> json) {
+    net::post(ws_.get_executor(), [self = Self(), json = std::move(json)] {
+        if (!self->authed_ || self->closing_ || self->ended_) return;
+        self->Enqueue(Out{*json, false, "", false});
     });
 }
 

@@ -37,6 +37,7 @@ class WebSocketSession final : public WsSessionBase {
     // --hello-timeout-s to send hello.
     void Run(beast::http::request<beast::http::string_body> req, bool authed, std::string address);
     void CloseForShutdown() override;
+    void NotifyIfAuthenticated(std::shared_ptr<const std::string> json) override;
 
   private:
     struct Out {
@@ -68,7 +69,11 @@ class WebSocketSession final : public WsSessionBase {
     // `post(message, finished)`, finished = true on the last one; an exception becomes an error
     // message. At most kMaxLoadsPerSession run per session.
     using JobPost = std::function<void(pb::ServerMessage, bool finished)>;
-    void StartJob(const char* what, std::function<void(Core&, const JobPost&)> job);
+    // `thumbnail`: counted apart (kMaxThumbnailsPerSession), so that a panel's thumbnails never
+    // hold up a load.
+    void StartJob(const char* what, std::function<void(Core&, const JobPost&)> job,
+                  bool thumbnail = false);
+    void ThumbnailJob(const pb::ThumbnailRequest& req);
     void Probe(const pb::ProbeRequest& req);
 
     beast::websocket::stream<Stream> ws_;
@@ -86,6 +91,7 @@ class WebSocketSession final : public WsSessionBase {
     bool writing_ = false;
     std::atomic<std::uint64_t> sequence_{0};  // set on render workers
     int loads_running_ = 0;
+    int thumbnails_running_ = 0;
     beast::websocket::close_code close_code_ = beast::websocket::close_code::normal;
     std::string close_reason_;
 };
