@@ -205,6 +205,14 @@ export class Connection {
                 this.emit('probe', msg.probe);
             } else if (msg.series) {
                 this.emit('series', msg.series.series ?? []);
+            } else if (msg.studyResults) {
+                this.emit('studyResults', msg.studyResults);
+            } else if (msg.seriesResults) {
+                this.emit('seriesResults', msg.seriesResults);
+            } else if (msg.thumbnail) {
+                this.emit('thumbnail', msg.thumbnail);
+            } else if (msg.seriesArrived) {
+                this.emit('seriesArrived', msg.seriesArrived);
             }
             return;
         }

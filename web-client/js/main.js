@@ -13,6 +13,7 @@ import {
 import {
     SlicePane, TITLES, clampToBounds, scrollDirection, slicePlane, sliceRequest, sliceStep,
 } from './slices.js';
+import { StudiesPanel, patientHeader } from './studies.js';
 import { TfEditor, fmt } from './tf_editor.js';
 import { View3D } from './view3d.js';
 
@@ -50,6 +51,12 @@ const wsUrl = `${location.protocol === 'https:' ? 'wss' : 'ws'}://${location.hos
 const conn = new Connection(wsUrl, {
     token: params.get('token') ?? sessionStorage.getItem('surlens-token') ?? '',
 });
+// The launch link (as OHIF's): ?StudyInstanceUID=…[&SeriesInstanceUID=…] opens that series, or the
+// study's largest image series, retrieving it from the PACS when the daemon does not have it.
+const launch = params.get('StudyInstanceUID')
+    ? { study: params.get('StudyInstanceUID').trim(), series: (params.get('SeriesInstanceUID') ?? '').trim(),
+        started: false, pending: true, hashVolumeId: state.volumeId }
+    : null;
 
 // ---- panes ------------------------------------------------------------------------------------
 
@@ -465,6 +472,7 @@ function selectVolume(id, keepView) {
         meshUi.setVolume(null);
         const name = volumes.find((v) => v.id === id)?.name || 'the volume';
         $('volume-title').textContent = `Loading ${name}…`;
+        showPatient(null);
         clearPanes(`Loading ${name}…`);
     }
     state.volumeId = id;
@@ -513,6 +521,7 @@ function volumeArrived(v) {
     if (!state.preset || !(hello?.presets ?? []).includes(state.preset)) state.preset = defaultPreset(info, state.mode);
     presetPicker();
     $('volume-title').textContent = `${info.name || info.id} — ${describe(info)}`;
+    showPatient(info);
     for (const w of info.warnings ?? []) toast(`${info.name}: ${w}`);
     setRange('iso', lo, hi, state.iso);
     setRange('hl-lo', lo, hi, state.highlight.lo);
@@ -594,6 +603,67 @@ function startLoad(request) {
 
 let loading = null;
 
+// ---- the patient header -------------------------------------------------------------------------
+
+// Name, ID, sex and age, study date of a DICOM volume, as clinical viewers show them; hidden on
+// request (screenshots, teaching), remembered in this browser. Hidden, they are left out of the
+// layout PNG too.
+let patientHidden = localStorage.getItem('surlens-hide-patient') === '1';
+let patientShown = null;   // patientHeader() of the shown volume, or null
+
+function showPatient(v) {
+    patientShown = patientHeader(v?.dicom);
+    const span = $('patient');
+    const toggle = $('patient-toggle');
+    toggle.hidden = !patientShown;
+    toggle.setAttribute('aria-pressed', String(patientHidden));
+    toggle.textContent = patientHidden ? 'Show patient' : 'Hide patient';
+    span.hidden = !patientShown || patientHidden;
+    span.textContent = patientShown && !patientHidden ? patientShown.text : '';
+    span.title = span.textContent;
+}
+$('patient-toggle').addEventListener('click', () => {
+    patientHidden = !patientHidden;
+    try {
+        localStorage.setItem('surlens-hide-patient', patientHidden ? '1' : '0');
+    } catch { /* storage off: the choice holds for this page */ }
+    showPatient(info);
+});
+
+// ---- the studies panel --------------------------------------------------------------------------
+
+const studies = new StudiesPanel($('studies'), {
+    conn,
+    load: (request) => {
+        studies.show(false);
+        $('studies-button').setAttribute('aria-pressed', 'false');
+        $('series-chooser').hidden = true;
+        startLoad(request);
+    },
+    onError: (title, message) => {
+        showError(title, message);
+        if (launch?.pending) {
+            launch.pending = false;
+            conn.send({ listVolumes: {} });   // show what there is instead
+        }
+    },
+});
+function toggleStudies(open) {
+    studies.show(open);
+    $('studies-button').setAttribute('aria-pressed', String(open));
+}
+$('studies-button').addEventListener('click', () => toggleStudies(!studies.open));
+$('studies-close').addEventListener('click', () => toggleStudies(false));
+conn.on('studyResults', (r) => studies.studiesArrived(r));
+conn.on('seriesResults', (r) => studies.seriesArrived(r));
+conn.on('thumbnail', (t) => studies.thumbnailArrived(t));
+conn.on('seriesArrived', ({ volume }) => {
+    const what = [volume?.modality, volume?.dicom?.seriesDescription].filter(Boolean).join(' ');
+    toast(`New series received${what ? `: ${what}` : ''}`);
+    studies.arrived(volume);
+    conn.send({ listVolumes: {} });
+});
+
 // ---- a DICOM folder of several series: say so and offer each --------------------------------
 
 let seriesFolder = null;   // { path, chosen: seriesUid or '' (the daemon's default) }
@@ -656,6 +726,15 @@ function progressArrived(p) {
         loading = null;
         setTimeout(() => { $('load-progress').hidden = true; }, 800);
         toast(`Loaded ${p.volume.name || p.volume.id}`);
+        if (launch?.pending) {
+            launch.pending = false;
+            // A copied view link of the launched series keeps its view (the hash names the volume).
+            if (launch.hashVolumeId && launch.hashVolumeId === p.volume.id) {
+                selectVolume(p.volume.id, true);
+                conn.send({ listVolumes: {} });
+                return;
+            }
+        }
         state.volumeId = '';   // so selecting it starts fresh
         selectVolume(p.volume.id, false);
         conn.send({ listVolumes: {} });
@@ -1143,6 +1222,11 @@ conn.on('hello', ({ hello: h, reconnected }) => {
     hideError('connection');
     resizeCanvases();
     conn.send({ listVolumes: {} });
+    if (reconnected) studies.reset();
+    if (launch && !launch.started) {
+        launch.started = true;
+        studies.launch(launch.study, launch.series);
+    }
 });
 conn.on('authRequired', () => {
     setConn('Token needed', 'bad');
@@ -1188,6 +1272,8 @@ conn.on('volumes', (answer) => {
     volumes = list;
     renderVolumeList();
     if (pendingVolumeId && volumes.some((v) => v.id === pendingVolumeId)) return;
+    // A launch link shows its own series once loaded, not whichever volume is listed first.
+    if (launch?.pending) return;
     if (state.volumeId && volumes.some((v) => v.id === state.volumeId)) {
         // Reconnected, or opened from a link: keep the view, fetch the volume's details again.
         if (!fetched || info?.id !== state.volumeId) selectVolume(state.volumeId, true);
@@ -1200,6 +1286,7 @@ conn.on('volumes', (answer) => {
         info = null;
         state.volumeId = '';
         meshUi.setVolume(null);
+        showPatient(null);
         $('volume-title').textContent = 'no volume loaded';
     }
 });
@@ -1217,6 +1304,10 @@ conn.on('frame', (f) => { void frameArrived(f); });
 conn.on('protocolError', ({ message }) => showError('Protocol error.', message));
 conn.on('error', (e) => {
     debug.errors.push(e);
+    // The studies panel's thumbnails (by request id), searches and series lists.
+    if (!loading || Number(e.updateId ?? 0) !== 0) {
+        if (studies.errorArrived(e)) return;
+    }
     // An error answers its request too: the pane no longer waits for a frame of it.
     const asked = answers.get(String(e.updateId ?? ''));
     if (asked && waiting[asked.pane]?.id === String(e.updateId)) waiting[asked.pane].since = 0;
@@ -1231,8 +1322,15 @@ conn.on('error', (e) => {
         advice = ' Try a smaller window or the 2×2 layout.';
     }
     if (loading) {
+        const byUid = Boolean(loading.studyUid);
         loading = null;
         $('load-progress').hidden = true;
+        if (launch?.pending && byUid) {
+            launch.pending = false;
+            showError('Cannot open the study.', `${e.message || code}`);
+            conn.send({ listVolumes: {} });
+            return;
+        }
         showError('Loading failed.', `${e.message || code}`);
         return;
     }
@@ -1318,7 +1416,9 @@ function layoutCanvas() {
     };
     ctx.fillStyle = '#161a1f';
     ctx.fillRect(0, 0, out.width, strip);
-    text(`SurLens · ${$('volume-title').textContent} · ${new Date().toLocaleString()}`, 8 * k, strip / 2, 14, '#e3e7ec');
+    // The patient line goes into the picture only while the header shows it.
+    const who = patientShown && !patientHidden ? ` · ${patientShown.text}` : '';
+    text(`SurLens · ${$('volume-title').textContent}${who} · ${new Date().toLocaleString()}`, 8 * k, strip / 2, 14, '#e3e7ec');
     document.querySelectorAll('.pane').forEach((el) => {
         const pr = el.getBoundingClientRect();
         if (pr.width === 0 || pr.height === 0) return;
@@ -1466,6 +1566,8 @@ window.__surlens = {
     },
     layoutCanvas,
     viewLink,
+    get patient() { return patientShown && !patientHidden ? patientShown.text : ''; },
+    get launch() { return launch; },
     // CSS-pixel centres of the editor's handles, relative to the page.
     tfHandles: () => {
         const r = $('tf').getBoundingClientRect();
