@@ -26,6 +26,7 @@
 #include <set>
 #include <thread>
 
+#include "renderer/image.h"
 #include "renderer/io/reader.h"
 #include "tests/integration/harness.h"
 #include "tests/prerequisites.h"
@@ -808,6 +809,193 @@ TEST(DicomScpOrthanc, DISABLED_InNamespace) {
     const auto echo = HttpPost(kOrthancHttp, "/modalities/surlens/echo", "{}", auth);
     ASSERT_TRUE(echo);
     EXPECT_EQ(echo->status, 200) << echo->body;
+}
+
+// ---------------------------------------------------------------------------------------------
+// 3. The viewer's studies panel: live arrivals (ServerMessage.series_arrived) and thumbnails.
+
+constexpr const char* kViewerToken = "studies-panel-token-1b7e";
+
+// The next ServerMessage of `ws` that satisfies `want` within `wait` (others skipped, binary
+// frames too); every text seen is appended to `seen` when given.
+std::optional<pb::ServerMessage> NextMessage(
+    WsClient& ws, const std::function<bool(const pb::ServerMessage&)>& want,
+    std::chrono::milliseconds wait = 20s, std::string* seen = nullptr) {
+    const auto deadline = std::chrono::steady_clock::now() + wait;
+    while (std::chrono::steady_clock::now() < deadline) {
+        const auto left = std::chrono::duration_cast<std::chrono::milliseconds>(
+            deadline - std::chrono::steady_clock::now());
+        auto m = ws.Read(std::max(left, std::chrono::milliseconds(1)));
+        if (!m) return std::nullopt;
+        if (m->binary) continue;
+        if (seen) *seen += m->data + "\n";
+        auto parsed = ParseServerMessage(m->data);
+        if (parsed && want(*parsed)) return parsed;
+    }
+    return std::nullopt;
+}
+
+// A decoded thumbnail that shows something: not one flat grey.
+void ExpectRealImage(const std::string& png, int size) {
+    const Image img = DecodePng(reinterpret_cast<const std::uint8_t*>(png.data()), png.size());
+    ASSERT_EQ(img.width, size);
+    ASSERT_EQ(img.height, size);
+    int lo = 255, hi = 0, lit = 0;
+    for (std::size_t i = 0; i < img.rgba.size(); i += 4) {
+        lo = std::min<int>(lo, img.rgba[i]);
+        hi = std::max<int>(hi, img.rgba[i]);
+        if (img.rgba[i] > 40) ++lit;
+    }
+    EXPECT_GT(hi - lo, 100) << "a flat thumbnail";
+    EXPECT_GT(lit, size * size / 10) << "almost nothing drawn";
+}
+
+TEST(DicomScpViewer, ArrivalsReachAuthenticatedSessionsOnlyAndThumbnailsRender) {
+    ASSERT_TRUE(Have({kDcmtkNetwork, kPython, kNumpy, kPydicom}));
+    const fs::path series = Scratch(TestName() + "-series");
+    MakeSeries(series, "axial");
+    std::ofstream(series / "token") << kViewerToken << "\n";
+    DaemonOptions o = Receiver(series, {"--dicom-accept-any", "--token-file",
+                                        (series / "token").string(), "--hello-timeout-s", "60"});
+    o.token = kViewerToken;
+    Daemon d(TestName(), o);
+    const int port = DicomPort(d);
+    ASSERT_GT(port, 0);
+
+    WsClient authed, stranger;
+    ASSERT_TRUE(authed.Connect(d.http_port()));
+    ASSERT_TRUE(stranger.Connect(d.http_port()));
+    ASSERT_TRUE(NextMessage(stranger, [](const auto& m) { return m.has_hello(); }));
+    ASSERT_TRUE(NextMessage(authed, [](const auto& m) { return m.has_hello(); }));
+    authed.SendText(std::string(R"({"hello": {"token": ")") + kViewerToken + R"("}})");
+    ASSERT_TRUE(NextMessage(
+        authed, [](const auto& m) { return m.has_hello() && m.hello().authenticated(); }));
+
+    const auto t0 = std::chrono::steady_clock::now();
+    const Ran sent = StoreScu(port, series / "axial");
+    ASSERT_EQ(sent.rc, 0) << sent.out;
+    const auto arrived = NextMessage(
+        authed, [](const auto& m) { return m.has_series_arrived(); }, 20s);
+    ASSERT_TRUE(arrived) << d.Log();
+    std::cout << "series_arrived "
+              << std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count()
+              << " s after the send began (quiet period 0.3 s)\n";
+    const pb::VolumeInfo& v = arrived->series_arrived().volume();
+    EXPECT_EQ(v.dims(2), 40);
+    EXPECT_FALSE(v.has_histogram());
+    const pb::DicomIdentity& id = v.dicom();
+    ASSERT_FALSE(id.study_instance_uid().empty());
+    ASSERT_FALSE(id.series_instance_uid().empty());
+    EXPECT_EQ(id.patient_name(), "Doe^Jane");  // a token: every session that hears is authenticated
+    EXPECT_EQ(id.instances(), 40);
+
+    // The session that never said hello hears nothing of it (nor of anything else).
+    std::string stranger_saw;
+    EXPECT_FALSE(NextMessage(
+        stranger, [](const auto& m) { return m.has_series_arrived(); }, 1500ms, &stranger_saw));
+    EXPECT_EQ(stranger_saw.find("Doe^Jane"), std::string::npos) << stranger_saw;
+    EXPECT_EQ(stranger_saw.find(id.series_instance_uid()), std::string::npos) << stranger_saw;
+
+    // Its thumbnail: a MIP of the received volume.
+    pb::ClientMessage ask;
+    ask.mutable_thumbnail()->set_study_instance_uid(id.study_instance_uid());
+    ask.mutable_thumbnail()->set_series_instance_uid(id.series_instance_uid());
+    ask.mutable_thumbnail()->set_size(64);
+    ask.mutable_thumbnail()->set_request_id(41);
+    const auto t1 = std::chrono::steady_clock::now();
+    authed.SendText(ToJson(ask));
+    const auto thumb =
+        NextMessage(authed, [](const auto& m) { return m.has_thumbnail() || m.has_error(); });
+    const double first_ms =
+        std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t1).count();
+    ASSERT_TRUE(thumb && thumb->has_thumbnail()) << (thumb ? ToJson(*thumb) : "no answer");
+    const pb::Thumbnail& t = thumb->thumbnail();
+    EXPECT_EQ(t.request_id(), 41u);
+    EXPECT_TRUE(t.available()) << t.reason();
+    EXPECT_EQ(t.volume_id(), v.id());
+    EXPECT_EQ(t.width(), 64);
+    ExpectRealImage(t.png(), 64);
+
+    // The same over gRPC, at the default size (128), and a second time from the cache.
+    auto pacs = pb::PacsService::NewStub(d.Channel());
+    pb::ThumbnailRequest req;
+    req.set_study_instance_uid(id.study_instance_uid());
+    req.set_series_instance_uid(id.series_instance_uid());
+    pb::Thumbnail big;
+    auto ctx = Ctx(30s, kViewerToken);
+    const auto t2 = std::chrono::steady_clock::now();
+    auto st = pacs->GetThumbnail(ctx.get(), req, &big);
+    const double big_ms =
+        std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t2).count();
+    ASSERT_TRUE(st.ok()) << st.error_message();
+    EXPECT_EQ(big.width(), 128);
+    ExpectRealImage(big.png(), 128);
+    pb::Thumbnail again;
+    ctx = Ctx(30s, kViewerToken);
+    const auto t3 = std::chrono::steady_clock::now();
+    ASSERT_TRUE(pacs->GetThumbnail(ctx.get(), req, &again).ok());
+    const double cached_ms =
+        std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t3).count();
+    EXPECT_EQ(again.png(), big.png());
+    std::cout << "thumbnail 64 px over WebSocket " << first_ms << " ms; 128 px over gRPC " << big_ms
+              << " ms; cached " << cached_ms << " ms\n";
+
+    // Without the token: refused.
+    ctx = Ctx(30s);
+    st = pacs->GetThumbnail(ctx.get(), req, &again);
+    EXPECT_EQ(st.error_code(), grpc::StatusCode::UNAUTHENTICATED) << st.error_message();
+    stranger.SendText(ToJson(ask));
+    const auto refused =
+        NextMessage(stranger, [](const auto& m) { return m.has_error() || m.has_thumbnail(); });
+    ASSERT_TRUE(refused && refused->has_error());
+    EXPECT_EQ(refused->error().code(), "UNAUTHENTICATED");
+
+    // A series nobody has: NOT_FOUND with the request's id (no PACS is configured); a bad size or
+    // UID: INVALID_ARGUMENT.
+    ask.mutable_thumbnail()->set_series_instance_uid("1.2.3.4.5.6.7");
+    ask.mutable_thumbnail()->set_request_id(42);
+    authed.SendText(ToJson(ask));
+    auto unknown =
+        NextMessage(authed, [](const auto& m) { return m.has_error() || m.has_thumbnail(); });
+    ASSERT_TRUE(unknown && unknown->has_error()) << (unknown ? ToJson(*unknown) : "no answer");
+    EXPECT_EQ(unknown->error().code(), "NOT_FOUND");
+    EXPECT_EQ(unknown->error().update_id(), 42u);
+    EXPECT_NE(unknown->error().message().find("neither loaded"), std::string::npos);
+    req.set_size(512);
+    ctx = Ctx(30s, kViewerToken);
+    st = pacs->GetThumbnail(ctx.get(), req, &again);
+    EXPECT_EQ(st.error_code(), grpc::StatusCode::INVALID_ARGUMENT) << st.error_message();
+    req.set_size(0);
+    req.set_series_instance_uid("../../etc");
+    ctx = Ctx(30s, kViewerToken);
+    st = pacs->GetThumbnail(ctx.get(), req, &again);
+    EXPECT_EQ(st.error_code(), grpc::StatusCode::INVALID_ARGUMENT) << st.error_message();
+    ExpectNoPatientData(d.Log());
+}
+
+// Without a token the patient fields are never sent (PatientFieldsAllowed): the arrival names
+// the study and series, not the patient.
+TEST(DicomScpViewer, ArrivalsWithoutATokenCarryNoPatientFields) {
+    ASSERT_TRUE(Have({kDcmtkNetwork, kPython, kNumpy, kPydicom}));
+    const fs::path series = Scratch(TestName() + "-series");
+    MakeSeries(series, "ct");
+    Daemon d(TestName(), Receiver(series, {"--dicom-accept-any"}));
+    WsClient ws;
+    ASSERT_TRUE(ws.Connect(d.http_port()));
+    ASSERT_TRUE(
+        NextMessage(ws, [](const auto& m) { return m.has_hello() && m.hello().authenticated(); }));
+    ASSERT_EQ(StoreScu(DicomPort(d), series / "ct").rc, 0);
+    std::string seen;
+    const auto arrived = NextMessage(
+        ws, [](const auto& m) { return m.has_series_arrived(); }, 20s, &seen);
+    ASSERT_TRUE(arrived) << d.Log();
+    const pb::DicomIdentity& id = arrived->series_arrived().volume().dicom();
+    EXPECT_FALSE(id.series_instance_uid().empty());
+    EXPECT_EQ(arrived->series_arrived().volume().modality(), "CT");
+    EXPECT_TRUE(id.patient_name().empty());
+    EXPECT_TRUE(id.patient_id().empty());
+    EXPECT_EQ(seen.find("Doe^Jane"), std::string::npos) << seen;
+    EXPECT_EQ(seen.find("SURLENS-TEST-0001"), std::string::npos) << seen;
 }
 
 }  // namespace
