@@ -1,5 +1,6 @@
 #include "server/thumbnail.h"
 
+#include <algorithm>
 #include <atomic>
 #include <list>
 #include <mutex>
@@ -100,6 +101,32 @@ std::int64_t ArchivedFiles(const DicomArchive& archive, const std::string& study
     return n;
 }
 
+// Looking along the slice stacking direction (i x j), rows down and columns to the right, as a
+// slice is shown: a slab MIP of the series, the picture a reader recognises its series by.
+// Orthographic, the whole i-j extent in the square.
+void SliceViewCamera(const Volume& v, pb::Camera* cam) {
+    const Vec3d& i = v.axes[0];
+    const Vec3d& j = v.axes[1];
+    const Vec3d n{i[1] * j[2] - i[2] * j[1], i[2] * j[0] - i[0] * j[2], i[0] * j[1] - i[1] * j[0]};
+    const Vec3d c =
+        v.IndexToLps(static_cast<double>(v.dims[0] - 1) / 2, static_cast<double>(v.dims[1] - 1) / 2,
+                     static_cast<double>(v.dims[2] - 1) / 2);
+    double extent[3];
+    for (int a = 0; a < 3; ++a) extent[a] = static_cast<double>(v.dims[a]) * v.spacing[a];
+    const double away = extent[0] + extent[1] + extent[2] + 10;
+    cam->set_orthographic(true);
+    cam->mutable_position()->set_x(c[0] - n[0] * away);
+    cam->mutable_position()->set_y(c[1] - n[1] * away);
+    cam->mutable_position()->set_z(c[2] - n[2] * away);
+    cam->mutable_focal_point()->set_x(c[0]);
+    cam->mutable_focal_point()->set_y(c[1]);
+    cam->mutable_focal_point()->set_z(c[2]);
+    cam->mutable_view_up()->set_x(-j[0]);
+    cam->mutable_view_up()->set_y(-j[1]);
+    cam->mutable_view_up()->set_z(-j[2]);
+    cam->set_parallel_scale(std::max(extent[0], extent[1]) / 2 * 1.02);
+}
+
 }  // namespace
 
 pb::Thumbnail MakeThumbnail(Core& core, const pb::ThumbnailRequest& req) {
@@ -135,6 +162,7 @@ pb::Thumbnail MakeThumbnail(Core& core, const pb::ThumbnailRequest& req) {
             RenderSlot slot;
             pb::Scene scene;
             scene.set_volume_id(entry->id);
+            SliceViewCamera(entry->header, scene.mutable_camera());
             const bool ct = entry->header.modality == "CT";
             scene.mutable_transfer_function()->set_preset(ct ? "CT-MIP" : "MR-MIP");
             scene.mutable_settings()->set_mode(pb::BLEND_MODE_MIP);

@@ -1,6 +1,7 @@
 // Thumbnails of DICOM series for the viewer's studies panel (ThumbnailRequest, docs/PACS.md): a
-// small maximum intensity projection of the series' volume, rendered with the daemon's renderer at
-// still quality. Runs on the job pool; throws surlens::Error / ApiError like any request.
+// small maximum intensity projection of the series' volume along its slice direction (rows down,
+// as a slice is shown), rendered with the daemon's renderer at still quality. Runs on the job pool;
+// throws surlens::Error / ApiError like any request.
 //
 // Only a series the daemon has as a volume gets an image: nothing is retrieved from the PACS for a
 // thumbnail (a series only there, or one still arriving, answers available = false with a

@@ -199,6 +199,14 @@ export class StudiesPanel {
         if (this.thumbInFlight && id === this.thumbInFlight.id) {
             const t = this.thumbInFlight;
             this.thumbInFlight = null;
+            if (e.code === 'RESOURCE_EXHAUSTED' && (t.tries ?? 0) < 5) {
+                // The daemon renders a few thumbnails at once for everyone: ask again shortly.
+                setTimeout(() => {
+                    this.thumbQueue.unshift({ study: t.study, series: t.series, tries: (t.tries ?? 0) + 1 });
+                    this.nextThumb();
+                }, 400);
+                return true;
+            }
             this.setThumb(t.series, { state: 'error', note: e.message || e.code });
             this.nextThumb();
             return true;
@@ -424,9 +432,12 @@ export class StudiesPanel {
         this.searching = false;
         this.seriesAsked = '';
         if (this.thumbInFlight) {
-            this.thumbs.delete(this.thumbInFlight.series);
+            const t = this.thumbInFlight;
             this.thumbInFlight = null;
+            this.thumbQueue.unshift({ study: t.study, series: t.series });
         }
         if (this.searched) this.search();
+        this.nextSeries();
+        this.nextThumb();
     }
 }
