@@ -47,6 +47,8 @@ describe('Patient header and launch-link helpers', () => {
             { seriesInstanceUid: '3', modality: 'MR', instances: '40' },
         ];
         assert.equal(bestSeries(s).seriesInstanceUid, '3');
+        assert.equal(bestSeries([...s, { seriesInstanceUid: '4', modality: 'RTDOSE', instances: '90' }])
+            .seriesInstanceUid, '3', 'never an RT dose grid first');
         assert.equal(bestSeries([s[1]]).seriesInstanceUid, '2', 'nothing else: the SR');
         assert.equal(bestSeries([]), null);
     });

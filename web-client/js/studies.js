@@ -64,8 +64,9 @@ export function patientHeader(dicom) {
 }
 
 // The series a study opens with when the launch link names none: the largest image series (most
-// images), as the folder chooser prefers; non-image series (SR, KO, PR, ...) only when nothing else.
-const NON_IMAGE = new Set(['SR', 'KO', 'PR', 'DOC', 'REG', 'SEG', 'RTSTRUCT', 'RTPLAN', 'PLAN']);
+// images), as the folder chooser prefers; non-image series (SR, KO, PR, SEG, RT objects, ...) only
+// when nothing else.
+const NON_IMAGE = new Set(['SR', 'KO', 'PR', 'DOC', 'REG', 'SEG', 'RTSTRUCT', 'RTPLAN', 'RTDOSE', 'RTRECORD', 'PLAN']);
 export function bestSeries(series) {
     const list = [...(series ?? [])];
     const images = list.filter((s) => !NON_IMAGE.has(String(s.modality ?? '').toUpperCase()));
