@@ -17,6 +17,7 @@
 #include <regex>
 #include <thread>
 
+#include "renderer/image.h"
 #include "server/dicomweb_client.h"
 #include "server/multipart.h"
 #include "tests/integration/harness.h"
@@ -830,6 +831,69 @@ TEST(PacsQuery, DimseFindAndMoveEqualFileLoad) {
 
 double MsSince(std::chrono::steady_clock::time_point t0) {
     return std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+}
+
+// Thumbnails (docs/PACS.md#thumbnails): nothing is retrieved for one. A series only on the PACS
+// says "not retrieved yet"; one the PACS lacks too is NOT_FOUND; once loaded (retrieved) it
+// renders, and keeps rendering with the PACS down, when an unknown series is the PACS's
+// UNAVAILABLE.
+TEST(PacsQuery, ThumbnailNeedsTheSeriesHereAndRetrievesNothing) {
+    if (!InsidePrivateNetwork()) return;
+    RequireTools();
+    const fs::path dir = Scratch(TestName());
+    const Series mr = MakeSeries("mr");
+    Orthanc orthanc(dir / "orthanc");
+    orthanc.Upload(mr);
+    Daemon d(TestName(), PacsDaemon(orthanc, dir));
+    auto pacs = pb::PacsService::NewStub(d.Channel());
+    auto ask = [&](const std::string& series, pb::Thumbnail* out) {
+        pb::ThumbnailRequest req;
+        req.set_study_instance_uid(mr.study_uid);
+        req.set_series_instance_uid(series);
+        req.set_size(64);
+        auto ctx = Ctx(30s, kToken);
+        return pacs->GetThumbnail(ctx.get(), req, out);
+    };
+
+    pb::Thumbnail t;
+    grpc::Status st = ask(mr.series_uid, &t);
+    ASSERT_TRUE(st.ok()) << st.error_message();
+    EXPECT_FALSE(t.available());
+    EXPECT_NE(t.reason().find("not retrieved yet"), std::string::npos) << t.reason();
+    EXPECT_TRUE(t.png().empty());
+    EXPECT_TRUE(FilesUnder(d.state_dir() / "dicom", ".dcm").empty()) << "a thumbnail retrieved";
+
+    pb::Thumbnail none;
+    st = ask("1.2.826.0.1.3680043.2.1143.999", &none);
+    EXPECT_EQ(st.error_code(), grpc::StatusCode::NOT_FOUND) << st.error_message();
+    EXPECT_NE(st.error_message().find("nor on the PACS"), std::string::npos) << st.error_message();
+
+    pb::VolumeInfo loaded;
+    auto ctx = Ctx(60s, kToken);
+    st = d.Volumes()->LoadVolume(ctx.get(), ByUid(mr), &loaded);
+    ASSERT_TRUE(st.ok()) << st.error_message();
+    st = ask(mr.series_uid, &t);
+    ASSERT_TRUE(st.ok()) << st.error_message();
+    ASSERT_TRUE(t.available()) << t.reason();
+    EXPECT_EQ(t.volume_id(), loaded.id());
+    const Image img =
+        DecodePng(reinterpret_cast<const std::uint8_t*>(t.png().data()), t.png().size());
+    ASSERT_EQ(img.width, 64);
+    int lo = 255, hi = 0;
+    for (std::size_t i = 0; i < img.rgba.size(); i += 4) {
+        lo = std::min<int>(lo, img.rgba[i]);
+        hi = std::max<int>(hi, img.rgba[i]);
+    }
+    EXPECT_GT(hi - lo, 100) << "a flat thumbnail";
+
+    orthanc.Kill();
+    st = ask(mr.series_uid, &t);
+    EXPECT_TRUE(st.ok() && t.available()) << st.error_message();
+    st = ask("1.2.826.0.1.3680043.2.1143.999", &none);
+    EXPECT_EQ(st.error_code(), grpc::StatusCode::UNAVAILABLE) << st.error_message();
+    const std::string log = d.Log();
+    EXPECT_EQ(log.find(mr.patient_name), std::string::npos) << log;
+    EXPECT_EQ(log.find(mr.series_uid), std::string::npos) << log;
 }
 
 double Median(std::vector<double> v) {
