@@ -2,7 +2,7 @@
 // LoadVolume by Study/Series Instance UID (the local archive first, else the configured PACS).
 //
 // Patient fields (name, ID, birth date, sex) leave the daemon only when PatientFieldsAllowed: the
-// daemon has a token (every caller is authenticated) or it listens on loopback only. Logs carry
+// daemon has a token (every caller is authenticated). Logs carry
 // counts, sizes and times, never a patient field or UID.
 #pragma once
 
