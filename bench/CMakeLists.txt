@@ -1,4 +1,5 @@
-# Benchmarks: the VTK peer scene, the speed/accuracy grid.
+# Benchmarks: the VTK peer scene, the speed/accuracy grid, and surlens-loadgen (streamed frames of
+# a running daemon under N WebSocket sessions: docs/BENCHMARKS.md, "Streamed frames").
 add_executable(surlens-peer-scene peer_scene.cpp)
 target_link_libraries(surlens-peer-scene PRIVATE SurLens::renderer SurLens::warnings)
 
@@ -10,3 +11,18 @@ endif()
 # The speed/accuracy grid: results.csv + speed_accuracy.svg (docs/ACCURACY.md).
 add_executable(surlens-bench surlens_bench.cpp)
 target_link_libraries(surlens-bench PRIVATE SurLens::backends SurLens::warnings SurLens::fast)
+
+# surlens-loadgen: a load generator for the daemon's /ws (docs/PROTOCOL.md). It speaks the wire
+# protocol with Beast and Boost.JSON (header-only) and links neither the server nor the protos.
+find_package(Boost 1.81 QUIET)
+if(Boost_FOUND)
+  add_executable(surlens-loadgen loadgen.cpp)
+  target_include_directories(surlens-loadgen PRIVATE ${PROJECT_SOURCE_DIR})
+  # Boost headers as SYSTEM: Beast/Asio/JSON are not warning-clean under -Wconversion -Wshadow.
+  target_include_directories(surlens-loadgen SYSTEM PRIVATE ${Boost_INCLUDE_DIRS})
+  target_compile_definitions(surlens-loadgen PRIVATE BOOST_ASIO_NO_DEPRECATED
+                                                     BOOST_BEAST_USE_STD_STRING_VIEW)
+  target_link_libraries(surlens-loadgen PRIVATE Threads::Threads SurLens::warnings)
+else()
+  message(STATUS "surlens-loadgen: skipped (Boost 1.81 not found)")
+endif()
