@@ -61,3 +61,10 @@ endforeach()
 
 # The PACS tests also drive the daemon's own multipart parser and DICOMweb client directly.
 target_link_libraries(integration_pacs_query_test PRIVATE SurLens::server)
+
+# surlens-loadgen (bench/) against the real daemon: the test runs the built tool.
+if(TARGET surlens-loadgen)
+  target_compile_definitions(integration_loadgen_test PRIVATE
+    SURLENS_LOADGEN_BIN="$<TARGET_FILE:surlens-loadgen>")
+  add_dependencies(integration_loadgen_test surlens-loadgen)
+endif()

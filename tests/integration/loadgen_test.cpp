@@ -1,0 +1,230 @@
+// surlens-loadgen against the real daemon (CPU backend): a short run of 4 dragging sessions whose
+// summary, CSV and chart are checked, and the refusals it must report with a non-zero exit: a
+// wrong token, the per-address session limit, a non-loopback URL without --allow-remote.
+#include <fcntl.h>
+#include <gtest/gtest.h>
+#include <signal.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <boost/json.hpp>
+#include <boost/json/src.hpp>  // header-only Boost.JSON, compiled once into this test
+#include <fstream>
+#include <thread>
+
+#include "tests/integration/harness.h"
+
+namespace surlens::itest {
+namespace {
+
+namespace json = boost::json;
+using Clock = std::chrono::steady_clock;
+
+constexpr const char* kCh2 = "mricron/ch2.nii.gz";
+
+struct ToolResult {
+    int status = -1;     // exit status; -1: killed at the timeout
+    std::string output;  // stdout + stderr
+};
+
+// Runs surlens-loadgen with `args`, killing it after `timeout`.
+ToolResult RunLoadgen(const std::vector<std::string>& args, const fs::path& log,
+                      std::chrono::seconds timeout = 60s) {
+#ifdef SURLENS_LOADGEN_BIN
+    std::vector<std::string> all = {SURLENS_LOADGEN_BIN};
+    all.insert(all.end(), args.begin(), args.end());
+    std::vector<char*> argv;
+    for (auto& a : all) argv.push_back(a.data());
+    argv.push_back(nullptr);
+    const pid_t pid = ::fork();
+    if (pid == 0) {
+        const int fd = ::open(log.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
+        if (fd >= 0) {
+            ::dup2(fd, 1);
+            ::dup2(fd, 2);
+        }
+        ::execv(argv[0], argv.data());
+        ::_exit(127);
+    }
+    ToolResult r;
+    const auto deadline = Clock::now() + timeout;
+    int st = 0;
+    while (::waitpid(pid, &st, WNOHANG) == 0) {
+        if (Clock::now() > deadline) {
+            ::kill(pid, SIGKILL);
+            ::waitpid(pid, &st, 0);
+            r.output = ReadFile(log);
+            return r;
+        }
+        std::this_thread::sleep_for(20ms);
+    }
+    r.status = WIFEXITED(st) ? WEXITSTATUS(st) : 128 + WTERMSIG(st);
+    r.output = ReadFile(log);
+    return r;
+#else
+    (void)args;
+    (void)log;
+    (void)timeout;
+    return {};
+#endif
+}
+
+DaemonOptions CpuDaemon(std::vector<std::string> args = {}, const std::string& token = "") {
+    DaemonOptions o;
+    o.args = {"--backend", "cpu"};
+    o.args.insert(o.args.end(), args.begin(), args.end());
+    o.token = token;
+    return o;
+}
+
+std::string Url(const Daemon& d) {
+    return "ws://127.0.0.1:" + std::to_string(d.http_port()) + "/ws";
+}
+
+#ifndef SURLENS_LOADGEN_BIN
+#define SKIP_WITHOUT_LOADGEN() GTEST_SKIP() << "surlens-loadgen is not built (no Boost)"
+#else
+#define SKIP_WITHOUT_LOADGEN() (void)0
+#endif
+
+// 4 sessions dragging for 5 s at 192x192 on the CPU backend: every session gets frames in order,
+// its still after the pause, and the outputs agree with each other.
+TEST(Loadgen, FourSessionsDragThenStill) {
+    SKIP_WITHOUT_LOADGEN();
+    ASSERT_TRUE(fs::exists(DataDir() / kCh2)) << "run scripts/setup.sh for the test data";
+    Daemon d("loadgen_run", CpuDaemon());
+    const fs::path out = Scratch("loadgen_run_out");
+    const auto started = Clock::now();
+    const ToolResult r =
+        RunLoadgen({"--url", Url(d), "--sessions", "4", "--seconds", "5", "--size", "192x192",
+                    "--volume", kCh2, "--pause-ms", "500", "--out", out.string()},
+                   out / "loadgen.log");
+    const double took = std::chrono::duration<double>(Clock::now() - started).count();
+    ASSERT_EQ(r.status, 0) << r.output << "\n--- daemon:\n" << d.Log();
+    EXPECT_LT(took, 30) << r.output;
+
+    boost::system::error_code ec;
+    const json::value v = json::parse(ReadFile(out / "summary.json"), ec);
+    ASSERT_FALSE(ec) << "summary.json does not parse: " << ec.message();
+    const auto& s = v.as_object();
+    EXPECT_EQ(s.at("sessions").to_number<int>(), 4);
+    EXPECT_TRUE(s.at("stalled").as_array().empty());
+    EXPECT_TRUE(s.at("errors").as_array().empty());
+    EXPECT_EQ(s.at("config").at("size").as_string(), "192x192");
+    EXPECT_EQ(s.at("config").at("sessions").to_number<int>(), 4);
+    const auto& per = s.at("per_session").as_array();
+    ASSERT_EQ(per.size(), 4u);
+    std::uint64_t frames = 0;
+    for (const auto& p : per) {
+        const auto& o = p.as_object();
+        const auto n = o.at("frames").to_number<std::uint64_t>();
+        EXPECT_GT(n, 0u) << json::serialize(o);
+        EXPECT_EQ(o.at("out_of_order").to_number<int>(), 0) << json::serialize(o);
+        EXPECT_FALSE(o.at("stalled").as_bool());
+        ASSERT_TRUE(o.at("still_ms").is_number()) << json::serialize(o);
+        EXPECT_GT(o.at("still_ms").to_number<double>(), 0);
+        EXPECT_TRUE(o.contains("preview_ms"));
+        EXPECT_GT(o.at("fps").to_number<double>(), 0);
+        const auto& lat = o.at("latency_ms").as_object();
+        for (const char* k : {"p50", "p95", "p99", "max"}) {
+            ASSERT_TRUE(lat.at(k).is_number()) << k << ": " << json::serialize(o);
+        }
+        EXPECT_LE(lat.at("p50").to_number<double>(), lat.at("p95").to_number<double>());
+        EXPECT_LE(lat.at("p99").to_number<double>(), lat.at("max").to_number<double>());
+        frames += n;
+    }
+    const auto& total = s.at("total").as_object();
+    EXPECT_EQ(total.at("frames").to_number<std::uint64_t>(), frames);
+    EXPECT_EQ(total.at("out_of_order").to_number<int>(), 0);
+    EXPECT_TRUE(total.at("still_ms").is_number());
+    EXPECT_TRUE(total.at("latency_ms").at("p99").is_number());
+
+    // frames.csv: a header and one row per frame, each naming one of the 4 sessions.
+    std::ifstream csv(out / "frames.csv");
+    std::string line;
+    ASSERT_TRUE(std::getline(csv, line));
+    EXPECT_EQ(line, "session,update_id,sequence,quality,preview,bytes,latency_ms,arrival_ms");
+    std::uint64_t rows = 0, stills = 0;
+    while (std::getline(csv, line)) {
+        rows++;
+        const int session = std::stoi(line.substr(0, line.find(',')));
+        EXPECT_TRUE(session >= 0 && session < 4) << line;
+        if (line.find("QUALITY_STILL") != std::string::npos) stills++;
+    }
+    EXPECT_EQ(rows, frames);
+    EXPECT_GE(stills, 4u);
+
+    const std::string svg = ReadFile(out / "latency.svg");
+    EXPECT_EQ(svg.rfind("<svg", 0), 0u);
+    EXPECT_NE(svg.find("polyline"), std::string::npos);
+    EXPECT_NE(svg.find("</svg>"), std::string::npos);
+}
+
+// A wrong token: the daemon refuses the hello, and the tool says so and exits non-zero.
+TEST(Loadgen, WrongTokenFailsClearly) {
+    SKIP_WITHOUT_LOADGEN();
+    const fs::path dir = Scratch("loadgen_token");
+    std::ofstream(dir / "daemon.token") << "the-daemons-own-token\n";
+    std::ofstream(dir / "wrong.token") << "not-the-token\n";
+    Daemon d("loadgen_token_daemon",
+             CpuDaemon({"--token-file", (dir / "daemon.token").string()}, "the-daemons-own-token"));
+    const ToolResult wrong =
+        RunLoadgen({"--url", Url(d), "--sessions", "2", "--seconds", "1", "--token-file",
+                    (dir / "wrong.token").string(), "--out", (dir / "out").string()},
+                   dir / "wrong.log", 30s);
+    EXPECT_EQ(wrong.status, 1) << wrong.output;
+    EXPECT_NE(wrong.output.find("UNAUTHENTICATED"), std::string::npos) << wrong.output;
+    EXPECT_NE(wrong.output.find("token"), std::string::npos) << wrong.output;
+
+    // No token at all: told to give one.
+    const ToolResult none = RunLoadgen(
+        {"--url", Url(d), "--sessions", "1", "--seconds", "1", "--out", (dir / "out2").string()},
+        dir / "none.log", 30s);
+    EXPECT_EQ(none.status, 1) << none.output;
+    EXPECT_NE(none.output.find("--token-file"), std::string::npos) << none.output;
+}
+
+// More sessions than the daemon allows one address: refused, non-zero, the limit named.
+TEST(Loadgen, SessionLimitFailsClearly) {
+    SKIP_WITHOUT_LOADGEN();
+    const fs::path dir = Scratch("loadgen_limit");
+    Daemon d("loadgen_limit_daemon", CpuDaemon({"--max-sessions-per-address", "2"}));
+    const ToolResult r = RunLoadgen({"--url", Url(d), "--sessions", "3", "--seconds", "1",
+                                     "--volume", kCh2, "--out", (dir / "out").string()},
+                                    dir / "limit.log", 30s);
+    EXPECT_EQ(r.status, 1) << r.output;
+    EXPECT_NE(r.output.find("RESOURCE_EXHAUSTED"), std::string::npos) << r.output;
+    EXPECT_NE(r.output.find("max-sessions-per-address"), std::string::npos) << r.output;
+}
+
+// A load tool talks to loopback only unless told otherwise; absurd runs are refused up front.
+TEST(Loadgen, RefusesRemoteAndAbsurdRuns) {
+    SKIP_WITHOUT_LOADGEN();
+    const fs::path dir = Scratch("loadgen_refuse");
+    const std::string out = (dir / "out").string();
+    const ToolResult remote = RunLoadgen(
+        {"--url", "ws://192.0.2.1:8080/ws", "--sessions", "1", "--seconds", "1", "--out", out},
+        dir / "remote.log", 10s);
+    EXPECT_EQ(remote.status, 2) << remote.output;
+    EXPECT_NE(remote.output.find("--allow-remote"), std::string::npos) << remote.output;
+    EXPECT_NE(remote.output.find("loopback"), std::string::npos) << remote.output;
+
+    const ToolResult many = RunLoadgen(
+        {"--url", "ws://127.0.0.1:9/ws", "--sessions", "1000", "--seconds", "1", "--out", out},
+        dir / "many.log", 10s);
+    EXPECT_EQ(many.status, 2) << many.output;
+    EXPECT_NE(many.output.find("--sessions"), std::string::npos) << many.output;
+
+    const ToolResult longer = RunLoadgen(
+        {"--url", "ws://127.0.0.1:9/ws", "--sessions", "1", "--seconds", "3600", "--out", out},
+        dir / "long.log", 10s);
+    EXPECT_EQ(longer.status, 2) << longer.output;
+    EXPECT_NE(longer.output.find("--seconds"), std::string::npos) << longer.output;
+
+    const ToolResult help = RunLoadgen({"--help"}, dir / "help.log", 10s);
+    EXPECT_EQ(help.status, 0);
+    EXPECT_NE(help.output.find("load tool"), std::string::npos) << help.output;
+}
+
+}  // namespace
+}  // namespace surlens::itest
