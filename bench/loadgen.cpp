@@ -895,6 +895,9 @@ void Session::Fail(const std::string& why, bool is_stall) {
     beast::error_code ignored;
     ws_.next_layer().next_layer().close(ignored);
     run_.errors.push_back("session " + std::to_string(index) + ": " + why);
+    if (was == State::kDriving && !sent_.empty()) {  // the drag ended here
+        drag_s = std::chrono::duration<double>(sent_.back() - t0_).count();
+    }
     if (was == State::kDriving || was == State::kPausing) {
         run_.OnSessionEnded();
     } else {

@@ -197,6 +197,31 @@ TEST(Loadgen, SessionLimitFailsClearly) {
     EXPECT_NE(r.output.find("max-sessions-per-address"), std::string::npos) << r.output;
 }
 
+// A daemon that stops answering mid-drag (SIGSTOP): the session is reported stalled, and the tool
+// exits non-zero after --stall-ms instead of waiting for ever.
+TEST(Loadgen, StalledSessionFails) {
+    SKIP_WITHOUT_LOADGEN();
+    const fs::path dir = Scratch("loadgen_stall");
+    Daemon d("loadgen_stall_daemon", CpuDaemon());
+    std::thread freeze([pid = d.pid()] {
+        std::this_thread::sleep_for(1500ms);
+        ::kill(pid, SIGSTOP);
+    });
+    const ToolResult r =
+        RunLoadgen({"--url", Url(d), "--sessions", "1", "--seconds", "4", "--size", "64x64",
+                    "--volume", kCh2, "--stall-ms", "800", "--out", (dir / "out").string()},
+                   dir / "stall.log", 30s);
+    freeze.join();
+    ::kill(d.pid(), SIGCONT);
+    EXPECT_EQ(r.status, 1) << r.output;
+    EXPECT_NE(r.output.find("stalled"), std::string::npos) << r.output;
+    boost::system::error_code ec;
+    const json::value v = json::parse(ReadFile(dir / "out" / "summary.json"), ec);
+    ASSERT_FALSE(ec) << r.output;
+    ASSERT_EQ(v.at("stalled").as_array().size(), 1u) << json::serialize(v);
+    EXPECT_TRUE(v.at("per_session").at(0).at("stalled").as_bool());
+}
+
 // A load tool talks to loopback only unless told otherwise; absurd runs are refused up front.
 TEST(Loadgen, RefusesRemoteAndAbsurdRuns) {
     SKIP_WITHOUT_LOADGEN();
