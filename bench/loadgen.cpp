@@ -625,8 +625,10 @@ void Session::HandleText(const std::string& text) {
         return Fail("the daemon answered an update with an error: " + last_error_);
     }
     if (state != State::kVolume) return;
-    if (const auto* vs = m.if_contains("volumes"); vs && vs->is_object()) {
-        const auto* list = vs->as_object().if_contains("volumes");
+    // An empty list comes as "{}": proto3 JSON leaves out the oneof's empty ListVolumesResponse.
+    const bool empty_list = m.empty() && run_.opt.volume.empty();
+    if (const auto* vs = m.if_contains("volumes"); (vs && vs->is_object()) || empty_list) {
+        const auto* list = vs ? vs->as_object().if_contains("volumes") : nullptr;
         if (!list || !list->is_array() || list->as_array().empty() ||
             !list->as_array()[0].is_object()) {
             return run_.SetupFailed(

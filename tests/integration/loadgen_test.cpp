@@ -197,6 +197,19 @@ TEST(Loadgen, SessionLimitFailsClearly) {
     EXPECT_NE(r.output.find("max-sessions-per-address"), std::string::npos) << r.output;
 }
 
+// Without --volume it takes the first of listVolumes; a daemon that holds none is a clear failure.
+TEST(Loadgen, NoVolumeFailsClearly) {
+    SKIP_WITHOUT_LOADGEN();
+    const fs::path dir = Scratch("loadgen_novolume");
+    Daemon d("loadgen_novolume_daemon", CpuDaemon());
+    const ToolResult r = RunLoadgen(
+        {"--url", Url(d), "--sessions", "1", "--seconds", "1", "--out", (dir / "out").string()},
+        dir / "novolume.log", 30s);
+    EXPECT_EQ(r.status, 1) << r.output;
+    EXPECT_NE(r.output.find("no volumes"), std::string::npos) << r.output;
+    EXPECT_NE(r.output.find("--volume"), std::string::npos) << r.output;
+}
+
 // A daemon that stops answering mid-drag (SIGSTOP): the session is reported stalled, and the tool
 // exits non-zero after --stall-ms instead of waiting for ever.
 TEST(Loadgen, StalledSessionFails) {
