@@ -197,6 +197,28 @@ TEST(Loadgen, SessionLimitFailsClearly) {
     EXPECT_NE(r.output.find("max-sessions-per-address"), std::string::npos) << r.output;
 }
 
+// --bandwidth-mbit: the session never reads faster than its cap (plus the bucket's first 16 KiB).
+TEST(Loadgen, BandwidthCapHolds) {
+    SKIP_WITHOUT_LOADGEN();
+    const fs::path dir = Scratch("loadgen_bandwidth");
+    Daemon d("loadgen_bandwidth_daemon", CpuDaemon());
+    const ToolResult r = RunLoadgen(
+        {"--url", Url(d), "--sessions", "1", "--seconds", "2", "--size", "192x192", "--volume",
+         kCh2, "--bandwidth-mbit", "0.8", "--pause-ms", "0", "--out", (dir / "out").string()},
+        dir / "bandwidth.log", 40s);
+    ASSERT_EQ(r.status, 0) << r.output;
+    boost::system::error_code ec;
+    const json::value v = json::parse(ReadFile(dir / "out" / "summary.json"), ec);
+    ASSERT_FALSE(ec) << r.output;
+    const auto& total = v.at("total");
+    EXPECT_GT(total.at("frames").to_number<int>(), 0);
+    EXPECT_EQ(v.at("config").at("bandwidth_mbit").to_number<double>(), 0.8);
+    const double cap = 0.8e6 / 8;  // bytes/s
+    const double drag_s = v.at("drag_s").to_number<double>();
+    EXPECT_LE(total.at("bytes_per_s").to_number<double>(), cap + 16384 / drag_s + 2048)
+        << json::serialize(total);
+}
+
 // Without --volume it takes the first of listVolumes; a daemon that holds none is a clear failure.
 TEST(Loadgen, NoVolumeFailsClearly) {
     SKIP_WITHOUT_LOADGEN();
