@@ -108,7 +108,7 @@ class Volume {
     std::string description;   // format and source, e.g. "NIfTI-1 ch2.nii.gz"
     std::string modality;      // "CT", "MR", ... when the source says
     std::vector<std::string> warnings;
-    DicomIdentity identity;  // DICOM only; never part of the content id
+    DicomIdentity identity;  // DICOM only; part of the server's content id (server/volume_store.h)
 
     // Voxel bytes, i fastest; size == VoxelCount() * ScalarSize(type).
     std::vector<std::uint8_t> data;

@@ -221,7 +221,13 @@ void WriteBytes(const fs::path& path, const void* data, std::size_t size) {
 
 }  // namespace
 
-std::string ContentId(const Volume& v) {
+namespace {
+
+// with_identity: a DICOM series' identity (UIDs, patient and study fields) is part of the id, so
+// that two series with the same voxels (an anonymised copy, a re-sent study under another patient)
+// are two volumes, each shown with its own patient. Ids made before that (2026-12-19) hashed
+// voxels and geometry only; stored entries with such an id still verify (ReadVoxels).
+std::string ContentIdOf(const Volume& v, bool with_identity) {
     Sha256 h;
     const char tag[] = "surlens-volume-v1";
     h.Add(tag, sizeof(tag));
@@ -247,10 +253,27 @@ std::string ContentId(const Volume& v) {
             h.Add(l.name.data(), l.name.size());
         }
     }
+    if (with_identity && !v.identity.Empty()) {
+        // Only DICOM series hash one, so every other id stays what it was.
+        const char dicom[] = "dicom";
+        h.Add(dicom, sizeof(dicom));
+        const DicomIdentity& d = v.identity;
+        for (const std::string* f :
+             {&d.study_uid, &d.series_uid, &d.patient_name, &d.patient_id, &d.birth_date, &d.sex,
+              &d.study_date, &d.study_description, &d.accession, &d.series_description}) {
+            h.AddValue<std::uint64_t>(f->size());
+            h.Add(f->data(), f->size());
+        }
+        h.AddValue<std::int64_t>(d.series_number);
+    }
     h.AddValue<std::uint64_t>(v.data.size());
     h.Add(v.data.data(), v.data.size());
     return h.Hex();
 }
+
+}  // namespace
+
+std::string ContentId(const Volume& v) { return ContentIdOf(v, true); }
 
 bool LooksLikeId(const std::string& id) {
     if (id.size() != 64) return false;
@@ -604,7 +627,7 @@ std::shared_ptr<const Volume> VolumeStore::ReadVoxels(const VolumeEntry& e) cons
     }
     if (!in) Fail(ErrorCode::kNotFound, "volume " + e.id + ": its stored voxels cannot be read.");
     v->Validate("stored volume " + e.id);
-    if (ContentId(*v) != e.id) {
+    if (ContentId(*v) != e.id && (v->identity.Empty() || ContentIdOf(*v, false) != e.id)) {
         Fail(ErrorCode::kNotFound, "volume " + e.id + ": its stored voxels are damaged.");
     }
     return v;

@@ -41,8 +41,9 @@ struct VolumeEntry {
     std::int64_t created_unix = 0;
 };
 
-// SHA-256 over a versioned tag, dims, spacing, origin, axes, type, slope, intercept, label-map flag
-// and the voxel bytes.
+// SHA-256 over a versioned tag, dims, spacing, origin, axes, type, slope, intercept, label-map flag,
+// the label table (label maps with one), the DICOM identity (DICOM series: UIDs, patient and study
+// fields, so that equal voxels of two patients are two volumes) and the voxel bytes.
 std::string ContentId(const Volume& v);
 // True for 64 lower-case hex digits.
 bool LooksLikeId(const std::string& id);

@@ -103,6 +103,67 @@ TEST_F(StoreTest, ObliqueRescaledVolumeSurvivesARestart) {
     EXPECT_TRUE(again.Notices().empty());
 }
 
+Volume Identified(const std::string& patient, const std::string& study) {
+    Volume v = ObliqueColin();
+    v.identity.study_uid = study;
+    v.identity.series_uid = study + ".1";
+    v.identity.patient_name = patient;
+    v.identity.patient_id = patient + "-ID";
+    return v;
+}
+
+// The same voxels under two patients (an anonymised copy, a study re-sent under another name) are
+// two volumes, each shown with its own patient; the same series twice is still one.
+TEST_F(StoreTest, EqualVoxelsOfTwoPatientsAreTwoVolumes) {
+    VolumeStore store(state, 1ull << 30, {});
+    store.Open(nullptr);
+    const auto jane = store.Put(Identified("Doe^Jane", "1.2.3"), "jane");
+    const auto anon = store.Put(Identified("ANONYMOUS", "9.8.7"), "anon");
+    EXPECT_TRUE(jane.created);
+    EXPECT_TRUE(anon.created) << "an anonymised copy was taken for the original";
+    EXPECT_NE(jane.entry->id, anon.entry->id);
+    EXPECT_EQ(jane.entry->header.identity.patient_name, "Doe^Jane");
+    EXPECT_EQ(anon.entry->header.identity.patient_name, "ANONYMOUS");
+    const auto again = store.Put(Identified("Doe^Jane", "1.2.3"), "jane again");
+    EXPECT_FALSE(again.created);
+    EXPECT_EQ(again.entry->id, jane.entry->id);
+    VolumeStore reopened(state, 1ull << 30, {});
+    std::vector<std::string> problems;
+    EXPECT_EQ(reopened.Open(&problems), 2u);
+    EXPECT_TRUE(problems.empty()) << problems.front();
+    EXPECT_EQ(reopened.Get(anon.entry->id)->identity.patient_name, "ANONYMOUS");
+    EXPECT_EQ(reopened.Get(jane.entry->id)->identity.patient_name, "Doe^Jane");
+}
+
+// A DICOM entry stored before the identity was part of the id (its id over voxels and geometry
+// only) still opens and verifies: nothing is quarantined by the change.
+TEST_F(StoreTest, EntriesFromBeforeTheIdentityWasHashedStillVerify) {
+    std::string id_new;
+    {
+        VolumeStore store(state, 1ull << 30, {});
+        store.Open(nullptr);
+        id_new = store.Put(Identified("Doe^Jane", "1.2.3"), "jane").entry->id;
+    }
+    Volume plain = Identified("Doe^Jane", "1.2.3");
+    plain.identity = {};
+    const std::string id_old = ContentId(plain);
+    ASSERT_NE(id_old, id_new);
+    const fs::path dir = state / "volumes";
+    fs::rename(dir / id_new, dir / id_old);
+    std::string meta = Bytes(dir / id_old / "meta.json");
+    for (auto p = meta.find(id_new); p != std::string::npos; p = meta.find(id_new)) {
+        meta.replace(p, id_new.size(), id_old);
+    }
+    std::ofstream(dir / id_old / "meta.json", std::ios::trunc) << meta;
+    VolumeStore store(state, 1ull << 30, {});
+    std::vector<std::string> problems;
+    EXPECT_EQ(store.Open(&problems), 1u);
+    EXPECT_TRUE(problems.empty()) << problems.front();
+    const auto v = store.Get(id_old);  // the content id check passes with the old formula
+    EXPECT_EQ(v->identity.patient_name, "Doe^Jane");
+    EXPECT_TRUE(store.Notices().empty());
+}
+
 TEST_F(StoreTest, DamagedVoxelsAreQuarantinedNotDeleted) {
     std::string id;
     {
