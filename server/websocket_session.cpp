@@ -287,6 +287,7 @@ void WebSocketSession<Stream>::Handle(const std::string& text) {
         }
         case pb::ClientMessage::kListVolumes: {
             pb::ServerMessage out;
+            out.mutable_volumes();  // set even when the store is empty: {"volumes": {}}
             for (const auto& e : core_.store.List()) {
                 ToProto(*e, false, out.mutable_volumes()->add_volumes());
             }

@@ -196,11 +196,17 @@ TEST(Http, WebSocketHelloLoadUpdateAndStill) {
     EXPECT_EQ(jpg.width, 160);
     EXPECT_EQ(jpg.height, 120);
 
-    // No more updates: a lossless still of the same scene follows.
-    auto second = ReadUntil(
-        *ws, [](const WsClient::Message& m) { return m.binary; }, 10s);
-    ASSERT_TRUE(second);
-    auto f2 = ParseWsFrame(second->data);
+    // No more updates: a lossless still of the same scene follows (on a slow, loaded machine
+    // after a full-resolution first pass, FrameStats.preview).
+    std::optional<WsFrame> f2;
+    while (auto second = ReadUntil(
+               *ws, [](const WsClient::Message& m) { return m.binary; }, 10s)) {
+        f2 = ParseWsFrame(second->data);
+        ASSERT_TRUE(f2);
+        if (!f2->header.stats().preview()) break;
+        EXPECT_EQ(f2->header.update_id(), 7u);
+        EXPECT_EQ(f2->header.stats().render_width(), 160);
+    }
     ASSERT_TRUE(f2);
     EXPECT_EQ(f2->header.update_id(), 7u);
     EXPECT_EQ(f2->header.stats().quality(), pb::QUALITY_STILL);
@@ -221,6 +227,22 @@ TEST(Http, WebSocketHelloLoadUpdateAndStill) {
     });
     ASSERT_TRUE(list);
     EXPECT_EQ(ParseServerMessage(list->data)->volumes().volumes(0).id(), id);
+}
+
+// An empty store still answers listVolumes with a (empty) volumes list, not with an empty
+// message a client cannot tell from nothing.
+TEST(Http, WebSocketListVolumesOfAnEmptyStoreSaysSo) {
+    Daemon d(TestName());
+    auto ws = Connect(d);
+    ws->SendText(R"({"listVolumes": {}})");
+    auto list = ReadUntil(*ws, [](const WsClient::Message& m) {
+        auto sm = ParseServerMessage(m.data);
+        return !m.binary && sm && !sm->has_hello();
+    });
+    ASSERT_TRUE(list);
+    const auto sm = ParseServerMessage(list->data);
+    ASSERT_TRUE(sm->has_volumes()) << list->data;
+    EXPECT_EQ(sm->volumes().volumes_size(), 0);
 }
 
 TEST(Http, WebSocketErrorsCarryTheUpdateId) {
