@@ -732,12 +732,12 @@ double MsSince(std::chrono::steady_clock::time_point t0) {
 // renders, and keeps rendering with the PACS down, when an unknown series is the PACS's
 // UNAVAILABLE.
 TEST(PacsQuery, ThumbnailNeedsTheSeriesHereAndRetrievesNothing) {
-    if (!InsidePrivateNetwork()) return;
+    if (!InsidePrivateNetwork(TestName())) return;
     RequireTools();
     const fs::path dir = Scratch(TestName());
     const Series mr = MakeSeries("mr");
     Orthanc orthanc(dir / "orthanc");
-    orthanc.Upload(mr);
+    Upload(orthanc, mr);
     Daemon d(TestName(), PacsDaemon(orthanc, dir));
     auto pacs = pb::PacsService::NewStub(d.Channel());
     auto ask = [&](const std::string& series, pb::Thumbnail* out) {
