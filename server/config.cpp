@@ -72,6 +72,10 @@ const std::vector<Flag>& Flags() {
          "scene updates rendered per session per second; more are coalesced (default 60)"},
         {"still-delay-ms", "MS",
          "quiet time after the last update before the lossless still frame (default 150)"},
+        {"send-lowat-bytes", "BYTES",
+         "unsent bytes the kernel may hold per HTTP/WebSocket connection before a frame counts "
+         "as written, so that a slow link gets the newest frame instead of a queue of old ones "
+         "(TCP_NOTSENT_LOWAT; default 16K; 0: the kernel's default)"},
         {"progressive-still-ms", "MS",
          "a view whose last interactive frame took at least MS to render gets its still frame in "
          "two passes: first at full resolution with the interactive step, then the refined still; "
@@ -268,6 +272,10 @@ void Apply(const std::string& name, const std::string& value, Config* c) {
         c->max_update_rate = ParseDouble(name, value, 0.1, 10000);
     } else if (name == "still-delay-ms") {
         c->still_delay_ms = static_cast<int>(ParseInt(name, value, 0, 600000));
+    } else if (name == "send-lowat-bytes") {
+        const std::uint64_t b = value == "0" ? 0 : ParseBytes(name, value);
+        if (b > (64u << 20)) throw BadValue("--send-lowat-bytes: at most 64M.");
+        c->send_lowat_bytes = static_cast<int>(b);
     } else if (name == "progressive-still-ms") {
         c->progressive_still_ms =
             value == "off" ? -1 : static_cast<int>(ParseInt(name, value, 0, 600000));

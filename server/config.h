@@ -40,6 +40,9 @@ struct Config {
     std::uint64_t max_ws_message_bytes = 1ull << 20;  // WebSocket control messages
     double max_update_rate = 60;                      // scene updates rendered per session per s
     int still_delay_ms = 150;
+    // Unsent bytes the kernel may hold per HTTP/WebSocket connection (TCP_NOTSENT_LOWAT; 0: the
+    // kernel's default, which lets seconds of frames queue on a slow link).
+    int send_lowat_bytes = 16384;
     // Two-pass stills for views whose interactive frame takes at least this long (-1: never).
     int progressive_still_ms = 20;
     int render_workers = 2;

@@ -1,5 +1,9 @@
 #include "server/listener.h"
 
+#include <netinet/in.h>
+#include <netinet/tcp.h>
+#include <sys/socket.h>
+
 #include <boost/asio/post.hpp>
 #include <boost/asio/strand.hpp>
 #include <iostream>
@@ -55,6 +59,15 @@ void Listener::OnAccept(beast::error_code ec, tcp::socket socket) {
         // Interactive frames: no Nagle delay waiting for the client's delayed ACK (~40 ms).
         beast::error_code nd;
         socket.set_option(tcp::no_delay(true), nd);
+        // A frame counts as written (and the next one may start) once the kernel holds at most
+        // this much of it unsent, not once it sits in a send buffer that autotuning grows to
+        // megabytes: over a slow link the daemon then renders at the link's pace, the newest
+        // scene, instead of queueing seconds of old frames (docs/BENCHMARKS.md, slow links).
+        const int lowat = state_->core().config.send_lowat_bytes;
+        if (lowat > 0) {
+            ::setsockopt(socket.native_handle(), IPPROTO_TCP, TCP_NOTSENT_LOWAT, &lowat,
+                         sizeof lowat);
+        }
         if (state_->tls()) {
             std::make_shared<HttpSession<TlsStream>>(TlsStream(std::move(socket), *state_->tls()),
                                                      state_)
