@@ -13,6 +13,7 @@
 #include "dcmtk/dcmdata/dcdeftag.h"
 #include "dcmtk/dcmdata/dcfilefo.h"
 #include "renderer/error.h"
+#include "renderer/io/dicom_text.h"
 #include "server/dicom_archive.h"
 #include "server/grpc_util.h"
 #include "server/pacs_client.h"
@@ -64,23 +65,6 @@ struct ArchivedSeries {
     std::string modality;
     std::int64_t files = 0;
 };
-
-std::string Printable(const OFString& in, std::size_t max_len) {
-    std::string out;
-    for (std::size_t n = 0; n < in.size() && out.size() < max_len; ++n) {
-        const unsigned char c = static_cast<unsigned char>(in[n]);
-        out.push_back(c >= 0x20 && c < 0x7f ? static_cast<char>(c) : '?');
-    }
-    while (!out.empty() && out.back() == ' ') out.pop_back();
-    while (!out.empty() && out.front() == ' ') out.erase(out.begin());
-    return out;
-}
-
-std::string Get(DcmItem* ds, const DcmTagKey& tag, std::size_t max_len = 64) {
-    OFString v;
-    if (ds == nullptr || ds->findAndGetOFString(tag, v).bad()) return {};
-    return Printable(v, max_len);
-}
 
 std::vector<fs::path> UidFolders(const fs::path& dir) {
     std::vector<fs::path> out;
@@ -143,18 +127,18 @@ std::vector<ArchivedSeries> ScanArchive(const DicomArchive& archive,
             DicomIdentity& id = a.identity;
             id.study_uid = sdir.filename().string();
             id.series_uid = dir.filename().string();
-            id.patient_name = Get(ds, DCM_PatientName, 324);
-            id.patient_id = Get(ds, DCM_PatientID);
-            id.birth_date = Get(ds, DCM_PatientBirthDate, 8);
-            id.sex = Get(ds, DCM_PatientSex, 16);
-            id.study_date = Get(ds, DCM_StudyDate, 8);
-            id.study_description = Get(ds, DCM_StudyDescription);
-            id.accession = Get(ds, DCM_AccessionNumber, 16);
-            id.series_description = Get(ds, DCM_SeriesDescription);
+            id.patient_name = io::DicomText(ds, DCM_PatientName, 324);
+            id.patient_id = io::DicomText(ds, DCM_PatientID);
+            id.birth_date = io::DicomText(ds, DCM_PatientBirthDate, 8);
+            id.sex = io::DicomText(ds, DCM_PatientSex, 16);
+            id.study_date = io::DicomText(ds, DCM_StudyDate, 8);
+            id.study_description = io::DicomText(ds, DCM_StudyDescription);
+            id.accession = io::DicomText(ds, DCM_AccessionNumber, 16);
+            id.series_description = io::DicomText(ds, DCM_SeriesDescription);
             Sint32 number = 0;
             if (ds->findAndGetSint32(DCM_SeriesNumber, number).good()) id.series_number = number;
             id.instances = a.files;
-            a.modality = Get(ds, DCM_Modality, 16);
+            a.modality = io::DicomText(ds, DCM_Modality, 16);
             out.push_back(std::move(a));
         }
     }
@@ -192,6 +176,40 @@ void CheckSource(pb::SearchSource s) {
     }
 }
 
+// The PACS's half of a search: nothing when only the archive is searched; FAILED_PRECONDITION
+// when only the PACS is and none is configured; else query()'s results, each UID (key) once, in
+// the PACS's order, their positions in `index`. A PACS that fails is a warning while the archive
+// can still answer (a malformed request is refused either way).
+template <class Item, class Query, class Key>
+void AddPacsResults(PacsClient* pacs, pb::SearchSource src, Query query, Key key,
+                    google::protobuf::RepeatedPtrField<Item>* items,
+                    std::map<std::string, int>* index,
+                    google::protobuf::RepeatedPtrField<std::string>* warnings) {
+    if (src == pb::SEARCH_SOURCE_LOCAL) return;
+    if (!pacs) {
+        if (src == pb::SEARCH_SOURCE_PACS) {
+            Refuse(grpc::StatusCode::FAILED_PRECONDITION,
+                   "no PACS is configured; the daemon's operator sets --pacs-dicomweb or "
+                   "--pacs-dimse.");
+        }
+        return;
+    }
+    try {
+        for (auto& r : query()) {
+            const std::string uid = key(r);
+            if (index->count(uid)) continue;
+            (*index)[uid] = items->size();
+            *items->Add() = std::move(r);
+        }
+    } catch (const Error& e) {
+        if (src == pb::SEARCH_SOURCE_PACS || e.code() == ErrorCode::kInvalidArgument) throw;
+        warnings->Add(std::string(e.what()) + " Only the local archive was searched.");
+    } catch (const ApiError& e) {
+        if (src == pb::SEARCH_SOURCE_PACS) throw;
+        warnings->Add(std::string(e.what()) + " Only the local archive was searched.");
+    }
+}
+
 }  // namespace
 
 bool PatientFieldsAllowed(const Config& config) { return !config.token.empty(); }
@@ -211,29 +229,10 @@ pb::SearchStudiesResponse SearchStudies(Core& core, const pb::SearchStudiesReque
     pb::SearchStudiesResponse out;
     std::map<std::string, int> index;  // study UID -> position in out
     auto pacs = MakePacsClient(core.config);
-    if (src != pb::SEARCH_SOURCE_LOCAL) {
-        if (!pacs) {
-            if (src == pb::SEARCH_SOURCE_PACS) {
-                Refuse(grpc::StatusCode::FAILED_PRECONDITION,
-                       "no PACS is configured; the daemon's operator sets --pacs-dicomweb or "
-                       "--pacs-dimse.");
-            }
-        } else {
-            try {
-                for (auto& r : pacs->SearchStudies(req)) {
-                    if (index.count(r.study_instance_uid())) continue;
-                    index[r.study_instance_uid()] = out.studies_size();
-                    *out.add_studies() = std::move(r);
-                }
-            } catch (const Error& e) {
-                if (src == pb::SEARCH_SOURCE_PACS || e.code() == ErrorCode::kInvalidArgument) throw;
-                out.add_warnings(std::string(e.what()) + " Only the local archive was searched.");
-            } catch (const ApiError& e) {
-                if (src == pb::SEARCH_SOURCE_PACS) throw;
-                out.add_warnings(std::string(e.what()) + " Only the local archive was searched.");
-            }
-        }
-    }
+    AddPacsResults(
+        pacs.get(), src, [&] { return pacs->SearchStudies(req); },
+        [](const pb::StudyRecord& r) { return r.study_instance_uid(); }, out.mutable_studies(),
+        &index, out.mutable_warnings());
     if (src != pb::SEARCH_SOURCE_PACS) {
         const std::string dates_from = req.study_date_from(), dates_to = req.study_date_to();
         struct Local {
@@ -299,29 +298,10 @@ pb::SearchSeriesResponse SearchSeries(Core& core, const pb::SearchSeriesRequest&
     pb::SearchSeriesResponse out;
     std::map<std::string, int> index;
     auto pacs = MakePacsClient(core.config);
-    if (src != pb::SEARCH_SOURCE_LOCAL) {
-        if (!pacs) {
-            if (src == pb::SEARCH_SOURCE_PACS) {
-                Refuse(grpc::StatusCode::FAILED_PRECONDITION,
-                       "no PACS is configured; the daemon's operator sets --pacs-dicomweb or "
-                       "--pacs-dimse.");
-            }
-        } else {
-            try {
-                for (auto& r : pacs->SearchSeries(study)) {
-                    if (index.count(r.series_instance_uid())) continue;
-                    index[r.series_instance_uid()] = out.series_size();
-                    *out.add_series() = std::move(r);
-                }
-            } catch (const Error& e) {
-                if (src == pb::SEARCH_SOURCE_PACS || e.code() == ErrorCode::kInvalidArgument) throw;
-                out.add_warnings(std::string(e.what()) + " Only the local archive was searched.");
-            } catch (const ApiError& e) {
-                if (src == pb::SEARCH_SOURCE_PACS) throw;
-                out.add_warnings(std::string(e.what()) + " Only the local archive was searched.");
-            }
-        }
-    }
+    AddPacsResults(
+        pacs.get(), src, [&] { return pacs->SearchSeries(study); },
+        [](const pb::SeriesRecord& r) { return r.series_instance_uid(); }, out.mutable_series(),
+        &index, out.mutable_warnings());
     std::map<std::string, std::string> volumes;  // series UID -> volume id
     for (const auto& e : core.store.List()) {
         const DicomIdentity& id = e->header.identity;

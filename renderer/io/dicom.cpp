@@ -72,6 +72,7 @@
 #include "dcmtk/dcmjpls/djdecode.h"
 #include "dcmtk/oflog/oflog.h"
 #include "renderer/error.h"
+#include "renderer/io/dicom_text.h"
 #include "renderer/io/reader.h"
 #include "zlib.h"
 
@@ -154,11 +155,15 @@ std::string Printable(const OFString& in, std::size_t max_len = 64) {
     return out;
 }
 
-std::string GetString(DcmItem* item, const DcmTagKey& tag, std::size_t max_len = 64) {
+}  // namespace
+
+std::string DicomText(DcmItem* item, const DcmTagKey& tag, std::size_t max_len) {
     OFString value;
     if (item == nullptr || item->findAndGetOFString(tag, value).bad()) return {};
     return Printable(value, max_len);
 }
+
+namespace {
 
 // Reads `n` finite numbers of a multi-valued DS/FD attribute; false if absent or malformed.
 bool GetDoubles(DcmItem* item, const DcmTagKey& tag, double* out, unsigned long n) {
@@ -543,7 +548,7 @@ ParseResult ParseObject(const fs::path& path, const std::string& display, const 
     ObjectInfo o;
     o.path = path;
     o.display = display;
-    o.modality = GetString(ds, DCM_Modality, 16);
+    o.modality = DicomText(ds, DCM_Modality, 16);
     Uint16 rows = 0, cols = 0;
     DcmElement* pixel_element = nullptr;
     const bool has_pixels =
@@ -558,21 +563,21 @@ ParseResult ParseObject(const fs::path& path, const std::string& display, const 
     result.kind = Kind::kImage;
     o.rows = rows;
     o.cols = cols;
-    o.series_uid = GetString(ds, DCM_SeriesInstanceUID, 64);
-    o.sop_uid = GetString(ds, DCM_SOPInstanceUID, 64);
-    o.series_description = GetString(ds, DCM_SeriesDescription, 64);
-    o.photometric = GetString(ds, DCM_PhotometricInterpretation, 16);
+    o.series_uid = DicomText(ds, DCM_SeriesInstanceUID, 64);
+    o.sop_uid = DicomText(ds, DCM_SOPInstanceUID, 64);
+    o.series_description = DicomText(ds, DCM_SeriesDescription, 64);
+    o.photometric = DicomText(ds, DCM_PhotometricInterpretation, 16);
     {
         DicomIdentity& id = o.identity;
-        id.study_uid = GetString(ds, DCM_StudyInstanceUID, 64);
+        id.study_uid = DicomText(ds, DCM_StudyInstanceUID, 64);
         id.series_uid = o.series_uid;
-        id.patient_name = GetString(ds, DCM_PatientName, 324);
-        id.patient_id = GetString(ds, DCM_PatientID, 64);
-        id.birth_date = GetString(ds, DCM_PatientBirthDate, 8);
-        id.sex = GetString(ds, DCM_PatientSex, 16);
-        id.study_date = GetString(ds, DCM_StudyDate, 8);
-        id.study_description = GetString(ds, DCM_StudyDescription, 64);
-        id.accession = GetString(ds, DCM_AccessionNumber, 16);
+        id.patient_name = DicomText(ds, DCM_PatientName, 324);
+        id.patient_id = DicomText(ds, DCM_PatientID, 64);
+        id.birth_date = DicomText(ds, DCM_PatientBirthDate, 8);
+        id.sex = DicomText(ds, DCM_PatientSex, 16);
+        id.study_date = DicomText(ds, DCM_StudyDate, 8);
+        id.study_description = DicomText(ds, DCM_StudyDescription, 64);
+        id.accession = DicomText(ds, DCM_AccessionNumber, 16);
         id.series_description = o.series_description;
         Sint32 number = 0;
         if (ds->findAndGetSint32(DCM_SeriesNumber, number).good()) id.series_number = number;
