@@ -340,6 +340,10 @@ struct HttpExchange {
             }
         });
         if (ec) Lost("sent no answer", ec);
+        // Beast reads a body into `buffer` in pieces of its free capacity, at least 512 bytes
+        // and at most 64 KiB: what the header left (a few hundred bytes) made a 100 MiB series
+        // 200 000 reads. Room for the largest piece makes it about 1 600.
+        buffer.reserve(64 << 10);
     }
 
     // Reads up to `n` body bytes into `out`; returns how many (0 at the end of the body).

@@ -11,6 +11,7 @@
 #include <iostream>
 #include <random>
 #include <sstream>
+#include <thread>
 
 #include "renderer/error.h"
 #include "renderer/io/labels.h"
@@ -428,7 +429,7 @@ std::shared_ptr<const VolumeEntry> VolumeStore::ReadEntry(const fs::path& dir) c
     return e;
 }
 
-void VolumeStore::WriteEntry(const VolumeEntry& e, const Volume& v) const {
+void VolumeStore::PublishStaged(const VolumeEntry& e, const fs::path& staged) const {
     const Volume& h = e.header;
     json::object o;
     o["format"] = kFormat;
@@ -486,8 +487,20 @@ void VolumeStore::WriteEntry(const VolumeEntry& e, const Volume& v) const {
             {"series_number", d.series_number}, {"instances", d.instances}};
     }
 
-    const fs::path tmp = volumes_dir_ / (".tmp-" + e.id + "-" + RandomSuffix());
     const fs::path final_dir = volumes_dir_ / e.id;
+    std::error_code ec;
+    const std::string text = json::serialize(o);
+    WriteBytes(staged / "meta.json", text.data(), text.size());
+    fs::remove_all(final_dir, ec);  // a stale copy dropped earlier
+    fs::rename(staged, final_dir, ec);
+    if (ec) {
+        Fail(ErrorCode::kUnavailable,
+             "volume store: cannot move a new volume into place in the state folder.");
+    }
+}
+
+fs::path VolumeStore::StageVoxels(const Volume& v) const {
+    const fs::path tmp = volumes_dir_ / (".tmp-new-" + RandomSuffix());
     std::error_code ec;
     fs::create_directories(tmp, ec);
     if (ec) {
@@ -496,24 +509,49 @@ void VolumeStore::WriteEntry(const VolumeEntry& e, const Volume& v) const {
     }
     try {
         WriteBytes(tmp / "voxels.raw", v.data.data(), v.data.size());
-        const std::string text = json::serialize(o);
-        WriteBytes(tmp / "meta.json", text.data(), text.size());
-        fs::remove_all(final_dir, ec);  // a stale copy dropped earlier
-        fs::rename(tmp, final_dir, ec);
-        if (ec) {
-            Fail(ErrorCode::kUnavailable,
-                 "volume store: cannot move a new volume into place in the state folder.");
-        }
     } catch (...) {
         fs::remove_all(tmp, ec);
         throw;
     }
+    return tmp;
 }
 
 VolumeStore::PutResult VolumeStore::Put(Volume&& volume, const std::string& name) {
     volume.Validate(name);
     CheckedVoxelBytes(volume.dims, volume.type, limits_, name);
-    const std::string id = ContentId(volume);
+    // The content id (SHA-256 over every voxel, the longest step: about 0.5 s for 100 MiB on a
+    // 2 GHz core) runs beside the histogram, the value range and the voxels' write to disk.
+    std::string id;
+    std::exception_ptr hash_error;
+    std::thread hasher([&] {
+        try {
+            id = ContentId(volume);
+        } catch (...) {
+            hash_error = std::current_exception();
+        }
+    });
+    Histogram histogram;
+    std::array<double, 2> range{};
+    fs::path staged;
+    std::exception_ptr work_error;
+    try {
+        histogram = ComputeHistogram(volume, 256);
+        range = volume.ValueRange();
+        staged = StageVoxels(volume);
+    } catch (...) {
+        work_error = std::current_exception();
+    }
+    hasher.join();
+    struct DropStaged {  // unless it became the entry's folder
+        fs::path& dir;
+        ~DropStaged() {
+            std::error_code ec;
+            if (!dir.empty()) fs::remove_all(dir, ec);
+        }
+    } drop{staged};
+    if (hash_error) std::rethrow_exception(hash_error);
+    if (work_error) std::rethrow_exception(work_error);
+
     std::lock_guard<std::mutex> write(write_mutex_);
     {
         std::lock_guard<std::mutex> lock(mutex_);
@@ -530,8 +568,8 @@ VolumeStore::PutResult VolumeStore::Put(Volume&& volume, const std::string& name
     e->id = id;
     e->name = SafeName(name);
     e->native_bytes = volume.data.size();
-    e->histogram = ComputeHistogram(volume, 256);
-    e->value_range = volume.ValueRange();
+    e->histogram = std::move(histogram);
+    e->value_range = range;
     e->created_unix = NowUnix();
     {
         Volume& h = e->header;
@@ -552,7 +590,8 @@ VolumeStore::PutResult VolumeStore::Put(Volume&& volume, const std::string& name
         h.warnings = volume.warnings;
         h.identity = volume.identity;
     }
-    WriteEntry(*e, volume);
+    PublishStaged(*e, staged);
+    staged.clear();
     std::lock_guard<std::mutex> lock(mutex_);
     entries_[id] = e;
     CacheLocked(id, std::make_shared<const Volume>(std::move(volume)));

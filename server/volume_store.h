@@ -41,9 +41,9 @@ struct VolumeEntry {
     std::int64_t created_unix = 0;
 };
 
-// SHA-256 over a versioned tag, dims, spacing, origin, axes, type, slope, intercept, label-map flag,
-// the label table (label maps with one), the DICOM identity (DICOM series: UIDs, patient and study
-// fields, so that equal voxels of two patients are two volumes) and the voxel bytes.
+// SHA-256 over a versioned tag, dims, spacing, origin, axes, type, slope, intercept, label-map
+// flag, the label table (label maps with one), the DICOM identity (DICOM series: UIDs, patient and
+// study fields, so that equal voxels of two patients are two volumes) and the voxel bytes.
 std::string ContentId(const Volume& v);
 // True for 64 lower-case hex digits.
 bool LooksLikeId(const std::string& id);
@@ -88,7 +88,10 @@ class VolumeStore {
   private:
     std::shared_ptr<const VolumeEntry> ReadEntry(const std::filesystem::path& dir) const;
     std::shared_ptr<const Volume> ReadVoxels(const VolumeEntry& entry) const;
-    void WriteEntry(const VolumeEntry& entry, const Volume& v) const;
+    // Writes the voxels into a fresh ".tmp-" folder of the store (Open clears those a crash left).
+    std::filesystem::path StageVoxels(const Volume& v) const;
+    // Adds the entry's meta.json to a staged folder and renames the folder into place.
+    void PublishStaged(const VolumeEntry& entry, const std::filesystem::path& staged) const;
     void CacheLocked(const std::string& id, std::shared_ptr<const Volume> v);
     // Moves `dir` (an entry's folder) into the quarantine folder and records why; returns the
     // notice. The caller has already taken the entry out of the catalogue.

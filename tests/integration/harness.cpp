@@ -291,6 +291,7 @@ std::optional<HttpResponse> Roundtrip(net::io_context& io, Stream& stream, Reque
         ec)
         return std::nullopt;
     beast::flat_buffer buf;
+    buf.reserve(64 << 10);  // Beast reads as much as the buffer has room for (512 bytes at least)
     http::response_parser<http::string_body> parser;
     parser.body_limit(body_limit);
     if (method == "HEAD") parser.skip(true);
@@ -323,7 +324,7 @@ std::optional<HttpResponse> Exchange(net::io_context& io, Stream& stream, int po
     req.set(http::field::host, "127.0.0.1:" + std::to_string(port));
     req.set(http::field::connection, "close");
     for (const auto& [k, v] : headers) req.set(k, v);
-    return Roundtrip(io, stream, req, method, 64u << 20, 20s);
+    return Roundtrip(io, stream, req, method, 512u << 20, 20s);
 }
 
 }  // namespace

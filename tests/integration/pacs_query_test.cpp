@@ -13,6 +13,7 @@
 #include <unistd.h>
 
 #include <boost/json.hpp>
+#include <cstdlib>
 #include <fstream>
 #include <regex>
 #include <thread>
@@ -814,9 +815,34 @@ TEST(PacsQuery, DISABLED_BenchCtRetrieveToFirstFrame) {
         ASSERT_TRUE(r && r->status == 200);
     }
     std::cout << "BENCH orthanc qido_ms(median of 10)=" << Median(raw_qido) << "\n";
+    // Baseline: Orthanc's WADO-RS answer for the whole series, read into memory and discarded.
+    for (int i = 0; i < 3; ++i) {
+        const auto t0 = std::chrono::steady_clock::now();
+        auto r = HttpRequest(
+            kOrthancHttp, "/dicom-web/studies/" + ct.study_uid + "/series/" + ct.series_uid, "GET",
+            {{"Authorization", orthanc.Authorization()},
+             {"Accept", "multipart/related; type=\"application/dicom\""}});
+        ASSERT_TRUE(r && r->status == 200);
+        std::cout << "BENCH orthanc wado_series_ms=" << MsSince(t0) << " ("
+                  << static_cast<double>(r->body.size()) / 1048576.0 << " MiB)\n";
+    }
 
-    for (int run = 0; run < 2; ++run) {
-        DaemonOptions o = PacsDaemon(orthanc, dir);
+    // SURLENS_BENCH_LINK_MBIT=M: the loopback link of the private network capped to M Mbit/s
+    // (tc's token bucket) from here on, as a hospital link between the PACS and SurLens; one run.
+    const char* link = std::getenv("SURLENS_BENCH_LINK_MBIT");
+    // Uncapped: two runs over DICOMweb (QIDO + WADO-RS), then one over DIMSE (C-FIND + C-MOVE to
+    // the daemon's own storage node).
+    const int runs = link && *link ? 1 : 3;
+    if (runs == 1) {
+        // An MTU of 1500 as on Ethernet: loopback's 64 KiB packets stall tc's token bucket.
+        const std::string tc = "ip link set lo mtu 1500 && tc qdisc add dev lo root tbf rate " +
+                               std::to_string(std::atoi(link)) + "mbit burst 64kb latency 200ms";
+        ASSERT_EQ(std::system(tc.c_str()), 0) << tc;
+        std::cout << "BENCH link capped: " << tc << "\n";
+    }
+    for (int run = 0; run < runs; ++run) {
+        const bool dimse = run == 2;
+        DaemonOptions o = dimse ? DimseDaemon(dir) : PacsDaemon(orthanc, dir);
         o.state_dir = dir / ("state" + std::to_string(run));  // cold: nothing archived
         Daemon d(TestName() + std::to_string(run), o);
         auto pacs = pb::PacsService::NewStub(d.Channel());
@@ -841,7 +867,8 @@ TEST(PacsQuery, DISABLED_BenchCtRetrieveToFirstFrame) {
             first_seen.emplace(p.stage(), MsSince(click));
             if (p.has_volume()) info = p.volume();
         }
-        ASSERT_TRUE(reader->Finish().ok()) << d.Log();
+        const grpc::Status finished = reader->Finish();
+        ASSERT_TRUE(finished.ok()) << finished.error_message() << "\n" << d.Log();
         const double loaded = MsSince(click);
         pb::RenderRequest rr;
         *rr.mutable_scene() = SmallScene(info.id(), 512, 512, pb::QUALITY_INTERACTIVE);
@@ -857,13 +884,13 @@ TEST(PacsQuery, DISABLED_BenchCtRetrieveToFirstFrame) {
                                       std::regex("query ([0-9.]+) ms, retrieve ([0-9.]+) ms, read "
                                                  "([0-9.]+) ms, store ([0-9.]+) ms")))
             << log;
-        std::cout << "BENCH run " << run << " qido_ms(median of 10)=" << Median(qido)
-                  << " | click->first frame " << first_frame << " ms: query " << m[1]
-                  << ", retrieve " << m[2] << ", parse " << m[3] << ", assemble " << m[4]
-                  << " (daemon log); stages at " << first_seen["retrieving"] << "/"
-                  << first_seen["reading"] << "/" << loaded << " ms; render " << render_ms
-                  << " ms (render " << f.stats().render_ms() << ", encode " << f.stats().encode_ms()
-                  << ", " << f.stats().backend() << ")\n";
+        std::cout << "BENCH run " << run << (dimse ? " DIMSE c-find" : " qido")
+                  << "_ms(median of 10)=" << Median(qido) << " | click->first frame " << first_frame
+                  << " ms: query " << m[1] << ", retrieve " << m[2] << ", parse " << m[3]
+                  << ", assemble " << m[4] << " (daemon log); stages at "
+                  << first_seen["retrieving"] << "/" << first_seen["reading"] << "/" << loaded
+                  << " ms; render " << render_ms << " ms (render " << f.stats().render_ms()
+                  << ", encode " << f.stats().encode_ms() << ", " << f.stats().backend() << ")\n";
         EXPECT_EQ(info.dims(2), 200);
     }
 }
