@@ -154,6 +154,8 @@ int main(int argc, char** argv) {
     std::string data = "data";
     int frames = 20;
     bool quick = false;
+    std::string
+        write_volumes;  // --write-volumes DIR: the phantoms as files for the daemon, then exit
     for (int i = 1; i < argc; ++i) {
         const std::string k = argv[i];
         if (k == "--data" && i + 1 < argc)
@@ -162,6 +164,18 @@ int main(int argc, char** argv) {
             frames = std::stoi(argv[++i]);
         else if (k == "--quick")
             quick = true;
+        else if (k == "--write-volumes" && i + 1 < argc)
+            write_volumes = argv[++i];
+    }
+    if (!write_volumes.empty()) {
+        // The dense 512^3 phantom of the tables below and a 1024^3 one (2 GiB), as uncompressed
+        // NIfTI, so that bench/gpu_streamed.sh can stream and load them through the daemon.
+        for (int n : {512, 1024}) {
+            const std::string path = write_volumes + "/dense" + std::to_string(n) + ".nii";
+            WriteNifti(path, *DensePhantom(n));
+            std::printf("wrote %s\n", path.c_str());
+        }
+        return 0;
     }
     std::string why;
     if (!cuda::DevicePresent(&why)) {

@@ -352,6 +352,27 @@ struct FrameRow {
     std::size_t bytes = 0;
     double latency_ms = NAN;  // since its update was sent (NaN: not one of ours)
     double arrival_ms = 0;    // since the drag began
+    // The daemon's own stats: rendering, encoding, and update applied to frame ready.
+    double render_ms = NAN, encode_ms = NAN, server_ms = NAN;
+};
+
+// Where an interactive frame's latency went, from the daemon's stats and the client's clock.
+struct Split {
+    std::vector<double> render, encode, queue, transit;
+    void Add(const FrameRow& f) {
+        if (!(f.server_ms >= 0) || !(f.render_ms >= 0) || !(f.encode_ms >= 0)) return;
+        render.push_back(f.render_ms);
+        encode.push_back(f.encode_ms);
+        queue.push_back(std::max(0.0, f.server_ms - f.render_ms - f.encode_ms));
+        // Update sent to applied, and frame ready to frame read: sockets, the event loop, sending.
+        if (f.latency_ms >= 0) transit.push_back(std::max(0.0, f.latency_ms - f.server_ms));
+    }
+    void Merge(const Split& o) {
+        render.insert(render.end(), o.render.begin(), o.render.end());
+        encode.insert(encode.end(), o.encode.begin(), o.encode.end());
+        queue.insert(queue.end(), o.queue.begin(), o.queue.end());
+        transit.insert(transit.end(), o.transit.begin(), o.transit.end());
+    }
 };
 
 struct Geometry {
@@ -412,6 +433,7 @@ class Session : public std::enable_shared_from_this<Session> {
     std::string backend, version;
     // Measurements.
     std::vector<double> latencies;
+    Split split;  // interactive frames during the drag
     std::uint64_t frames = 0, bytes = 0, out_of_order = 0, updates_sent = 0;
     std::uint64_t drag_frames = 0, drag_bytes = 0;
     double drag_s = 0;
@@ -667,6 +689,10 @@ void Session::HandleFrame(const std::string& data) {
         row.quality = JsonStr(st->as_object().if_contains("quality"));
         const auto* p = st->as_object().if_contains("preview");
         row.preview = p && p->is_bool() && p->as_bool();
+        const json::object& so = st->as_object();
+        row.render_ms = JsonNum(so.if_contains("renderMs"), NAN);
+        row.encode_ms = JsonNum(so.if_contains("encodeMs"), NAN);
+        row.server_ms = JsonNum(so.if_contains("totalMs"), NAN);
     }
     if (row.quality.empty()) row.quality = "QUALITY_STILL";  // proto3 JSON may leave it out
     row.arrival_ms = Ms(now - run_.t0).count();
@@ -676,6 +702,7 @@ void Session::HandleFrame(const std::string& data) {
     frames++;
     bytes += row.bytes;
     if (state == State::kDriving) {
+        if (row.quality == "QUALITY_INTERACTIVE" && !row.preview) split.Add(row);
         drag_frames++;
         drag_bytes += row.bytes;
     }
@@ -1051,6 +1078,11 @@ json::value Round(double x, double unit = 0.01) {
 
 json::value Opt(const std::optional<double>& x) { return x ? Round(*x) : json::value(nullptr); }
 
+std::optional<double> Median(const std::vector<double>& v) {
+    if (v.empty()) return std::nullopt;
+    return Percentile(v, 0.5);
+}
+
 json::object LatencyJson(const std::vector<double>& l) {
     return {{"count", l.size()},
             {"p50", Round(Percentile(l, 0.50))},
@@ -1174,7 +1206,8 @@ void Runner::WriteRow(const FrameRow& f) {
     rows++;
     csv << f.session << ',' << f.update_id << ',' << f.sequence << ',' << f.quality << ','
         << (f.preview ? 1 : 0) << ',' << f.bytes << ',' << CsvNum(f.latency_ms) << ','
-        << CsvNum(f.arrival_ms) << '\n';
+        << CsvNum(f.arrival_ms) << ',' << CsvNum(f.render_ms) << ',' << CsvNum(f.encode_ms) << ','
+        << CsvNum(f.server_ms) << '\n';
 }
 
 void Runner::WriteOutputs() {
@@ -1184,8 +1217,10 @@ void Runner::WriteOutputs() {
     std::uint64_t frames = 0, bytes = 0, ooo = 0, drag_frames = 0, drag_bytes = 0, sent = 0;
     double drag_s = 0;
     std::vector<double> stills, previews;
+    Split split;
     for (const auto& s : sessions) {
         all.insert(all.end(), s->latencies.begin(), s->latencies.end());
+        split.Merge(s->split);
         frames += s->frames;
         bytes += s->bytes;
         ooo += s->out_of_order;
@@ -1226,7 +1261,14 @@ void Runner::WriteOutputs() {
                        // The slowest session's: the still every user waited for at most.
                        {"still_ms", Opt(worst(stills))},
                        {"preview_ms", Opt(worst(previews))},
-                       {"latency_ms", LatencyJson(all)}};
+                       {"latency_ms", LatencyJson(all)},
+                       // Medians over the drag's interactive frames: the daemon's render and
+                       // encode, its queue (update applied to frame ready, less both), and the
+                       // rest of the latency (sockets and event loops both ways).
+                       {"split_ms", json::object{{"render_p50", Opt(Median(split.render))},
+                                                 {"encode_p50", Opt(Median(split.encode))},
+                                                 {"queue_p50", Opt(Median(split.queue))},
+                                                 {"transit_p50", Opt(Median(split.transit))}}}};
     json::object config{
         {"url", opt.url},
         {"sessions", opt.sessions},
@@ -1303,7 +1345,8 @@ int Runner::Run() {
         return 1;
     }
     // Every frame as it arrives (the run may be long).
-    csv << "session,update_id,sequence,quality,preview,bytes,latency_ms,arrival_ms\n";
+    csv << "session,update_id,sequence,quality,preview,bytes,latency_ms,arrival_ms,render_ms,"
+           "encode_ms,server_ms\n";
     // The global deadline: whatever happens, the run stops by itself.
     const double budget_s =
         kSetupBudgetS + opt.seconds + (opt.pause_ms + 2.0 * opt.stall_ms) / 1000.0 + 5;

@@ -13,6 +13,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <condition_variable>
 #include <cstring>
 #include <list>
 #include <mutex>
@@ -219,6 +220,7 @@ struct DeviceVolume {
     std::uint64_t bytes = 0;
     std::uint64_t last_use = 0;
     int in_use = 0;
+    bool ready = false;  // false while its upload runs outside the cache's lock
 
     void Release() {
         if (linear_tex) cudaDestroyTextureObject(linear_tex);
@@ -502,8 +504,11 @@ class CudaRenderer final : public CudaRendererApi {
 
   private:
     // Finds or uploads the volume and marks it in use (not evictable) until ReleaseUse.
+    // The lock is held only to look up, reserve and publish: the skip grid's build and the
+    // upload run outside it, so renders of other volumes never wait behind an upload. A second
+    // caller for a volume being uploaded waits for that upload instead of starting its own.
     DeviceVolume* Acquire(const std::shared_ptr<const Volume>& v) {
-        std::lock_guard<std::mutex> lock(mutex_);
+        std::unique_lock<std::mutex> lock(mutex_);
         ++clock_;
         for (auto it = cache_.begin(); it != cache_.end();) {
             if (it->source.expired() && it->in_use == 0) {
@@ -514,12 +519,22 @@ class CudaRenderer final : public CudaRendererApi {
                 ++it;
             }
         }
-        for (auto& dv : cache_) {
-            if (dv.key == v.get() && dv.source.lock() == v) {
-                dv.last_use = clock_;
-                ++dv.in_use;
-                return &dv;
+        for (;;) {
+            DeviceVolume* pending = nullptr;
+            for (auto& dv : cache_) {
+                if (dv.key == v.get() && dv.source.lock() == v) {
+                    if (!dv.ready) {
+                        pending = &dv;
+                        break;
+                    }
+                    dv.last_use = clock_;
+                    ++dv.in_use;
+                    return &dv;
+                }
             }
+            if (!pending) break;
+            // Another thread uploads this volume: wait until it is published or dropped.
+            uploaded_.wait(lock);
         }
         for (int a = 0; a < 3; ++a) {
             if (v->dims[a] > max_3d_[a]) {
@@ -532,8 +547,7 @@ class CudaRenderer final : public CudaRendererApi {
         }
         const ChannelInfo ch = ChannelFor(v->type);
         const std::uint64_t texels = v->VoxelCount();
-        BlockGrid grid = BlockGrid::Build(*v);
-        const std::uint64_t need = texels * ch.texel_bytes + grid.minmax.size() * sizeof(float);
+        const std::uint64_t need = texels * ch.texel_bytes + SkipGridBytes(*v);
         // Evict idle volumes, least recently used first, until it fits.
         while (used_ + need > budget_) {
             auto victim = cache_.end();
@@ -552,21 +566,31 @@ class CudaRenderer final : public CudaRendererApi {
                      " MiB of GPU memory; the budget is " + std::to_string(budget_ >> 20) +
                      " MiB with " + std::to_string(used_ >> 20) + " MiB held by volumes in use.");
         }
+        // Reserve: the entry holds its bytes and is in use, but nobody renders from it yet.
+        cache_.emplace_back();
+        const auto entry = std::prev(cache_.end());
+        entry->source = v;
+        entry->key = v.get();
+        entry->type = v->type;
+        entry->bytes = need;
+        entry->last_use = clock_;
+        entry->in_use = 1;
+        used_ += need;
+        lock.unlock();
+
         DeviceVolume dv;
-        dv.source = v;
-        dv.key = v.get();
-        dv.type = v->type;
-        dv.scale = ch.normalized ? ch.scale : 1.f;
-        const cudaExtent extent =
-            make_cudaExtent(static_cast<size_t>(v->dims[0]), static_cast<size_t>(v->dims[1]),
-                            static_cast<size_t>(v->dims[2]));
-        cudaError_t e = cudaMalloc3DArray(&dv.array, &ch.desc, extent);
-        if (e != cudaSuccess) {
-            cudaGetLastError();
-            Fail(ErrorCode::kResourceExhausted,
-                 std::string("the GPU could not hold the volume: ") + cudaGetErrorString(e));
-        }
         try {
+            dv.scale = ch.normalized ? ch.scale : 1.f;
+            dv.grid = BlockGrid::Build(*v);
+            const cudaExtent extent =
+                make_cudaExtent(static_cast<size_t>(v->dims[0]), static_cast<size_t>(v->dims[1]),
+                                static_cast<size_t>(v->dims[2]));
+            cudaError_t e = cudaMalloc3DArray(&dv.array, &ch.desc, extent);
+            if (e != cudaSuccess) {
+                cudaGetLastError();
+                Fail(ErrorCode::kResourceExhausted,
+                     std::string("the GPU could not hold the volume: ") + cudaGetErrorString(e));
+            }
             std::vector<float> converted;
             const void* src = v->data.data();
             if (v->type == ScalarType::kF64) {
@@ -575,6 +599,8 @@ class CudaRenderer final : public CudaRendererApi {
                 for (std::uint64_t i = 0; i < texels; ++i) converted[i] = static_cast<float>(d[i]);
                 src = converted.data();
             }
+            // The render streams are non-blocking, so this copy on the default stream does not
+            // serialise with their kernels.
             cudaMemcpy3DParms cp{};
             cp.srcPtr = make_cudaPitchedPtr(
                 const_cast<void*>(src), static_cast<size_t>(v->dims[0]) * ch.texel_bytes,
@@ -585,22 +611,43 @@ class CudaRenderer final : public CudaRendererApi {
             Check(cudaMemcpy3D(&cp), "upload volume");
             if (ch.filterable) dv.linear_tex = MakeTexture(dv.array, true, ch.normalized);
             dv.point_tex = MakeTexture(dv.array, false, ch.normalized);
-            Check(cudaMalloc(&dv.d_minmax, grid.minmax.size() * sizeof(float)),
-                  "allocate skip grid");
-            Check(cudaMemcpy(dv.d_minmax, grid.minmax.data(), grid.minmax.size() * sizeof(float),
-                             cudaMemcpyHostToDevice),
-                  "upload skip grid");
+            const std::size_t grid_bytes = dv.grid.minmax.size() * sizeof(float);
+            Check(cudaMalloc(&dv.d_minmax, grid_bytes), "allocate skip grid");
+            Check(
+                cudaMemcpy(dv.d_minmax, dv.grid.minmax.data(), grid_bytes, cudaMemcpyHostToDevice),
+                "upload skip grid");
         } catch (...) {
             dv.Release();
+            lock.lock();
+            used_ -= entry->bytes;
+            cache_.erase(entry);
+            lock.unlock();
+            uploaded_.notify_all();
             throw;
         }
-        dv.grid = std::move(grid);
-        dv.bytes = need;
-        dv.last_use = clock_;
-        dv.in_use = 1;
-        used_ += need;
-        cache_.push_back(std::move(dv));
-        return &cache_.back();
+        // Publish.
+        lock.lock();
+        entry->array = dv.array;
+        entry->linear_tex = dv.linear_tex;
+        entry->point_tex = dv.point_tex;
+        entry->scale = dv.scale;
+        entry->grid = std::move(dv.grid);
+        entry->d_minmax = dv.d_minmax;
+        entry->ready = true;
+        lock.unlock();
+        uploaded_.notify_all();
+        return &*entry;
+    }
+
+    // Device bytes of a volume's skip grid (2 floats per block, as BlockGrid::Build makes it).
+    static std::uint64_t SkipGridBytes(const Volume& v) {
+        auto blocks = [](std::int64_t n, int block) {
+            return static_cast<std::uint64_t>(
+                std::max<std::int64_t>(1, (n - 1 + block - 1) / block));
+        };
+        const int b = BlockGrid{}.block;
+        return blocks(v.dims[0], b) * blocks(v.dims[1], b) * blocks(v.dims[2], b) * 2 *
+               sizeof(float);
     }
 
     void ReleaseUse(DeviceVolume* dv) {
@@ -867,6 +914,7 @@ class CudaRenderer final : public CudaRendererApi {
     std::string name_;
     std::mutex mutex_;
     std::list<DeviceVolume> cache_;
+    std::condition_variable uploaded_;  // an upload was published or dropped
     std::uint64_t budget_ = 0, used_ = 0, clock_ = 0;
     int max_3d_[3] = {0, 0, 0};
     std::mutex context_mutex_;

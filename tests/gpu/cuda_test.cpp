@@ -4,6 +4,7 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <atomic>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -480,6 +481,61 @@ TEST(CudaBackend, MemoryBudgetEvictsAndRefusesClearly) {
     s.camera = DefaultCamera(*a);
     s.width = s.height = 64;
     EXPECT_EQ(gpu->Render(s).width, 64);
+}
+
+TEST(CudaBackend, RendersDoNotWaitBehindAnotherVolumesUpload) {
+    REQUIRE_GPU();
+    auto gpu = cuda::CreateCudaRenderer();
+    Scene small = ColinScene(BlendMode::kComposite, "MR-Default");
+    small.settings.quality = Quality::kInteractive;
+    small.width = small.height = 256;
+    gpu->Render(small);  // Colin27 resident, kernels warm
+    // 1024 x 1024 x 1024 u16 (2 GiB): its skip grid and upload take far longer than a frame.
+    auto big = std::make_shared<Volume>();
+    big->dims = {1024, 1024, 1024};
+    big->type = ScalarType::kU16;
+    big->data.resize(big->ByteCount());
+    auto* p = reinterpret_cast<std::uint16_t*>(big->data.data());
+    for (std::size_t i = 0; i < big->VoxelCount(); ++i) p[i] = static_cast<std::uint16_t>(i * 7);
+    std::atomic<bool> uploading{true};
+    double upload_ms = 0;
+    std::thread loader([&] {
+        const auto t0 = std::chrono::steady_clock::now();
+        gpu->Upload(big);
+        upload_ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0)
+                        .count();
+        uploading = false;
+    });
+    // Frames that finish while the upload is still running; before the lock was narrowed every
+    // render waited for the whole upload, so none could.
+    int during = 0;
+    double worst_ms = 0;
+    while (uploading) {
+        const auto t0 = std::chrono::steady_clock::now();
+        gpu->Render(small);
+        const double ms =
+            std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0)
+                .count();
+        if (uploading) {
+            ++during;
+            worst_ms = std::max(worst_ms, ms);
+        }
+    }
+    loader.join();
+    std::printf(
+        "2 GiB upload %.0f ms; %d frames of another volume finished during it, slowest %.1f ms\n",
+        upload_ms, during, worst_ms);
+    EXPECT_GE(during, 3);
+    EXPECT_LT(worst_ms, upload_ms / 2);
+
+    // Two threads asking for the same new volume at once share one upload.
+    auto v = Phantom(ScalarType::kU16, 200);
+    const int before = gpu->MemoryStats().volumes;
+    std::thread a([&] { gpu->Upload(v); });
+    std::thread b([&] { gpu->Upload(v); });
+    a.join();
+    b.join();
+    EXPECT_EQ(gpu->MemoryStats().volumes, before + 1);
 }
 
 TEST(CudaBackend, VolumeBeyond2048PerAxis) {

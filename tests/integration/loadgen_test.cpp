@@ -138,12 +138,21 @@ TEST(Loadgen, FourSessionsDragThenStill) {
     EXPECT_EQ(total.at("out_of_order").to_number<int>(), 0);
     EXPECT_TRUE(total.at("still_ms").is_number());
     EXPECT_TRUE(total.at("latency_ms").at("p99").is_number());
+    // Where the time went: the daemon's render and encode times ride on every frame.
+    const auto& split = total.at("split_ms").as_object();
+    for (const char* k : {"render_p50", "encode_p50", "queue_p50", "transit_p50"}) {
+        ASSERT_TRUE(split.at(k).is_number()) << k << ": " << json::serialize(split);
+        EXPECT_GE(split.at(k).to_number<double>(), 0) << k;
+    }
+    EXPECT_GT(split.at("render_p50").to_number<double>(), 0);
 
     // frames.csv: a header and one row per frame, each naming one of the 4 sessions.
     std::ifstream csv(out / "frames.csv");
     std::string line;
     ASSERT_TRUE(std::getline(csv, line));
-    EXPECT_EQ(line, "session,update_id,sequence,quality,preview,bytes,latency_ms,arrival_ms");
+    EXPECT_EQ(line,
+              "session,update_id,sequence,quality,preview,bytes,latency_ms,arrival_ms,render_ms,"
+              "encode_ms,server_ms");
     std::uint64_t rows = 0, stills = 0;
     while (std::getline(csv, line)) {
         rows++;
