@@ -354,6 +354,9 @@ struct FrameRow {
     double arrival_ms = 0;    // since the drag began
     // The daemon's own stats: rendering, encoding, and update applied to frame ready.
     double render_ms = NAN, encode_ms = NAN, server_ms = NAN;
+    // JPEG quality and render width used, and the link the daemon measured (0: not limited).
+    int jpeg_quality = 0, render_width = 0;
+    double link_mbit = 0;
 };
 
 // Where an interactive frame's latency went, from the daemon's stats and the client's clock.
@@ -693,6 +696,9 @@ void Session::HandleFrame(const std::string& data) {
         row.render_ms = JsonNum(so.if_contains("renderMs"), NAN);
         row.encode_ms = JsonNum(so.if_contains("encodeMs"), NAN);
         row.server_ms = JsonNum(so.if_contains("totalMs"), NAN);
+        row.jpeg_quality = static_cast<int>(JsonNum(so.if_contains("jpegQuality"), 0));
+        row.render_width = static_cast<int>(JsonNum(so.if_contains("renderWidth"), 0));
+        row.link_mbit = JsonNum(so.if_contains("linkMbit"), 0);
     }
     if (row.quality.empty()) row.quality = "QUALITY_STILL";  // proto3 JSON may leave it out
     row.arrival_ms = Ms(now - run_.t0).count();
@@ -1207,7 +1213,8 @@ void Runner::WriteRow(const FrameRow& f) {
     csv << f.session << ',' << f.update_id << ',' << f.sequence << ',' << f.quality << ','
         << (f.preview ? 1 : 0) << ',' << f.bytes << ',' << CsvNum(f.latency_ms) << ','
         << CsvNum(f.arrival_ms) << ',' << CsvNum(f.render_ms) << ',' << CsvNum(f.encode_ms) << ','
-        << CsvNum(f.server_ms) << '\n';
+        << CsvNum(f.server_ms) << ',' << f.jpeg_quality << ',' << f.render_width << ','
+        << CsvNum(f.link_mbit) << '\n';
 }
 
 void Runner::WriteOutputs() {
@@ -1346,7 +1353,7 @@ int Runner::Run() {
     }
     // Every frame as it arrives (the run may be long).
     csv << "session,update_id,sequence,quality,preview,bytes,latency_ms,arrival_ms,render_ms,"
-           "encode_ms,server_ms\n";
+           "encode_ms,server_ms,jpeg_quality,render_width,link_mbit\n";
     // The global deadline: whatever happens, the run stops by itself.
     const double budget_s =
         kSetupBudgetS + opt.seconds + (opt.pause_ms + 2.0 * opt.stall_ms) / 1000.0 + 5;

@@ -81,6 +81,10 @@ const std::vector<Flag>& Flags() {
          "two passes: first at full resolution with the interactive step, then the refined still; "
          "a new update cancels a still in flight either way (default 20; 0: always two passes; "
          "off: one pass)"},
+        {"link-target-fps", "FPS",
+         "interactive frames per second a view's link should carry: where writing a frame takes "
+         "longer, the next frames get a lower JPEG quality and then a smaller render, and they "
+         "come back as the link keeps up; the still is never reduced (default 24; 0: off)"},
         {"render-workers", "N", "frames rendered at once (default 2)"},
         {"large-frame-pixels", "N",
          "frames of more pixels than this are large: they render on at most render-workers - 1 "
@@ -279,6 +283,8 @@ void Apply(const std::string& name, const std::string& value, Config* c) {
     } else if (name == "progressive-still-ms") {
         c->progressive_still_ms =
             value == "off" ? -1 : static_cast<int>(ParseInt(name, value, 0, 600000));
+    } else if (name == "link-target-fps") {
+        c->link_target_fps = ParseDouble(name, value, 0, 240);
     } else if (name == "render-workers") {
         c->render_workers = static_cast<int>(ParseInt(name, value, 1, 256));
     } else if (name == "large-frame-pixels") {

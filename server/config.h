@@ -45,6 +45,9 @@ struct Config {
     int send_lowat_bytes = 16384;
     // Two-pass stills for views whose interactive frame takes at least this long (-1: never).
     int progressive_still_ms = 20;
+    // Interactive frames a view's link should carry per second; slower links get cheaper frames
+    // (server/view_scheduler.h). 0: off.
+    double link_target_fps = 24;
     int render_workers = 2;
     // Frames of more pixels are large: at most render_workers - 1 (at least 1) render at once.
     std::int64_t large_frame_pixels = 2097152;

@@ -1,5 +1,8 @@
 #include "server/frames.h"
 
+#include <algorithm>
+#include <cmath>
+
 #include "renderer/calibration.h"
 #include "renderer/image.h"
 #include "renderer/slice.h"
@@ -20,11 +23,21 @@ Quality FinalQuality(const pb::Scene& scene) {
 }
 
 pb::Frame RenderSceneFrame(Core& core, const pb::Scene& scene, Quality quality,
-                           std::uint64_t update_id, Clock::time_point since, bool preview) {
+                           std::uint64_t update_id, Clock::time_point since, bool preview,
+                           const LinkFit* fit) {
     if (preview) quality = Quality::kInteractive;
     Scene s = SceneFromProto(scene, core.store, core.limits, quality);
     if (preview && !(s.settings.resolution_scale > 0)) s.settings.resolution_scale = 1;
-    const Encoding enc = EncodingFor(scene.settings(), quality);
+    Encoding enc = EncodingFor(scene.settings(), quality);
+    if (fit) {
+        // Sent at the render's own size: the viewer scales frames to its pane.
+        if (fit->resolution_scale > 0) {
+            s.width = std::max(1, static_cast<int>(std::lround(s.width * fit->resolution_scale)));
+            s.height = std::max(1, static_cast<int>(std::lround(s.height * fit->resolution_scale)));
+            s.settings.resolution_scale = 1;
+        }
+        enc.jpeg_quality = std::min(enc.jpeg_quality, fit->max_jpeg_quality);
+    }
     RenderStats stats;
     const EncodedFrame ef = core.renderer->RenderEncoded(s, {enc.png, enc.jpeg_quality}, &stats);
     pb::Frame f;
@@ -38,6 +51,8 @@ pb::Frame RenderSceneFrame(Core& core, const pb::Scene& scene, Quality quality,
     if (stats.backend.empty()) stats.backend = core.renderer->Name();
     ToProto(stats, ef.encode_ms, MsSince(since), f.mutable_stats());
     f.mutable_stats()->set_encoder(ef.encoder);
+    if (!enc.png) f.mutable_stats()->set_jpeg_quality(enc.jpeg_quality);
+    if (fit) f.mutable_stats()->set_link_mbit(fit->link_mbit);
     if (preview) {
         f.mutable_stats()->set_preview(true);
         core.metrics.StillPreview();

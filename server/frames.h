@@ -13,8 +13,17 @@ namespace surlens::server {
 // there to the encoded frame. `preview`: the first pass of a progressive still
 // (server/view_scheduler.h): the interactive step and encoding at full resolution (unless the
 // scene sets its own resolution scale), marked FrameStats.preview.
+// How an interactive frame is fitted to a slow link (server/view_scheduler.h): a JPEG quality cap,
+// a render scale (0: the quality level's, upscaled to the viewport; else the frame is rendered
+// and sent at that fraction of the viewport), and the measured link for FrameStats.
+struct LinkFit {
+    int max_jpeg_quality = 100;
+    double resolution_scale = 0;
+    double link_mbit = 0;
+};
 pb::Frame RenderSceneFrame(Core& core, const pb::Scene& scene, Quality quality,
-                           std::uint64_t update_id, Clock::time_point since, bool preview = false);
+                           std::uint64_t update_id, Clock::time_point since, bool preview = false,
+                           const LinkFit* fit = nullptr);
 
 // Slices are always lossless PNG. The frame's pane is the request's pane, or the orientation's
 // name ("axial", "coronal", "sagittal", "oblique") when empty.

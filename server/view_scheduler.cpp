@@ -1,5 +1,8 @@
 #include "server/view_scheduler.h"
 
+#include <algorithm>
+#include <chrono>
+
 #include "server/frames.h"
 
 namespace surlens::server {
@@ -8,6 +11,21 @@ namespace {
 // Set while this thread runs one of a scheduler's hooks, so that a hook closing its own scheduler
 // does not wait for itself.
 thread_local int tl_in_hook = 0;
+
+// The ladder of interactive frames on a slow link, cheapest last. From the first rung the frame is
+// sent at its render size (interactive: half the viewport) instead of upscaled to the viewport,
+// which the viewer does when it draws: a quarter of the pixels. Then lower JPEG quality, then a
+// smaller render.
+constexpr LinkFitLevel kLinkLadder[] = {
+    {100, 0}, {70, 0.5}, {55, 0.5}, {45, 0.4}, {40, 0.33}, {35, 0.25},
+};
+constexpr int kLinkLevels = static_cast<int>(sizeof kLinkLadder / sizeof kLinkLadder[0]);
+// About how many times more bytes a frame has one rung up the ladder.
+constexpr double kLinkRungBytes = 1.6;
+// The shortest window the link's rate is measured over.
+constexpr double kLinkWindowS = 0.1;
+// Frames in a row with the socket nearly empty before stepping back up.
+constexpr int kLinkCalmFrames = 3;
 }  // namespace
 
 ViewScheduler::ViewScheduler(Core& core, Options options, Hooks hooks)
@@ -24,6 +42,7 @@ ViewScheduler::Options ViewScheduler::OptionsFor(const Config& c, bool still_fra
     o.min_interval = std::chrono::duration_cast<Clock::duration>(
         std::chrono::duration<double>(1.0 / c.max_update_rate));
     o.progressive_still_ms = c.progressive_still_ms;
+    o.link_target_fps = c.link_target_fps;
     return o;
 }
 
@@ -54,14 +73,78 @@ void ViewScheduler::EndInput() {
     Run(std::move(a));
 }
 
-void ViewScheduler::WriteDone() {
+void ViewScheduler::WriteDone(std::optional<LinkSample> link) {
     Action a;
     {
         std::unique_lock<std::mutex> lock(mutex_);
         busy_ = false;
+        if (link && measure_next_write_) MeasureLinkLocked(Clock::now(), *link);
+        measure_next_write_ = false;
         a = PumpLocked();
     }
     Run(std::move(a));
+}
+
+LinkFitLevel ViewScheduler::FitLocked() const { return kLinkLadder[link_level_]; }
+
+void ViewScheduler::MeasureLinkLocked(Clock::time_point now, const LinkSample& link) {
+    if (options_.link_target_fps <= 0) return;
+    const double delivered =
+        static_cast<double>(link.written_total) - static_cast<double>(link.queued);
+    // The rate over windows of at least kLinkWindowS that start with bytes in the socket: what
+    // left it then is what the link carried (shorter windows see acknowledgements in bursts).
+    const double window_s = prev_at_ ? std::chrono::duration<double>(now - *prev_at_).count() : 0.0;
+    if (!prev_at_ || prev_queued_ == 0 || window_s >= kLinkWindowS) {
+        if (prev_at_ && prev_queued_ > 0 && delivered > prev_delivered_) {
+            const double carried = delivered - prev_delivered_;
+            const double rate = carried / window_s;
+            if (carried < static_cast<double>(prev_queued_)) {
+                // The socket never ran dry in the window: the link was busy all along.
+                link_bytes_per_s_ =
+                    link_bytes_per_s_ > 0 ? 0.6 * link_bytes_per_s_ + 0.4 * rate : rate;
+            } else {
+                // It may have idled (no frame to send): the link carries at least this much.
+                link_bytes_per_s_ = std::max(link_bytes_per_s_, rate);
+            }
+        }
+        prev_at_ = now;
+        prev_delivered_ = delivered;
+        prev_queued_ = link.queued;
+    }
+    // How long the next frame would wait behind what the socket still holds, and how many bytes a
+    // frame may have for the link to carry link_target_fps of them.
+    const double budget = 1.0 / options_.link_target_fps;
+    const auto queued = static_cast<double>(link.queued);
+    const double frame = static_cast<double>(std::max<std::size_t>(last_frame_bytes_, 1));
+    double wait = 0;
+    if (link_bytes_per_s_ > 0) {
+        wait = queued / link_bytes_per_s_;
+    } else if (queued > 2 * frame) {
+        wait = 2 * budget;  // no rate yet, but more than the frame just written is stuck
+    }
+    link_limited_ = wait > 0.25 * budget;
+    if (!link_limited_) {
+        // The socket empties faster than frames come: step back up after a few such frames.
+        if (link_level_ > 0 && ++link_calm_ >= kLinkCalmFrames) {
+            link_calm_ = 0;
+            --link_level_;
+        }
+        return;
+    }
+    const double frame_budget = link_bytes_per_s_ > 0 ? link_bytes_per_s_ * budget : 0;
+    if (frame > frame_budget || wait > 2 * budget) {
+        // Frames larger than the link carries at the target rate, or a queue building up.
+        link_calm_ = 0;
+        link_level_ = std::min(link_level_ + 1, kLinkLevels - 1);
+    } else if (frame * kLinkRungBytes < 0.9 * frame_budget && wait < budget) {
+        // The next rung up would still fit.
+        if (link_level_ > 0 && ++link_calm_ >= kLinkCalmFrames) {
+            link_calm_ = 0;
+            --link_level_;
+        }
+    } else {
+        link_calm_ = 0;
+    }
 }
 
 void ViewScheduler::Close() {
@@ -201,11 +284,21 @@ void ViewScheduler::Render(ViewRequest request, Quality quality, bool preview,
     pb::Frame frame;
     ApiStatus error;
     bool cancelled = false;
+    const bool fitted = request.scene && quality == Quality::kInteractive && !preview &&
+                        options_.link_target_fps > 0;
+    LinkFit fit;
+    if (fitted) {
+        std::lock_guard<std::mutex> lock(mutex_);
+        const LinkFitLevel level = FitLocked();
+        fit.max_jpeg_quality = level.max_jpeg_quality;
+        fit.resolution_scale = level.resolution_scale;
+        fit.link_mbit = link_limited_ ? link_bytes_per_s_ * 8e-6 : 0;
+    }
     try {
         const CancelScope scope(cancel.get());
         frame = request.scene
                     ? RenderSceneFrame(core_, *request.scene, quality, request.update_id,
-                                       request.received, preview)
+                                       request.received, preview, fitted ? &fit : nullptr)
                     : RenderSliceFrame(core_, *request.slice, request.update_id, request.received);
     } catch (const RenderCancelled&) {
         cancelled = true;
@@ -234,6 +327,8 @@ void ViewScheduler::Render(ViewRequest request, Quality quality, bool preview,
         CallHook(lock, [&] { hooks_.failed(error, request.update_id); });
         return;
     }
+    measure_next_write_ = fitted;
+    if (fitted) last_frame_bytes_ = frame.image().size();
     CallHook(lock, [&] { hooks_.deliver(std::move(frame)); });
 }
 

@@ -11,7 +11,13 @@
 //     progressive_still_ms to render (a slow backend, a large view), the still comes in two
 //     passes, first at full resolution with the interactive step (FrameStats.preview), then the
 //     refined still with the same update id; a new update cancels a still pass in flight
-//     (renderer/cancel.h), so the next interactive frame never waits for a still nobody wants.
+//     (renderer/cancel.h), so the next interactive frame never waits for a still nobody wants;
+//   - frames sized to the link (owners that report a LinkSample with WriteDone: the WebSocket):
+//     from the bytes the socket still holds and the rate at which it empties, the time the next
+//     frame would wait; where that is over 1/link_target_fps the next interactive frames step
+//     down a ladder (lower JPEG quality, then a smaller render), and after a few frames with the
+//     socket nearly empty they step back up. Stills and previews are never reduced. FrameStats
+//     carries the JPEG quality used and the measured link.
 // Renders run on the core's render pool; timers on its io_context.
 #pragma once
 
@@ -27,6 +33,21 @@
 #include "server/core.h"
 
 namespace surlens::server {
+
+// One rung of the ladder frames step down on a slow link (0: the frame as asked).
+struct LinkFitLevel {
+    int max_jpeg_quality = 100;
+    double resolution_scale = 0;  // 0: the quality level's
+};
+
+// What the owner's socket says right after a frame was written: every byte handed to it so far,
+// and how many of those it has not sent yet (SIOCOUTQNSD: a slow reader fills its receive window,
+// then these pile up; unacknowledged bytes are not counted, since delayed ACKs hold them even on
+// loopback).
+struct LinkSample {
+    std::uint64_t written_total = 0;
+    std::uint64_t queued = 0;
+};
 
 struct ViewRequest {
     std::uint64_t update_id = 0;
@@ -50,6 +71,7 @@ class ViewScheduler : public std::enable_shared_from_this<ViewScheduler> {
         Clock::duration still_delay = std::chrono::milliseconds(150);
         Clock::duration min_interval = std::chrono::milliseconds(16);
         double progressive_still_ms = -1;  // negative: stills in one pass
+        double link_target_fps = 0;        // 0: frames are never fitted to the link
     };
 
     static std::shared_ptr<ViewScheduler> Create(Core& core, Options options, Hooks hooks);
@@ -57,7 +79,7 @@ class ViewScheduler : public std::enable_shared_from_this<ViewScheduler> {
 
     void Update(ViewRequest request);
     void EndInput();
-    void WriteDone();
+    void WriteDone(std::optional<LinkSample> link = std::nullopt);
     // After Close returns no hook runs any more (hooks running on other threads are waited for).
     void Close();
 
@@ -77,6 +99,8 @@ class ViewScheduler : public std::enable_shared_from_this<ViewScheduler> {
     void ArmLocked(Clock::time_point at);
     void Render(ViewRequest request, Quality quality, bool preview,
                 std::shared_ptr<CancelToken> cancel);
+    LinkFitLevel FitLocked() const;
+    void MeasureLinkLocked(Clock::time_point now, const LinkSample& link);
     template <typename F>
     void CallHook(std::unique_lock<std::mutex>& lock, F&& f);
 
@@ -101,6 +125,18 @@ class ViewScheduler : public std::enable_shared_from_this<ViewScheduler> {
     Clock::time_point last_update_{};
     Clock::time_point next_start_{};
     std::optional<Clock::time_point> timer_at_;
+    // The link: the last interactive frame written (its size, whether its WriteDone is still to
+    // be measured), the previous sample, the rung of the ladder, and the rate at which the socket
+    // emptied while it held bytes (EWMA, bytes/s; 0: unknown).
+    bool measure_next_write_ = false;
+    std::size_t last_frame_bytes_ = 0;
+    std::optional<Clock::time_point> prev_at_;
+    double prev_delivered_ = 0;
+    std::uint64_t prev_queued_ = 0;
+    int link_level_ = 0;
+    int link_calm_ = 0;  // frames in a row with the socket nearly empty
+    double link_bytes_per_s_ = 0;
+    bool link_limited_ = false;  // the last sample found the link holding frames back
 };
 
 }  // namespace surlens::server

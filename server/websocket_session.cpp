@@ -1,6 +1,8 @@
 #include "server/websocket_session.h"
 
 #include <google/protobuf/util/json_util.h>
+#include <linux/sockios.h>
+#include <sys/ioctl.h>
 
 #include <boost/asio/post.hpp>
 #include <boost/json.hpp>
@@ -600,10 +602,21 @@ void WebSocketSession<Stream>::OnWrite(beast::error_code ec, std::size_t bytes) 
     writing_ = false;
     if (ec) return End();
     core_.metrics.BytesSent(bytes);
+    written_total_ += bytes;
     Out done = std::move(queue_.front());
     queue_.pop_front();
     if (done.done_hook) {
-        if (auto view = SchedulerFor(done.pane, false)) view->WriteDone();
+        if (auto view = SchedulerFor(done.pane, false)) {
+            // What the socket still holds tells the scheduler how fast this client's link is.
+            std::optional<LinkSample> link;
+            int queued = 0;
+            if (::ioctl(beast::get_lowest_layer(ws_).socket().native_handle(), SIOCOUTQNSD,
+                        &queued) == 0 &&
+                queued >= 0) {
+                link = LinkSample{written_total_, static_cast<std::uint64_t>(queued)};
+            }
+            view->WriteDone(link);
+        }
     }
     if (ended_) return;
     if (!queue_.empty()) {

@@ -90,6 +90,7 @@ class WebSocketSession final : public WsSessionBase {
     std::map<std::string, std::shared_ptr<ViewScheduler>> views_;  // "3d" and slice panes
     std::deque<Out> queue_;
     bool writing_ = false;
+    std::uint64_t written_total_ = 0;         // bytes the socket accepted (frames and messages)
     std::atomic<std::uint64_t> sequence_{0};  // set on render workers
     int loads_running_ = 0;
     int thumbnails_running_ = 0;

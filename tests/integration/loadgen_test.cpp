@@ -10,6 +10,8 @@
 #include <boost/json.hpp>
 #include <boost/json/src.hpp>  // header-only Boost.JSON, compiled once into this test
 #include <fstream>
+#include <iostream>
+#include <sstream>
 #include <thread>
 
 #include "tests/integration/harness.h"
@@ -152,7 +154,7 @@ TEST(Loadgen, FourSessionsDragThenStill) {
     ASSERT_TRUE(std::getline(csv, line));
     EXPECT_EQ(line,
               "session,update_id,sequence,quality,preview,bytes,latency_ms,arrival_ms,render_ms,"
-              "encode_ms,server_ms");
+              "encode_ms,server_ms,jpeg_quality,render_width,link_mbit");
     std::uint64_t rows = 0, stills = 0;
     while (std::getline(csv, line)) {
         rows++;
@@ -226,6 +228,71 @@ TEST(Loadgen, BandwidthCapHolds) {
     const double drag_s = v.at("drag_s").to_number<double>();
     EXPECT_LE(total.at("bytes_per_s").to_number<double>(), cap + 16384 / drag_s + 2048)
         << json::serialize(total);
+}
+
+// Frames sized to the link (--link-target-fps): at 0.5 Mbit/s the daemon lowers the interactive
+// frames' JPEG quality and then their render size, measures the link, and so delivers more
+// frames per second than the same link gets with the adaptation off; the still is never reduced.
+TEST(Loadgen, FramesFitASlowLink) {
+    SKIP_WITHOUT_LOADGEN();
+    struct Run {
+        double fps = 0;
+        int interactive = 0, reduced = 0, smaller = 0, measured = 0, stills = 0, lossy_stills = 0;
+    };
+    auto drive = [](const std::string& name, std::vector<std::string> daemon_args) {
+        const fs::path dir = Scratch("loadgen_" + name);
+        Daemon d("loadgen_" + name + "_daemon", CpuDaemon(std::move(daemon_args)));
+        const ToolResult r = RunLoadgen(
+            {"--url", Url(d), "--sessions", "1", "--seconds", "5", "--size", "384x384", "--volume",
+             kCh2, "--bandwidth-mbit", "0.5", "--out", (dir / "out").string()},
+            dir / "run.log", 60s);
+        EXPECT_EQ(r.status, 0) << r.output;
+        Run out;
+        boost::system::error_code ec;
+        const json::value v = json::parse(ReadFile(dir / "out" / "summary.json"), ec);
+        if (ec) {
+            ADD_FAILURE() << r.output;
+            return out;
+        }
+        out.fps = v.at("total").at("fps").to_number<double>();
+        std::ifstream csv(dir / "out" / "frames.csv");
+        std::string line;
+        std::getline(csv, line);  // header
+        while (std::getline(csv, line)) {
+            std::vector<std::string> f;
+            std::stringstream ss(line);
+            for (std::string c; std::getline(ss, c, ',');) f.push_back(c);
+            if (f.size() < 14) {
+                ADD_FAILURE() << line;
+                continue;
+            }
+            const int q = std::stoi(f[11]), width = std::stoi(f[12]);
+            const double link = std::stod(f[13]);
+            if (f[3] == "QUALITY_INTERACTIVE" && f[4] == "0") {
+                out.interactive++;
+                if (q < 85) out.reduced++;
+                if (width > 0 && width < 192) out.smaller++;  // interactive renders at 0.5
+                if (link > 0 && link < 2) out.measured++;
+            } else if (f[3] == "QUALITY_STILL") {
+                out.stills++;
+                if (q != 0) out.lossy_stills++;  // stills are PNG: no JPEG quality
+            }
+        }
+        return out;
+    };
+    const Run fitted = drive("link_fit", {});
+    const Run fixed = drive("link_fixed", {"--link-target-fps", "0"});
+    std::cout << "fitted: " << fitted.fps << " frames/s, " << fitted.reduced << " of "
+              << fitted.interactive << " reduced, " << fitted.smaller
+              << " smaller; fixed: " << fixed.fps << " frames/s\n";
+    EXPECT_GT(fitted.reduced, fitted.interactive / 2);
+    EXPECT_GT(fitted.smaller, 0);
+    EXPECT_GT(fitted.measured, 0);
+    EXPECT_EQ(fixed.reduced, 0);
+    EXPECT_EQ(fixed.measured, 0);
+    EXPECT_GE(fitted.stills, 1);
+    EXPECT_EQ(fitted.lossy_stills, 0);
+    EXPECT_GT(fitted.fps, 1.3 * fixed.fps);
 }
 
 // Without --volume it takes the first of listVolumes; a daemon that holds none is a clear failure.

@@ -1110,16 +1110,28 @@ async function frameArrived({ header, image, latencyMs, bytes }) {
 let shown3dQuality = '';
 
 // The 3-D pane's badge: the shown frame's quality, or why there is no current frame.
-function setBadge(kind) {
+function setBadge(kind, label) {
     const badge = $('badge');
-    const text = { stale: 'waiting for the server…', loading: 'loading', refining: 'refining…' }[kind] ?? kind;
+    const text = label ?? { stale: 'waiting for the server…', loading: 'loading', refining: 'refining…' }[kind] ?? kind;
     badge.textContent = text;
     badge.className = `badge ${kind}`;
 }
 
+// What the status line says about a frame's quality. Interactive frames on a link too slow for
+// them come with a lower JPEG quality (and further down a smaller render) and the link the daemon
+// measured (FrameStats.linkMbit, docs/PROTOCOL.md); the still that follows is never reduced.
+function qualityText(kind, stats) {
+    if (kind === 'refining') return 'refining (full-resolution first pass)';
+    const mbit = Number(stats.linkMbit ?? 0);
+    if (kind !== 'interactive' || !(mbit > 0)) return kind;
+    const q = stats.jpegQuality ? `, JPEG quality ${stats.jpegQuality}` : '';
+    return `interactive, fitted to a ${mbit.toFixed(1)} Mbit/s link${q}`;
+}
+
 function statusFrame(header, latencyMs, bytes, kind) {
-    if (!view3d.stale) setBadge(kind);
-    $('st-quality').textContent = kind === 'refining' ? 'refining (full-resolution first pass)' : kind;
+    const slowLink = kind === 'interactive' && Number(header.stats?.linkMbit ?? 0) > 0;
+    if (!view3d.stale) setBadge(kind, slowLink ? 'interactive (slow link)' : undefined);
+    $('st-quality').textContent = qualityText(kind, header.stats ?? {});
     $('st-size').textContent = `${header.width}×${header.height}, ${(bytes / 1024).toFixed(1)} KiB`;
     const s = header.stats ?? {};
     if (s.renderMs !== undefined) $('st-render').textContent = `${Number(s.renderMs).toFixed(0)} ms`;
