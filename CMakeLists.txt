@@ -50,8 +50,9 @@ add_subdirectory(renderer)
 if(SURLENS_HAVE_CUDA AND EXISTS ${PROJECT_SOURCE_DIR}/cuda/CMakeLists.txt)
   add_subdirectory(cuda)
 endif()
-# Run-time backend selection: CPU always, CUDA when built.
-add_library(surlens_backends STATIC renderer/backend/select.cpp)
+# Run-time backend selection: CPU always, CUDA when built. The one place that knows both, so it
+# lives above renderer/ and cuda/ (tests/layout_check.cmake keeps renderer/ from including up).
+add_library(surlens_backends STATIC backends/select.cpp)
 add_library(SurLens::backends ALIAS surlens_backends)
 target_link_libraries(surlens_backends PUBLIC SurLens::renderer PRIVATE SurLens::warnings)
 if(TARGET surlens_cuda)

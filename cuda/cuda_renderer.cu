@@ -415,6 +415,8 @@ class CudaRenderer final : public CudaRendererApi {
 
     std::string Name() const override { return name_; }
 
+    std::uint64_t DeviceMemoryUsed() override { return MemoryStats().used; }
+
     DeviceMemoryStats MemoryStats() override {
         std::lock_guard<std::mutex> lock(mutex_);
         DeviceMemoryStats s;

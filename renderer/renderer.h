@@ -60,6 +60,9 @@ class Renderer {
     // The default runs mesh::ExtractIsosurface on the CPU; the CUDA backend extracts on the GPU.
     virtual mesh::Mesh ExtractIsosurface(const std::shared_ptr<const Volume>& volume,
                                          const mesh::ExtractOptions& options);
+    // Device memory its resident volumes hold, in bytes (0: the CPU backend holds none); for
+    // /metrics, so that no caller needs to know which backend it has.
+    virtual std::uint64_t DeviceMemoryUsed() { return 0; }
 };
 
 enum class Backend { kAuto, kCpu, kCuda };

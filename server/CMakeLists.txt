@@ -22,10 +22,5 @@ target_link_libraries(surlens_server_lib
 # (pacs_dimse.cpp, pacs_service.cpp): DCMTK's network and data modules.
 target_link_libraries(surlens_server_lib PRIVATE DCMTK::dcmnet DCMTK::dcmdata)
 
-if(TARGET surlens_cuda)
-  # /metrics reports the CUDA backend's device memory.
-  target_compile_definitions(surlens_server_lib PRIVATE SURLENS_SERVER_WITH_CUDA=1)
-endif()
-
 add_executable(surlens-server main.cpp)
 target_link_libraries(surlens-server PRIVATE surlens_server_lib SurLens::warnings)

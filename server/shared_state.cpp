@@ -13,10 +13,6 @@
 #include <optional>
 #include <vector>
 
-#if SURLENS_SERVER_WITH_CUDA
-#include "cuda/cuda_renderer.h"
-#endif
-
 namespace surlens::server {
 
 void SharedState::Join(WsSessionBase* s) {
@@ -210,12 +206,7 @@ std::string SharedState::MetricsText() const {
     g.render_queue = core_.render_pool.Pending();
     g.mesh_queue = static_cast<std::size_t>(core_.MeshJobs());
     g.backend = core_.BackendName();
-    g.gpu_memory_bytes = 0;  // the CPU backend holds no device memory
-#if SURLENS_SERVER_WITH_CUDA
-    if (auto* gpu = dynamic_cast<cuda::CudaRendererApi*>(core_.renderer.get())) {
-        g.gpu_memory_bytes = gpu->MemoryStats().used;
-    }
-#endif
+    g.gpu_memory_bytes = core_.renderer->DeviceMemoryUsed();
     return core_.metrics.Render(g);
 }
 

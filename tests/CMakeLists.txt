@@ -31,6 +31,10 @@ if(TARGET surlens_server_lib)
   endforeach()
 endif()
 
+# The layering rule, checked on every test run (it fails when a renderer/ file includes upwards).
+add_test(NAME Layout.RendererIncludesNothingAbove
+  COMMAND ${CMAKE_COMMAND} -DROOT=${PROJECT_SOURCE_DIR} -P ${CMAKE_CURRENT_SOURCE_DIR}/layout_check.cmake)
+
 # GPU tests: CTest label "gpu", built with the CUDA backend; without a device they skip, loudly.
 if(TARGET surlens_cuda)
   file(GLOB SURLENS_GPU_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/gpu/*_test.cpp)

@@ -1,5 +1,6 @@
-// Run-time backend choice. Built as its own library (surlens_backends) so that the plain-C++
-// renderer never depends on the CUDA backend; SURLENS_WITH_CUDA is set when cuda/ is built.
+// Run-time backend choice. Built as its own library (surlens_backends) above renderer/ and cuda/,
+// so that the plain-C++ renderer never depends on the CUDA backend; SURLENS_WITH_CUDA is set when
+// cuda/ is built.
 #include "renderer/error.h"
 #include "renderer/renderer.h"
 

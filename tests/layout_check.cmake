@@ -1,0 +1,20 @@
+# Dependencies point one way (docs/ARCHITECTURE.md): nothing under renderer/ may include the CUDA
+# backend, the daemon or the generated protos. Run by CTest as Layout.RendererIncludesNothingAbove:
+#   cmake -DROOT=<source dir> -P tests/layout_check.cmake
+file(GLOB_RECURSE sources "${ROOT}/renderer/*.h" "${ROOT}/renderer/*.cpp" "${ROOT}/renderer/*.cu")
+set(bad "")
+foreach(f ${sources})
+  file(STRINGS "${f}" lines REGEX "^[ \t]*#[ \t]*include[ \t]*[<\"](cuda/|server/|surlens/v1/|backends/)")
+  foreach(l ${lines})
+    file(RELATIVE_PATH rel "${ROOT}" "${f}")
+    string(APPEND bad "\n  ${rel}: ${l}")
+  endforeach()
+endforeach()
+list(LENGTH sources n)
+if(n EQUAL 0)
+  message(FATAL_ERROR "no renderer sources under ${ROOT}/renderer: wrong ROOT?")
+endif()
+if(NOT bad STREQUAL "")
+  message(FATAL_ERROR "renderer/ must not include cuda/, server/, backends/ or the protos:${bad}")
+endif()
+message(STATUS "${n} renderer files include nothing above renderer/")
