@@ -87,3 +87,54 @@ fi
 for f in "$out"/*/summary.json; do
   python3 -c "import json,sys; t=json.load(open(sys.argv[1]))['total']; print(sys.argv[1].split('/')[-2], {k: t.get(k) for k in ('frames','fps','still_ms','latency_ms','out_of_order','split_ms')})" "$f"
 done
+
+# Compact figures for the console (the GPU machine's caller sees the last lines only) and a small
+# archive of the summaries.
+python3 - "$out" <<'PY'
+import csv, json, os, sys
+out = sys.argv[1]
+def summary(name):
+    return json.load(open(os.path.join(out, name, 'summary.json')))
+for name in ('s8-ch2better', 's32-ch2better', 's32-dense512', 's8-beside-stuck', 's4-30mbit'):
+    try:
+        per = summary(name)['per_session']
+    except Exception as e:
+        print(name, 'no summary', e); continue
+    fps = [p['fps'] for p in per]
+    p99 = [p['latency_ms']['p99'] for p in per]
+    print(f"{name}: per-session fps min {min(fps)} max {max(fps)}; p99 worst {max(p99)}; "
+          f"stalled {sum(1 for p in per if p['stalled'])}")
+for tag in ('after', 'before'):
+    try:
+        t0 = float(open(f'{out}/load-{tag}.t0').read()); t1 = float(open(f'{out}/load-{tag}.t1').read())
+        t2 = float(open(f'{out}/load-{tag}.t2').read())
+        rows = list(csv.DictReader(open(f'{out}/s8-load-{tag}/frames.csv')))
+    except Exception as e:
+        print(tag, 'missing', e); continue
+    # arrival_ms counts from the drag's start, about when the streamers connected (t0 + setup).
+    lo, hi = (t1 - t0) * 1000 - 500, (t2 - t0) * 1000 + 500
+    inside = [r for r in rows if r['latency_ms'] and lo <= float(r['arrival_ms']) <= hi]
+    outside = [float(r['latency_ms']) for r in rows if r['latency_ms'] and not lo <= float(r['arrival_ms']) <= hi]
+    outside.sort()
+    lat = sorted(float(r['latency_ms']) for r in inside)
+    gaps = []
+    by = {}
+    for r in rows:
+        by.setdefault(r['session'], []).append(float(r['arrival_ms']))
+    for s, a in by.items():
+        a.sort()
+        gaps += [b - x for x, b in zip(a, a[1:]) if lo <= b <= hi]
+    med = outside[len(outside)//2] if outside else float('nan')
+    print(f"load-{tag}: load window {lo:.0f}..{hi:.0f} ms, {len(inside)} frames in it; latency there "
+          f"p50 {lat[len(lat)//2] if lat else 'n/a'} max {lat[-1] if lat else 'n/a'} ms; outside p50 {med} ms; "
+          f"largest gap between one session's frames in the window {max(gaps) if gaps else 'n/a'} ms; "
+          f"loader took {t2 - t1:.2f} s")
+try:
+    r = [l.split() for l in open(f'{out}/rss.txt') if len(l.split()) == 2]
+    kb = [int(x[1]) for x in r]
+    print(f"daemon RSS: first {kb[0]//1024} MiB, max {max(kb)//1024} MiB, last {kb[-1]//1024} MiB over {len(kb)} s")
+except Exception as e:
+    print('rss', e)
+PY
+grep -E 'surlens_gpu_memory_bytes|surlens_frames_total' "$out/metrics-main.txt" | head -6
+tar -C "$out" -czf "$out/summaries.tgz" --exclude='frames.csv' --exclude='*.svg' $(cd "$out" && ls -d */ | tr -d /) gpu.txt rss.txt cuda_test.txt 2>/dev/null
