@@ -16,7 +16,7 @@ thread_local int tl_in_hook = 0;
 // sent at its render size (interactive: half the viewport) instead of upscaled to the viewport,
 // which the viewer does when it draws: a quarter of the pixels. Then lower JPEG quality, then a
 // smaller render.
-constexpr LinkFitLevel kLinkLadder[] = {
+constexpr LinkFit kLinkLadder[] = {
     {100, 0}, {70, 0.5}, {55, 0.5}, {45, 0.4}, {40, 0.33}, {35, 0.25},
 };
 constexpr int kLinkLevels = static_cast<int>(sizeof kLinkLadder / sizeof kLinkLadder[0]);
@@ -85,7 +85,11 @@ void ViewScheduler::WriteDone(std::optional<LinkSample> link) {
     Run(std::move(a));
 }
 
-LinkFitLevel ViewScheduler::FitLocked() const { return kLinkLadder[link_level_]; }
+LinkFit ViewScheduler::FitLocked() const {
+    LinkFit fit = kLinkLadder[link_level_];
+    fit.link_mbit = link_limited_ ? link_bytes_per_s_ * 8e-6 : 0;
+    return fit;
+}
 
 void ViewScheduler::MeasureLinkLocked(Clock::time_point now, const LinkSample& link) {
     if (options_.link_target_fps <= 0) return;
@@ -289,10 +293,7 @@ void ViewScheduler::Render(ViewRequest request, Quality quality, bool preview,
     LinkFit fit;
     if (fitted) {
         std::lock_guard<std::mutex> lock(mutex_);
-        const LinkFitLevel level = FitLocked();
-        fit.max_jpeg_quality = level.max_jpeg_quality;
-        fit.resolution_scale = level.resolution_scale;
-        fit.link_mbit = link_limited_ ? link_bytes_per_s_ * 8e-6 : 0;
+        fit = FitLocked();
     }
     try {
         const CancelScope scope(cancel.get());

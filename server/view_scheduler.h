@@ -31,14 +31,9 @@
 
 #include "renderer/cancel.h"
 #include "server/core.h"
+#include "server/frames.h"
 
 namespace surlens::server {
-
-// One rung of the ladder frames step down on a slow link (0: the frame as asked).
-struct LinkFitLevel {
-    int max_jpeg_quality = 100;
-    double resolution_scale = 0;  // 0: the quality level's
-};
 
 // What the owner's socket says right after a frame was written: every byte handed to it so far,
 // and how many of those it has not sent yet (SIOCOUTQNSD: a slow reader fills its receive window,
@@ -99,7 +94,8 @@ class ViewScheduler : public std::enable_shared_from_this<ViewScheduler> {
     void ArmLocked(Clock::time_point at);
     void Render(ViewRequest request, Quality quality, bool preview,
                 std::shared_ptr<CancelToken> cancel);
-    LinkFitLevel FitLocked() const;
+    // The next interactive frame's rung of the ladder, with the link as measured.
+    LinkFit FitLocked() const;
     void MeasureLinkLocked(Clock::time_point now, const LinkSample& link);
     template <typename F>
     void CallHook(std::unique_lock<std::mutex>& lock, F&& f);
