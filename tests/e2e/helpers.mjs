@@ -204,16 +204,6 @@ export async function waitFor(page, fn, arg, timeout = 20000, what = 'condition'
     }
 }
 
-// Resolves when the 3-D pane shows a still frame answering the newest update sent.
-export function waitForStill(page, timeout = 30000) {
-    return waitFor(page, () => {
-        const d = window.__surlens.debug;
-        const f = d.frames['3d'];
-        return !window.__surlens.pending() && f && d.lastUpdateId && f.updateId === d.lastUpdateId && f.quality !== 'QUALITY_INTERACTIVE'
-            ? f : null;
-    }, undefined, timeout, 'a still frame answering the last update');
-}
-
 // Resolves when `pane` shows (decoded) the slice answering the newest request sent for it.
 export async function sliceDigest(page, pane, timeout = 20000) {
     await waitFor(page, (p) => {
@@ -235,11 +225,18 @@ export async function digestOf(page, pane) {
     throw new Error(`no decoded frame in pane ${pane}`);
 }
 
-// Waits until the decoded 3-D frame is the still one (decoding is asynchronous).
-export async function stillDigest(page, timeout) {
-    const f = await waitForStill(page, timeout);
-    await waitFor(page, (seq) => window.__surlens.decodedSeq('3d') >= seq, f.sequence, 10000,
-        'the still frame to be decoded');
+// Waits until the 3-D pane shows (decoded: decoding is asynchronous) the still frame answering
+// the newest update sent. One condition, checked as a whole on every poll: a frame remembered
+// from an earlier poll may never be drawn (a reconnect in between restarts the daemon's
+// sequence numbers and drops what was being decoded), while the frame that replaced it is.
+export async function stillDigest(page, timeout = 30000) {
+    const f = await waitFor(page, () => {
+        const s = window.__surlens;
+        const d = s.debug;
+        const f = d.frames['3d'];
+        return !s.pending() && f && d.lastUpdateId && f.updateId === d.lastUpdateId
+            && f.quality !== 'QUALITY_INTERACTIVE' && s.decodedSeq('3d') === f.sequence ? f : null;
+    }, undefined, timeout, 'the still frame answering the last update, decoded');
     return { frame: f, digest: await digestOf(page, '3d') };
 }
 
