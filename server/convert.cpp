@@ -85,11 +85,6 @@ std::shared_ptr<const Volume> Labels(const char* field, const std::string& id, c
     return labels;
 }
 
-const char* DefaultPreset(const VolumeEntry& e) {
-    const bool ct = e.header.modality == "CT" || e.value_range[0] <= -500;
-    return ct ? "CT-Bone" : "MR-Default";
-}
-
 TransferFunction TfFromProto(const pb::TransferFunction& p, const VolumeEntry& e) {
     if (p.colour_size() > kMaxTfPoints || p.opacity_size() > kMaxTfPoints ||
         p.gradient_opacity_size() > kMaxTfPoints) {
@@ -97,7 +92,8 @@ TransferFunction TfFromProto(const pb::TransferFunction& p, const VolumeEntry& e
             ErrorCode::kInvalidArgument,
             "transfer_function: at most " + std::to_string(kMaxTfPoints) + " points per function.");
     }
-    const std::string preset = p.preset().empty() ? DefaultPreset(e) : p.preset();
+    const std::string preset =
+        p.preset().empty() ? DefaultPreset(e.header.modality, e.value_range) : p.preset();
     TransferFunction tf;
     try {
         tf = MakePreset(preset, e.histogram);
@@ -356,8 +352,21 @@ Scene SceneFromProto(const pb::Scene& p, VolumeStore& store, const FrameLimits& 
                      Quality quality) {
     CheckScene(p, store, limits);
     const auto entry = store.Info(p.volume_id());
+    Scene s = SceneFromProto(p, store.Get(p.volume_id()), *entry, limits, quality);
+    if (!p.labels_id().empty()) {
+        s.labels = Labels("scene.labels_id", p.labels_id(), *s.volume, store, &s.label_colours);
+        ValidateScene(s, RenderLimits{limits.max_width, limits.max_height});
+    }
+    return s;
+}
+
+Scene SceneFromProto(const pb::Scene& p, std::shared_ptr<const Volume> volume,
+                     const VolumeEntry& entry_ref, const FrameLimits& limits, Quality quality) {
+    CheckEnums(p, "scene");
+    CheckSize("scene", p.width(), p.height(), limits);
+    const VolumeEntry* entry = &entry_ref;
     Scene s;
-    s.volume = store.Get(p.volume_id());
+    s.volume = std::move(volume);
     s.width = p.width() == 0 ? kDefaultFrameSize : p.width();
     s.height = p.height() == 0 ? kDefaultFrameSize : p.height();
 
@@ -419,9 +428,6 @@ Scene SceneFromProto(const pb::Scene& p, VolumeStore& store, const FrameLimits& 
     if (ps.has_highlight()) {
         const auto& h = ps.highlight();
         rs.highlight = Highlight{h.lo(), h.hi(), h.r(), h.g(), h.b(), h.opacity()};
-    }
-    if (!p.labels_id().empty()) {
-        s.labels = Labels("scene.labels_id", p.labels_id(), *s.volume, store, &s.label_colours);
     }
     ValidateScene(s, RenderLimits{limits.max_width, limits.max_height});
     return s;
@@ -631,6 +637,11 @@ const char* MeshExtension(pb::MeshFormat format) {
         default:  // UNSPECIFIED and STL
             return ".stl";
     }
+}
+
+const char* DefaultPreset(const std::string& modality, const std::array<double, 2>& value_range) {
+    const bool ct = modality == "CT" || value_range[0] <= -500;
+    return ct ? "CT-Bone" : "MR-Default";
 }
 
 }  // namespace surlens::server

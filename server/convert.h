@@ -2,6 +2,7 @@
 // and every default a proto3 zero stands for is decided here (and documented next to it).
 #pragma once
 
+#include <array>
 #include <memory>
 #include <string>
 
@@ -67,6 +68,14 @@ void CheckScene(const pb::Scene& scene, const VolumeStore& store, const FrameLim
 // labels. Throws surlens::Error naming the field (NOT_FOUND for unknown volume ids).
 Scene SceneFromProto(const pb::Scene& scene, VolumeStore& store, const FrameLimits& limits,
                      Quality quality);
+// The same for a volume that is not (or not yet) in the store, described by `entry` (header,
+// histogram, value range): `scene.volume_id` and `scene.labels_id` are not looked at.
+Scene SceneFromProto(const pb::Scene& scene, std::shared_ptr<const Volume> volume,
+                     const VolumeEntry& entry, const FrameLimits& limits, Quality quality);
+
+// The preset a scene without one gets: CT-Bone for CT (by modality, or values reaching -500 as
+// Hounsfield units do), MR-Default otherwise. The one place that decides it.
+const char* DefaultPreset(const std::string& modality, const std::array<double, 2>& value_range);
 
 void ToProto(const RenderStats& s, double encode_ms, double total_ms, pb::FrameStats* out);
 

@@ -341,7 +341,9 @@ pb::SearchSeriesResponse SearchSeries(Core& core, const pb::SearchSeriesRequest&
 }
 
 std::shared_ptr<const VolumeEntry> LoadRequested(Core& core, const pb::LoadVolumeRequest& req,
-                                                 const ProgressFn& progress) {
+                                                 const ProgressFn& progress,
+                                                 const PreviewFn& preview) {
+    CheckPreviewSize(req);
     if (!req.path().empty() || req.study_uid().empty()) {
         return LoadFromDataRoot(core, req, progress);
     }
@@ -389,13 +391,14 @@ std::shared_ptr<const VolumeEntry> LoadRequested(Core& core, const pb::LoadVolum
         if (remote > local) {
             const auto t1 = Clock::now();
             if (progress) progress(0.02, "retrieving");
+            SeriesPreviewer previewer(core, archive.SeriesDir(study, series), series,
+                                      req.preview_width(), req.preview_height(), remote, preview);
             const auto got =
                 pacs->RetrieveSeries(study, series, archive, [&](std::uint64_t n, std::uint64_t) {
-                    if (progress) {
-                        progress(0.02 + 0.6 * std::min(1.0, static_cast<double>(n) /
-                                                                static_cast<double>(remote)),
-                                 "retrieving");
-                    }
+                    const double f = 0.02 + 0.6 * std::min(1.0, static_cast<double>(n) /
+                                                                    static_cast<double>(remote));
+                    if (progress) progress(f, "retrieving");
+                    previewer.Received(static_cast<std::int64_t>(n), f);
                 });
             images = got.images;
             retrieve_ms = MsSince(t1);

@@ -11,6 +11,7 @@
 #include <memory>
 
 #include "server/core.h"
+#include "server/load_preview.h"
 #include "server/volume_ops.h"
 #include "surlens/v1/surlens.grpc.pb.h"
 
@@ -28,8 +29,11 @@ pb::SearchSeriesResponse SearchSeries(Core& core, const pb::SearchSeriesRequest&
 // from the PACS first. Stages: "querying", "retrieving" (fraction grows per image), "reading",
 // "storing", "done". A failed retrieve lists no volume; the images that arrived stay archived
 // and a retry fetches the series again.
+// With preview_width/height set and `preview` given, a retrieve sends previews of the images
+// received so far through `preview` (server/load_preview.h).
 std::shared_ptr<const VolumeEntry> LoadRequested(Core& core, const pb::LoadVolumeRequest& req,
-                                                 const ProgressFn& progress = {});
+                                                 const ProgressFn& progress = {},
+                                                 const PreviewFn& preview = {});
 
 class PacsServiceImpl final : public pb::PacsService::CallbackService {
   public:

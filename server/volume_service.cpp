@@ -210,13 +210,16 @@ grpc::ServerWriteReactor<pb::LoadProgress>* VolumeServiceImpl::LoadVolumeWithPro
     const bool queued = core_.job_pool.Submit([this, writer, req] {
         ApiStatus status;
         try {
-            auto entry = LoadRequested(core_, *req, [writer](double f, const char* stage) {
-                if (std::string(stage) == "done") return;  // sent below, with the volume
-                pb::LoadProgress p;
-                p.set_fraction(f);
-                p.set_stage(stage);
-                writer->Push(std::move(p));
-            });
+            auto entry = LoadRequested(
+                core_, *req,
+                [writer](double f, const char* stage) {
+                    if (std::string(stage) == "done") return;  // sent below, with the volume
+                    pb::LoadProgress p;
+                    p.set_fraction(f);
+                    p.set_stage(stage);
+                    writer->Push(std::move(p));
+                },
+                [writer](pb::LoadProgress&& p) { writer->Push(std::move(p)); });
             pb::LoadProgress last;
             last.set_fraction(1.0);
             last.set_stage("done");

@@ -309,13 +309,20 @@ void WebSocketSession<Stream>::Handle(const std::string& text) {
         }
         case pb::ClientMessage::kLoadVolume:
             StartJob("loadVolume", [req = m.load_volume()](Core& core, const JobPost& post) {
-                auto entry = LoadRequested(core, req, [&post](double f, const char* stage) {
-                    if (std::string(stage) == "done") return;
-                    pb::ServerMessage p;
-                    p.mutable_progress()->set_fraction(f);
-                    p.mutable_progress()->set_stage(stage);
-                    post(std::move(p), false);
-                });
+                auto entry = LoadRequested(
+                    core, req,
+                    [&post](double f, const char* stage) {
+                        if (std::string(stage) == "done") return;
+                        pb::ServerMessage p;
+                        p.mutable_progress()->set_fraction(f);
+                        p.mutable_progress()->set_stage(stage);
+                        post(std::move(p), false);
+                    },
+                    [&post](pb::LoadProgress&& preview) {
+                        pb::ServerMessage p;
+                        *p.mutable_progress() = std::move(preview);
+                        post(std::move(p), false);
+                    });
                 pb::ServerMessage done;
                 done.mutable_progress()->set_fraction(1.0);
                 done.mutable_progress()->set_stage("done");

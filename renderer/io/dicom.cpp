@@ -50,6 +50,8 @@
 #include <numbers>
 #include <set>
 #include <string>
+#include <system_error>
+#include <thread>
 #include <tuple>
 #include <type_traits>
 #include <utility>
@@ -940,6 +942,32 @@ void FillSlices(std::vector<std::uint8_t>* data, std::size_t slice_samples,
     }
 }
 
+// Missing slices as a copy of the nearest slice that is there (the nearer below on a tie):
+// ReadOptions::missing_slices_nearest, for previews of a series still arriving.
+void FillSlicesNearest(std::vector<std::uint8_t>* data, std::size_t slice_bytes,
+                       const std::vector<bool>& filled_slot) {
+    const std::size_t n = filled_slot.size();
+    std::vector<std::ptrdiff_t> below(n, -1), above(n, -1);
+    for (std::size_t k = 0, last = SIZE_MAX; k < n; ++k) {
+        if (!filled_slot[k]) last = k;
+        below[k] = last == SIZE_MAX ? -1 : static_cast<std::ptrdiff_t>(last);
+    }
+    for (std::size_t k = n, last = SIZE_MAX; k-- > 0;) {
+        if (!filled_slot[k]) last = k;
+        above[k] = last == SIZE_MAX ? -1 : static_cast<std::ptrdiff_t>(last);
+    }
+    std::uint8_t* p = data->data();
+    for (std::size_t k = 0; k < n; ++k) {
+        if (!filled_slot[k]) continue;
+        const std::ptrdiff_t b = below[k], a = above[k];
+        const auto kk = static_cast<std::ptrdiff_t>(k);
+        const std::ptrdiff_t src = b < 0 ? a : a < 0 ? b : (kk - b <= a - kk ? b : a);
+        if (src < 0) continue;  // no slice at all: not a series the reader returns
+        std::memcpy(p + k * slice_bytes, p + static_cast<std::size_t>(src) * slice_bytes,
+                    slice_bytes);
+    }
+}
+
 // Large voxel buffers: ask for transparent huge pages before first touch (where THP is in
 // "madvise" mode this turns ~25000 page faults per 100 MB into ~50). Advisory only.
 void AdviseHugePages(void* data, std::size_t bytes) {
@@ -1111,8 +1139,9 @@ bool TemporalLess(const Scan& scan, std::int64_t a, std::int64_t b) {
     return fa.frame < fb.frame;
 }
 
+// nearest: missing slices will be filled from their nearest neighbour (the warning says so).
 Layout Arrange(const Scan& scan, const std::vector<std::int64_t>& stack, std::int64_t want_frame,
-               const std::string& what, std::vector<std::string>* warnings) {
+               const std::string& what, std::vector<std::string>* warnings, bool nearest = false) {
     Layout out;
     const FrameInfo& first = scan.frames[static_cast<std::size_t>(stack.front())];
     const bool all_positioned = std::all_of(stack.begin(), stack.end(), [&](std::int64_t f) {
@@ -1286,7 +1315,9 @@ Layout Arrange(const Scan& scan, const std::vector<std::int64_t>& stack, std::in
         warnings->push_back(what + ": missing slices: " + std::to_string(gaps) +
                             " gap(s) of whole slices (first: " + first_gap + ", median spacing " +
                             Fmt(median) + " mm); filled " + std::to_string(filled) +
-                            " slice(s) with the series minimum so that positions stay exact.");
+                            (nearest ? " slice(s) with the nearest slice received"
+                                     : " slice(s) with the series minimum") +
+                            " so that positions stay exact.");
     }
     if ((hi - lo) > kUnevenFraction * median) {
         // Largest distance of a slice from the position its index gets.
@@ -1307,7 +1338,12 @@ Layout Arrange(const Scan& scan, const std::vector<std::int64_t>& stack, std::in
     return out;
 }
 
-// Decodes the chosen frames of one object into their slots of `volume`.
+// Pixel decoding runs on up to this many threads, one per this many objects at least.
+constexpr std::size_t kMaxDecodeThreads = 4;
+constexpr std::size_t kObjectsPerDecodeThread = 16;
+
+// Decodes the chosen frames of one object into their slots of `volume` (only those: objects
+// decode concurrently into one volume).
 void DecodeObject(
     const ObjectInfo& o,
     const std::vector<std::pair<std::uint32_t, std::size_t>>& frame_slots,  // sorted by frame
@@ -1695,7 +1731,8 @@ Volume ReadDicomSeries(const fs::path& path, const ReadOptions& options) {
         }
     }
 
-    Layout layout = Arrange(scan, stack, options.frame, what, &warnings);
+    Layout layout =
+        Arrange(scan, stack, options.frame, what, &warnings, options.missing_slices_nearest);
 
     // Pixel format, spacing and rescale of the chosen slices.
     const FrameInfo& first = scan.frames[static_cast<std::size_t>(stack.front())];
@@ -1829,20 +1866,58 @@ Volume ReadDicomSeries(const fs::path& path, const ReadOptions& options) {
         const FrameInfo& fi = scan.frames[static_cast<std::size_t>(layout.slot_frame[k])];
         by_object[fi.object].push_back({fi.frame, k});
     }
-    std::vector<std::uint8_t> scratch;
-    try {
-        for (auto& [object, frame_slots] : by_object) {
-            std::sort(frame_slots.begin(), frame_slots.end());
-            PixelFormat object_fmt = fmt;
-            const ObjectInfo& o = scan.objects[object];
-            object_fmt.swap_words = o.big_endian && !o.encapsulated && fmt.bits_allocated == 32;
-            DecodeObject(o, frame_slots, object_fmt, to_float, slot_slope, slot_intercept,
-                         options.limits, &scratch, &volume);
-        }
-    } catch (const std::bad_alloc&) {
-        Fail(ErrorCode::kResourceExhausted, what + ": out of memory while decoding pixel data.");
+    // Objects decode independently (each into its own slots) on a few threads: a series is
+    // hundreds of files, and reading and decoding them is most of a load.
+    std::vector<std::pair<std::uint32_t, std::vector<std::pair<std::uint32_t, std::size_t>>*>> jobs;
+    for (auto& [object, frame_slots] : by_object) {
+        std::sort(frame_slots.begin(), frame_slots.end());
+        jobs.push_back({object, &frame_slots});
     }
-    if (std::find(filled_slot.begin(), filled_slot.end(), true) != filled_slot.end()) {
+    std::atomic<std::size_t> next_job{0};
+    std::atomic<bool> failed{false};
+    std::mutex error_mutex;
+    std::exception_ptr error;
+    auto decode = [&] {
+        std::vector<std::uint8_t> scratch;
+        try {
+            for (std::size_t j = next_job++; j < jobs.size() && !failed; j = next_job++) {
+                PixelFormat object_fmt = fmt;
+                const ObjectInfo& o = scan.objects[jobs[j].first];
+                object_fmt.swap_words = o.big_endian && !o.encapsulated && fmt.bits_allocated == 32;
+                DecodeObject(o, *jobs[j].second, object_fmt, to_float, slot_slope, slot_intercept,
+                             options.limits, &scratch, &volume);
+            }
+        } catch (...) {
+            std::lock_guard<std::mutex> lock(error_mutex);
+            if (!error) error = std::current_exception();
+            failed = true;
+        }
+    };
+    const std::size_t threads = std::min<std::size_t>(
+        {kMaxDecodeThreads, std::max(1u, std::thread::hardware_concurrency()),
+         (jobs.size() + kObjectsPerDecodeThread - 1) / kObjectsPerDecodeThread});
+    std::vector<std::thread> pool;
+    try {
+        for (std::size_t t = 1; t < threads; ++t) pool.emplace_back(decode);
+    } catch (const std::system_error&) {
+        // No more threads to be had: the ones started and this one do the work.
+    }
+    decode();
+    for (auto& t : pool) t.join();
+    if (error) {
+        try {
+            std::rethrow_exception(error);
+        } catch (const std::bad_alloc&) {
+            Fail(ErrorCode::kResourceExhausted,
+                 what + ": out of memory while decoding pixel data.");
+        }
+    }
+    if (std::find(filled_slot.begin(), filled_slot.end(), true) == filled_slot.end()) {
+        // Nothing missing.
+    } else if (options.missing_slices_nearest) {
+        const std::size_t per_slice = static_cast<std::size_t>(volume.dims[0] * volume.dims[1]);
+        FillSlicesNearest(&volume.data, per_slice * ScalarSize(volume.type), filled_slot);
+    } else {
         const std::size_t per_slice = static_cast<std::size_t>(volume.dims[0] * volume.dims[1]);
         switch (volume.type) {
             case ScalarType::kU8:

@@ -35,6 +35,10 @@ struct ReadOptions {
     // Read the label table beside a file of integers (renderer/io/labels.h): off for files whose
     // folder is not the user's (uploads spooled to a temporary folder).
     bool label_sidecars = true;
+    // DICOM: fill a missing slice (a whole-slice gap in the stack) with a copy of the nearest slice
+    // that is there instead of the series minimum: for previews of a series still arriving
+    // (server/load_preview.h), where most slices are yet to come. Never for a volume.
+    bool missing_slices_nearest = false;
 };
 
 // Picks the reader by what `path` is: a folder (DICOM series, or an image stack when

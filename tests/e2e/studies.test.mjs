@@ -53,7 +53,7 @@ if (process.env.SURLENS_E2E_NETNS !== '1') {
 // study fields a clinical header shows.
 function makeSeries(dir) {
     execFileSync('/usr/bin/python3', [path.join(REPO, 'tests/fixtures/make_dicom_series.py'),
-        path.join(REPO, 'data'), dir, 'axial', 'two_series'], { stdio: 'pipe' });
+        path.join(REPO, 'data'), dir, 'axial', 'two_series', 'oblique'], { stdio: 'pipe' });
     const patch = `
 import os, sys, pydicom
 for case, fields in [("axial", dict(PatientBirthDate="19700312", PatientSex="F", StudyDate="20240131",
@@ -132,6 +132,7 @@ function inside() {
     let axial;
     let twoA;
     let twoB;
+    let oblique;
 
     // The 3-D pane shows a still frame of the volume made of `series`, with something in it.
     async function shows3dOf(series, what) {
@@ -165,8 +166,10 @@ function inside() {
             axial = uidsOf(path.join(series, 'axial'), fs.readdirSync(path.join(series, 'axial')).sort()[0]);
             twoA = uidsOf(path.join(series, 'two_series'), 'a000.dcm');
             twoB = uidsOf(path.join(series, 'two_series'), 'b000.dcm');
+            oblique = uidsOf(path.join(series, 'oblique'), fs.readdirSync(path.join(series, 'oblique')).sort()[0]);
             orthanc = await startOrthanc(path.join(work, 'orthanc'));
             await uploadToOrthanc(path.join(series, 'two_series'));   // on the PACS only
+            await uploadToOrthanc(path.join(series, 'oblique'));      // on the PACS only
 
             fs.writeFileSync(path.join(work, 'token'), `${TOKEN}\n`);
             fs.writeFileSync(path.join(work, 'credentials'), `basic ${USER}:${PASSWORD}\n`, { mode: 0o600 });
@@ -288,6 +291,33 @@ function inside() {
             // The view link of what is shown still works beside the launch parameters.
             const link = await page.evaluate(() => window.__surlens.viewLink());
             assert.ok(link.includes(`SeriesInstanceUID=${twoB.series}`) && link.includes('#s='), link);
+        });
+
+        it('shows what has arrived while a series comes over a slow link', async () => {
+            // The namespace's loopback capped to 2 Mbit/s (tc's token bucket, an Ethernet MTU): the
+            // 40 images (964 KB) take about 4 s, as a large CT takes half a minute at 30 Mbit/s.
+            const cap = 'ip link set lo mtu 1500 && tc qdisc add dev lo root tbf rate 2mbit burst 16kb latency 400ms';
+            execFileSync('sh', ['-c', cap]);
+            try {
+                await page.goto(`${daemon.url}?token=${TOKEN}&StudyInstanceUID=${oblique.study}`);
+                await waitFor(page, () => (window.__surlens.debug.loadPreviews ?? 0) >= 1, undefined, 60000,
+                    'a preview in the 3-D pane while the series arrives');
+                if (shots) await page.screenshot({ path: path.join(shots, 'studies-preview.png') });
+                const seen = await page.evaluate(() => ({
+                    loaded: window.__surlens.info?.dicom?.seriesInstanceUid ?? '',
+                    progress: window.__surlens.debug.progress,
+                    labels: window.__surlens.shown3dLabels(),
+                    digest: window.__surlens.shown3dDigest(),
+                }));
+                assert.notEqual(seen.loaded, oblique.series, 'the preview came after the volume');
+                assert.ok(seen.progress.some((p) => p.preview && p.stage === 'retrieving'), JSON.stringify(seen.progress));
+                // The pane shows the preview, labelled as one, and it is a real picture of the head.
+                assert.match(seen.labels.join(' | '), /PREVIEW.*\| \d+ of 40 images received/);
+                assert.ok(seen.digest && spread(seen.digest) > 40, 'the preview in the 3-D pane is nearly flat');
+                await shows3dOf(oblique.series, 'the slowly retrieved series');
+            } finally {
+                execFileSync('sh', ['-c', 'tc qdisc del dev lo root; ip link set lo mtu 65536']);
+            }
         });
 
         it('says so when the launch link names a study nobody has', async () => {

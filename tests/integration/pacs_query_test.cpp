@@ -16,6 +16,7 @@
 #include <cstdlib>
 #include <fstream>
 #include <regex>
+#include <sstream>
 #include <thread>
 
 #include "renderer/image.h"
@@ -173,6 +174,21 @@ pb::SearchStudiesRequest ByDates(const std::string& from, const std::string& to)
     r.set_study_date_from(from);
     r.set_study_date_to(to);
     return r;
+}
+
+double MsSince(std::chrono::steady_clock::time_point t0) {
+    return std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+}
+
+// Caps the private network's loopback at `mbit` (tc's token bucket), as a hospital link between
+// the PACS and SurLens, with an MTU of 1500 as on Ethernet (loopback's 64 KiB packets stall the
+// bucket). Only inside the test's own network namespace.
+bool CapLink(int mbit, const std::string& burst, const std::string& latency) {
+    const std::string tc = "ip link set lo mtu 1500 && tc qdisc add dev lo root tbf rate " +
+                           std::to_string(mbit) + "mbit burst " + burst + " latency " + latency;
+    const int rc = std::system(tc.c_str());
+    std::cout << "BENCH link capped: " << tc << (rc == 0 ? "" : " FAILED") << "\n";
+    return rc == 0;
 }
 
 pb::LoadVolumeRequest ByUid(const Series& s) {
@@ -634,6 +650,100 @@ TEST(PacsQuery, OrthancStoppedMidRetrieve) {
     EXPECT_EQ(list.volumes_size(), 1);
 }
 
+// Over a slow link (tc's token bucket caps the namespace's loopback at 2 Mbit/s: the 40 MR images
+// take about 4 s) a load that asks for previews gets 3-D frames of the images received so far
+// while they arrive, each saying how many it shows; the volume then loads as without previews.
+// A series already archived sends none; a bad preview size is refused before anything moves.
+TEST(PacsQuery, PreviewsWhileASlowRetrieveArrives) {
+    if (!InsidePrivateNetwork(TestName())) return;
+    RequireTools();
+    const fs::path dir = Scratch(TestName());
+    const Series mr = MakeSeries("mr");
+    Orthanc orthanc(dir / "orthanc");
+    Upload(orthanc, mr);
+    Daemon d(TestName(), PacsDaemon(orthanc, dir));
+    auto volumes = d.Volumes();
+
+    pb::LoadVolumeRequest bad = ByUid(mr);
+    bad.set_preview_width(2000);
+    bad.set_preview_height(200);
+    auto ctx = Ctx(30s, kToken);
+    pb::VolumeInfo refused;
+    const grpc::Status st_bad = volumes->LoadVolume(ctx.get(), bad, &refused);
+    EXPECT_EQ(st_bad.error_code(), grpc::StatusCode::INVALID_ARGUMENT) << st_bad.error_message();
+    EXPECT_NE(st_bad.error_message().find("preview_width"), std::string::npos);
+    EXPECT_TRUE(FilesUnder(d.state_dir() / "dicom", ".dcm").empty()) << "refused, yet retrieved";
+
+    ASSERT_TRUE(CapLink(2, "16kb", "400ms"));
+
+    pb::LoadVolumeRequest req = ByUid(mr);
+    req.set_preview_width(320);
+    req.set_preview_height(240);
+    ctx = Ctx(120s, kToken);
+    const auto t0 = std::chrono::steady_clock::now();
+    std::unique_ptr<grpc::ClientReader<pb::LoadProgress>> reader(
+        volumes->LoadVolumeWithProgress(ctx.get(), req));
+    pb::LoadProgress p;
+    std::vector<pb::LoadProgress> previews;
+    pb::VolumeInfo info;
+    double last_fraction = 0, first_preview_ms = 0;
+    while (reader->Read(&p)) {
+        EXPECT_GE(p.fraction(), last_fraction);
+        last_fraction = p.fraction();
+        if (p.has_preview()) {
+            if (previews.empty()) first_preview_ms = MsSince(t0);
+            previews.push_back(p);
+        }
+        if (p.has_volume()) info = p.volume();
+    }
+    const grpc::Status st = reader->Finish();
+    ASSERT_TRUE(st.ok()) << st.error_message() << "\n" << d.Log();
+    const double load_ms = MsSince(t0);
+    EXPECT_GT(load_ms, 2500) << "the link was not slow: the test proves nothing";
+    EXPECT_EQ(info.dims(2), mr.instances);
+    ASSERT_GE(previews.size(), 1u) << "no preview in a " << load_ms << " ms retrieve\n" << d.Log();
+    std::int64_t last_received = 0;
+    for (const auto& pv : previews) {
+        EXPECT_EQ(pv.stage(), "retrieving");
+        EXPECT_EQ(pv.images_expected(), mr.instances);
+        EXPECT_GE(pv.images_received(), 3);
+        EXPECT_LT(pv.images_received(), mr.instances) << "a preview of the complete series";
+        EXPECT_GT(pv.images_received(), last_received);
+        last_received = pv.images_received();
+        EXPECT_FALSE(pv.has_volume());
+        const pb::Frame& f = pv.preview();
+        // Kept beside the test's other files, to be looked at.
+        std::ofstream(dir / ("preview-" + std::to_string(pv.images_received()) + ".jpg"),
+                      std::ios::binary)
+            << f.image();
+        EXPECT_EQ(f.format(), pb::IMAGE_FORMAT_JPEG);
+        EXPECT_EQ(f.stats().quality(), pb::QUALITY_INTERACTIVE);
+        const auto* bytes = reinterpret_cast<const std::uint8_t*>(f.image().data());
+        const Image img = DecodeJpeg(bytes, f.image().size());
+        ASSERT_EQ(img.width, 320);
+        ASSERT_EQ(img.height, 240);
+        // The head is in the picture: a good share of pixels well above the black background.
+        std::size_t lit = 0;
+        for (std::size_t i = 0; i < img.rgba.size(); i += 4) {
+            if (img.rgba[i] + img.rgba[i + 1] + img.rgba[i + 2] > 60) ++lit;
+        }
+        EXPECT_GT(lit, img.rgba.size() / 4 / 20) << "a blank preview";
+    }
+    // The reader saw the study well before it was loaded.
+    EXPECT_LT(first_preview_ms, load_ms - 500);
+    std::cout << "previews: " << previews.size() << " in " << load_ms << " ms, at images";
+    for (const auto& pv : previews) std::cout << " " << pv.images_received();
+    std::cout << "\n";
+
+    // Archived already: nothing to wait for, no preview.
+    ctx = Ctx(60s, kToken);
+    reader = volumes->LoadVolumeWithProgress(ctx.get(), req);
+    int again = 0;
+    while (reader->Read(&p)) again += p.has_preview() ? 1 : 0;
+    ASSERT_TRUE(reader->Finish().ok());
+    EXPECT_EQ(again, 0);
+}
+
 // ---------------------------------------------------------------------------------------------
 // DIMSE: C-FIND at study and series level, C-MOVE to the daemon's own storage node.
 
@@ -723,10 +833,6 @@ TEST(PacsQuery, DimseFindAndMoveEqualFileLoad) {
 // --gtest_filter=PacsQuery.DISABLED_BenchCtRetrieveToFirstFrame). QIDO search latency, and the
 // 512 x 512 x 200 CT from the click (LoadVolumeWithProgress by UID) to the first rendered frame,
 // split by the progress stages and the daemon's own log; Orthanc's raw QIDO answer as the baseline.
-
-double MsSince(std::chrono::steady_clock::time_point t0) {
-    return std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
-}
 
 // Thumbnails (docs/PACS.md#thumbnails): nothing is retrieved for one. A series only on the PACS
 // says "not retrieved yet"; one the PACS lacks too is NOT_FOUND; once loaded (retrieved) it
@@ -834,11 +940,16 @@ TEST(PacsQuery, DISABLED_BenchCtRetrieveToFirstFrame) {
     // the daemon's own storage node).
     const int runs = link && *link ? 1 : 3;
     if (runs == 1) {
-        // An MTU of 1500 as on Ethernet: loopback's 64 KiB packets stall tc's token bucket.
-        const std::string tc = "ip link set lo mtu 1500 && tc qdisc add dev lo root tbf rate " +
-                               std::to_string(std::atoi(link)) + "mbit burst 64kb latency 200ms";
-        ASSERT_EQ(std::system(tc.c_str()), 0) << tc;
-        std::cout << "BENCH link capped: " << tc << "\n";
+        ASSERT_TRUE(CapLink(std::atoi(link), "64kb", "200ms"));
+        // The baseline over the capped link: Orthanc's answer read by curl and discarded.
+        const std::string curl =
+            "curl -sS -o /dev/null -H 'Authorization: " + orthanc.Authorization() +
+            "' -H 'Accept: multipart/related; type=\"application/dicom\"' http://127.0.0.1:" +
+            std::to_string(kOrthancHttp) + "/dicom-web/studies/" + ct.study_uid + "/series/" +
+            ct.series_uid;
+        const auto t0 = std::chrono::steady_clock::now();
+        ASSERT_EQ(std::system(curl.c_str()), 0) << curl;
+        std::cout << "BENCH orthanc wado_series_ms(capped, curl)=" << MsSince(t0) << "\n";
     }
     for (int run = 0; run < runs; ++run) {
         const bool dimse = run == 2;
@@ -858,14 +969,24 @@ TEST(PacsQuery, DISABLED_BenchCtRetrieveToFirstFrame) {
         auto render = d.Renders();
         const auto click = std::chrono::steady_clock::now();
         auto ctx = Ctx(120s, kToken);
+        pb::LoadVolumeRequest req = ByUid(ct);
+        req.set_preview_width(512);  // as the viewer asks: none come on an uncapped loopback
+        req.set_preview_height(512);
         std::unique_ptr<grpc::ClientReader<pb::LoadProgress>> reader(
-            volumes->LoadVolumeWithProgress(ctx.get(), ByUid(ct)));
+            volumes->LoadVolumeWithProgress(ctx.get(), req));
         pb::LoadProgress p;
         std::map<std::string, double> first_seen;  // stage -> ms since the click
         pb::VolumeInfo info;
+        std::ostringstream previews;  // ms since the click : images received, render ms
+        int preview_count = 0;
         while (reader->Read(&p)) {
             first_seen.emplace(p.stage(), MsSince(click));
             if (p.has_volume()) info = p.volume();
+            if (p.has_preview()) {
+                ++preview_count;
+                previews << " " << static_cast<int>(MsSince(click)) << ":" << p.images_received()
+                         << "(" << static_cast<int>(p.preview().stats().total_ms()) << ")";
+            }
         }
         const grpc::Status finished = reader->Finish();
         ASSERT_TRUE(finished.ok()) << finished.error_message() << "\n" << d.Log();
@@ -891,6 +1012,8 @@ TEST(PacsQuery, DISABLED_BenchCtRetrieveToFirstFrame) {
                   << first_seen["retrieving"] << "/" << first_seen["reading"] << "/" << loaded
                   << " ms; render " << render_ms << " ms (render " << f.stats().render_ms()
                   << ", encode " << f.stats().encode_ms() << ", " << f.stats().backend() << ")\n";
+        std::cout << "BENCH run " << run << " previews " << preview_count
+                  << " (ms since the click:images received(ms to make))" << previews.str() << "\n";
         EXPECT_EQ(info.dims(2), 200);
     }
 }

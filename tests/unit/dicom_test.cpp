@@ -624,6 +624,34 @@ TEST_F(DicomSeries, MissingSliceIsFilledAndWarned) {
     ExpectMatches(Load("missing", {"missing"}), out_, "missing");
 }
 
+// For previews of a series still arriving: the gap is a copy of its nearer neighbour (slice 16 is
+// as near as 18; the lower wins), the geometry and every other slice as for a volume.
+TEST_F(DicomSeries, MissingSliceFromItsNeighbourForPreviews) {
+    const Volume v = Load("missing", {"missing"});
+    ReadOptions o;
+    o.missing_slices_nearest = true;
+    const Volume p = ReadDicomSeries(out_ / "missing", o);
+    ASSERT_EQ(p.dims, v.dims);
+    EXPECT_EQ(p.origin, v.origin);
+    EXPECT_EQ(p.spacing, v.spacing);
+    const std::size_t slice = static_cast<std::size_t>(v.dims[0] * v.dims[1]) * 2;  // u16
+    for (std::int64_t k = 0; k < v.dims[2]; ++k) {
+        const auto at = [&](const Volume& x, std::int64_t z) {
+            return std::vector<std::uint8_t>(
+                x.data.begin() + static_cast<std::ptrdiff_t>(slice * static_cast<std::size_t>(z)),
+                x.data.begin() +
+                    static_cast<std::ptrdiff_t>(slice * static_cast<std::size_t>(z + 1)));
+        };
+        if (k == 17) {
+            EXPECT_EQ(at(p, 17), at(v, 16)) << "the gap is not its lower neighbour";
+            EXPECT_NE(at(p, 17), at(v, 17));
+        } else {
+            EXPECT_EQ(at(p, k), at(v, k)) << "slice " << k;
+        }
+    }
+    EXPECT_TRUE(HasWarning(p, "with the nearest slice received")) << Joined(p.warnings);
+}
+
 TEST_F(DicomSeries, UnevenSpacingIsWarned) {
     const Volume v = Load("uneven", {"uneven"});
     ExpectMatches(v, out_, "uneven");

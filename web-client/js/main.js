@@ -591,6 +591,15 @@ $('load-form').addEventListener('submit', (e) => {
 
 // Sends a load (a path, and for a DICOM folder of several series the chosen one's UID).
 function startLoad(request) {
+    // A series retrieved from the PACS over a slow link shows the images received so far while it
+    // arrives (previews at the 3-D pane's size, at most 1024 a side, aspect kept).
+    if (request.studyUid) {
+        const c = $('view3d');
+        const k = Math.min(1, 1024 / Math.max(c.width, c.height, 1));
+        request = { ...request, previewWidth: Math.max(1, Math.round(c.width * k)),
+            previewHeight: Math.max(1, Math.round(c.height * k)) };
+    }
+    loadSerial += 1;
     if (!conn.send({ loadVolume: request })) {
         showError('Not connected.', 'The daemon is unreachable; loading will work once the connection is back.');
         return;
@@ -602,6 +611,31 @@ function startLoad(request) {
 }
 
 let loading = null;
+let loadSerial = 0;  // which load a preview being decoded belongs to
+let previewShownFor = -1;  // the load whose preview the 3-D pane shows
+
+// Draws a load's preview in the 3-D pane unless that load is over (or another began) by the time
+// the image is decoded.
+async function showLoadPreview(p) {
+    const serial = loadSerial;
+    let bitmap;
+    try {
+        const bytes = Uint8Array.from(atob(p.preview.image), (ch) => ch.charCodeAt(0));
+        bitmap = await createImageBitmap(new Blob([bytes], { type: mimeOf(bytes) || 'image/jpeg' }));
+    } catch {
+        return;
+    }
+    if (!loading || serial !== loadSerial) {
+        bitmap.close();
+        return;
+    }
+    const got = Number(p.imagesReceived ?? 0);
+    const of = Number(p.imagesExpected ?? 0);
+    debug.loadPreviews = (debug.loadPreviews ?? 0) + 1;
+    previewShownFor = serial;
+    view3d.showPreview(bitmap, ['PREVIEW, not the study yet',
+        of > 0 ? `${got} of ${of} images received` : `${got} images received`]);
+}
 
 // ---- the patient header -------------------------------------------------------------------------
 
@@ -716,7 +750,9 @@ conn.on('series', (list) => seriesArrived(list));
 $('series-close').addEventListener('click', () => { $('series-chooser').hidden = true; });
 
 function progressArrived(p) {
-    debug.progress.push({ fraction: p.fraction, stage: p.stage, volume: p.volume?.id ?? '' });
+    debug.progress.push({ fraction: p.fraction, stage: p.stage, volume: p.volume?.id ?? '',
+        preview: Boolean(p.preview?.image) });
+    if (p.preview?.image) showLoadPreview(p);
     const bar = $('load-bar');
     $('load-progress').hidden = false;
     bar.value = Math.min(1, Math.max(0, Number(p.fraction ?? 0)));
@@ -1342,6 +1378,13 @@ conn.on('error', (e) => {
         const byUid = Boolean(loading.studyUid);
         loading = null;
         $('load-progress').hidden = true;
+        if (previewShownFor === loadSerial) {
+            // The preview of a load that failed is no picture of anything: show the view again.
+            previewShownFor = -1;
+            view3d.clear('');
+            sceneDirty = true;
+            flushScene();
+        }
         if (launch?.pending && byUid) {
             launch.pending = false;
             showError('Cannot open the study.', `${e.message || code}`);
@@ -1537,7 +1580,10 @@ document.addEventListener('keydown', (e) => {
 
 // A 32x32 RGB digest of the last decoded frame of a pane (the frame only, no overlays).
 async function digest(name) {
-    const bmp = bitmaps[name];
+    return digestOfBitmap(bitmaps[name]);
+}
+
+function digestOfBitmap(bmp) {
     if (!bmp) return null;
     const c = new OffscreenCanvas(32, 32);
     const ctx = c.getContext('2d');
@@ -1566,6 +1612,9 @@ window.__surlens = {
     resetLatency: () => conn.resetLatencies(),
     latencies: () => [...conn.latencies],
     digest,
+    // What the 3-D pane draws now (a frame, or a load's preview), without overlays.
+    shown3dDigest: () => digestOfBitmap(view3d.bitmap),
+    shown3dLabels: () => view3d.shown?.left ?? [],
     decodedSeq: (name) => bitmapSeq[name] ?? -1,
     // What a pane shows now: the request its frame answers (volume, labels), its notice, whether
     // it is stale, and the overlay boxes drawn (canvas px).

@@ -151,6 +151,12 @@ export class View3D {
         this.paint();
     }
 
+    // A load's preview (LoadProgress.preview): a frame of the images received so far, labelled as
+    // such in the corner; the real frames replace it.
+    showPreview(bitmap, lines) {
+        this.show(bitmap, { left: lines, right: [] });
+    }
+
     // No frame of the shown volume yet: a blank pane saying so.
     clear(loading) {
         this.bitmap = null;
