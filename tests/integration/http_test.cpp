@@ -469,8 +469,14 @@ TEST(Http, WebSocketMessageSizeIsBounded) {
     ws->SendText("{\"listVolumes\": {}, \"pad\": \"" + std::string(2u << 20, 'x') + "\"}");
     EXPECT_FALSE(ws->Read(5s).has_value());
     EXPECT_TRUE(ws->Closed());
-    const std::string metrics = HttpRequest(d.http_port(), "/metrics")->body;
-    EXPECT_EQ(MetricValue(metrics, "surlens_errors_total{code=\"RESOURCE_EXHAUSTED\"}"), 1.0);
+    // The session counts the error as it closes: the client may see the close first.
+    std::optional<double> counted;
+    for (int i = 0; i < 100 && !counted; ++i) {
+        if (i > 0) std::this_thread::sleep_for(50ms);
+        counted = MetricValue(HttpRequest(d.http_port(), "/metrics")->body,
+                              "surlens_errors_total{code=\"RESOURCE_EXHAUSTED\"}");
+    }
+    EXPECT_EQ(counted, 1.0);
 }
 
 // Update -> interactive frame latency at 512x512 on this machine's CPU backend: one update at a
