@@ -24,3 +24,7 @@ target_link_libraries(surlens_server_lib PRIVATE DCMTK::dcmnet DCMTK::dcmdata)
 
 add_executable(surlens-server main.cpp)
 target_link_libraries(surlens-server PRIVATE surlens_server_lib SurLens::warnings)
+
+# surlens-probe: a deployment's smoke test over gRPC (scripts/container-test.sh, docs/DEPLOY.md).
+add_executable(surlens-probe probe/main.cpp)
+target_link_libraries(surlens-probe PRIVATE SurLens::proto SurLens::grpc SurLens::warnings)

@@ -35,6 +35,14 @@ endif()
 add_test(NAME Layout.RendererIncludesNothingAbove
   COMMAND ${CMAKE_COMMAND} -DROOT=${PROJECT_SOURCE_DIR} -P ${CMAKE_CURRENT_SOURCE_DIR}/layout_check.cmake)
 
+# The container recipe, checked without building it (scripts/container-test.sh builds and runs
+# it): COPY sources present and not ignored, packages known to apt, and every library the built
+# daemon loads installed in the runtime stage.
+if(TARGET surlens-server)
+  add_test(NAME Docker.ImageRecipeIsComplete
+    COMMAND ${PROJECT_SOURCE_DIR}/scripts/check-dockerfile.py --daemon $<TARGET_FILE:surlens-server>)
+endif()
+
 # GPU tests: CTest label "gpu", built with the CUDA backend; without a device they skip, loudly.
 if(TARGET surlens_cuda)
   file(GLOB SURLENS_GPU_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/gpu/*_test.cpp)
