@@ -69,7 +69,7 @@ RUN apt-get update -qq \
       sed -i 's/^Components: main$/Components: main contrib non-free non-free-firmware/' \
         /etc/apt/sources.list.d/debian.sources \
       && apt-get update -qq \
-      && apt-get install -y -qq --no-install-recommends libcudart12 libnvjpeg12; \
+      && apt-get install -y -qq --no-install-recommends libcudart11.0 libnvjpeg11; \
     fi \
  && rm -rf /var/lib/apt/lists/* /var/cache/apt/*.bin /usr/share/doc/* /usr/share/man/*
 COPY --from=build /opt/surlens /opt/surlens

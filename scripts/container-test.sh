@@ -9,7 +9,7 @@
 # Where no image registry is reachable it first makes a Debian 12 base image with debootstrap
 # from the mirror apt uses (about 40 s). Needs root (podman's rootful mode), podman + runc +
 # debootstrap (installed here when missing), and a built `surlens-probe` on the host
-# (scripts/build.sh surlens-probe) for the gRPC frame. Too slow for every CI run (about 20 min on
+# (scripts/build.sh surlens-probe, build/server/surlens-probe) for the gRPC frame. Too slow for every CI run (about 20 min on
 # 2 cores); CI runs scripts/check-dockerfile.py instead.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -73,7 +73,7 @@ Components: main
 Signed-By: /usr/share/keyrings/debian-archive-keyring.gpg
 EOF
   rm -rf "$WORK/rootfs/var/cache/apt/archives/"*.deb "$WORK/rootfs/var/lib/apt/lists/"*
-  tar -C "$WORK/rootfs" -c . | $ENGINE import --change 'CMD ["bash"]' - "$BASE" >/dev/null
+  tar -C "$WORK/rootfs" -c . | $ENGINE import --change 'CMD ["bash"]' - "$BASE" >/dev/null 2>&1
   rm -rf "$WORK/rootfs"
   say "base image made in $(since "$t0") s"
 fi
@@ -98,25 +98,32 @@ done
 # ---- run: read-only root, state in a volume, /tmp a tmpfs ---------------------------------------
 $ENGINE volume create "$NAME-state" >/dev/null
 t0=$(now)
+# (podman without systemd logs that it cannot schedule the HEALTHCHECK's timer: into the log file;
+# the check itself is run by hand below.)
 $ENGINE run -d --name "$NAME" --read-only --tmpfs /tmp -v "$NAME-state:/var/lib/surlens" \
-  -p "127.0.0.1:$HTTP_PORT:8080" -p "127.0.0.1:$GRPC_PORT:50051" "$IMAGE" >/dev/null
+  -p "127.0.0.1:$HTTP_PORT:8080" -p "127.0.0.1:$GRPC_PORT:50051" "$IMAGE" >/dev/null 2>>"$WORK/engine.log"
 for _ in $(seq 1 600); do
   curl -fsS "http://127.0.0.1:$HTTP_PORT/healthz" >"$WORK/healthz" 2>/dev/null && break
   sleep 0.1
 done
 [ -s "$WORK/healthz" ] || { $ENGINE logs "$NAME" | tail -30; fail "/healthz did not answer within 60 s"; }
 START_S=$(since "$t0")
-say "/healthz answered $(since "$t0") s after podman run: $(head -c 200 "$WORK/healthz")"
+say "/healthz answered ${START_S} s after $ENGINE run: $(head -c 200 "$WORK/healthz")"
 
-uid=$($ENGINE exec "$NAME" sh -c 'ps -o uid= -p 1 2>/dev/null || awk "/^Uid:/ {print \$2}" /proc/1/status' | tr -d ' ')
+uid=$($ENGINE exec "$NAME" 2>>"$WORK/engine.log" sh -c 'ps -o uid= -p 1 2>/dev/null || awk "/^Uid:/ {print \$2}" /proc/1/status' | tr -d ' ')
 [ "$uid" != 0 ] || fail "the daemon runs as root"
 say "the daemon runs as uid $uid"
-if $ENGINE exec "$NAME" sh -c 'touch /opt/surlens/x 2>/dev/null || touch /usr/x 2>/dev/null'; then
+if $ENGINE exec "$NAME" sh -c 'touch /opt/surlens/x 2>/dev/null || touch /usr/x 2>/dev/null' 2>>"$WORK/engine.log"; then
   fail "the root file system is writable"
+fi
+say "the root file system is read-only"
+if [ "$ENGINE" = podman ]; then
+  $ENGINE healthcheck run "$NAME" 2>>"$WORK/engine.log" || fail "the image's HEALTHCHECK fails"
+  say "the image's HEALTHCHECK passes"
 fi
 
 # The demo volume, rendered over gRPC from the host.
-probe=${SURLENS_PROBE:-$REPO/build/bench/surlens-probe}
+probe=${SURLENS_PROBE:-$REPO/build/server/surlens-probe}
 [ -x "$probe" ] || fail "no $probe: build it with scripts/build.sh surlens-probe"
 "$probe" --grpc "127.0.0.1:$GRPC_PORT" --wait-s 60 --out "$WORK/frame.png" | tee "$WORK/probe.txt"
 [ -s "$WORK/frame.png" ] || fail "no frame over gRPC"
