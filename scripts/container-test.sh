@@ -29,9 +29,8 @@ since() { awk -v a="$1" -v b="$(now)" 'BEGIN { printf "%.1f", b - a }'; }
 ENGINE=""
 if command -v podman >/dev/null; then ENGINE=podman; elif command -v docker >/dev/null; then ENGINE=docker; fi
 if [ -z "$ENGINE" ] || ! command -v debootstrap >/dev/null; then
-  say "installing podman, runc and debootstrap"
-  apt-get update -qq
-  DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends podman runc debootstrap
+  say "installing podman, runc and debootstrap (scripts/setup.sh with SURLENS_SETUP_CONTAINER=1)"
+  SURLENS_SETUP_CONTAINER=1 SURLENS_SETUP_BROWSER=0 scripts/setup.sh
   ENGINE=podman
 fi
 

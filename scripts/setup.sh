@@ -18,6 +18,10 @@ PACKAGES=(
   python3 python3-pydicom python3-numpy python3-pil openssl
   admesh python3-vtk9 xvfb xauth
 )
+# SURLENS_SETUP_CONTAINER=1: also what scripts/container-test.sh builds and runs the image with.
+if [ "${SURLENS_SETUP_CONTAINER:-0}" = 1 ]; then
+  PACKAGES+=(podman runc debootstrap)
+fi
 if [ "${SURLENS_SETUP_BROWSER:-1}" = 1 ]; then
   PACKAGES+=(chromium)
   command -v npm >/dev/null || PACKAGES+=(nodejs npm)
