@@ -74,3 +74,10 @@ if(TARGET surlens-server AND SURLENS_NODE AND EXISTS ${PROJECT_SOURCE_DIR}/tests
   set_tests_properties(web_e2e PROPERTIES LABELS e2e TIMEOUT 900 RUN_SERIAL TRUE
     ENVIRONMENT "SURLENS_SERVER_BIN=$<TARGET_FILE:surlens-server>;SURLENS_DATA_DIR=${SURLENS_DATA_DIR}")
 endif()
+
+# The Kubernetes manifests (deploy/kubernetes), validated offline against the API schemas and
+# against each other and the daemon's flags and metrics (npm kubernetes-models and yaml).
+if(SURLENS_NODE AND EXISTS ${PROJECT_SOURCE_DIR}/deploy/kubernetes)
+  add_test(NAME Kubernetes.ManifestsValidate COMMAND ${SURLENS_NODE} tests/k8s/validate.mjs
+           WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
+endif()
