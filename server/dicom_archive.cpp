@@ -3,7 +3,6 @@
 #include <boost/json.hpp>
 #include <chrono>
 #include <fstream>
-#include <random>
 #include <sstream>
 
 #include "dcmtk/config/osconfig.h"  // must come first among the DCMTK headers
@@ -13,21 +12,13 @@
 #include "dcmtk/dcmdata/dcxfer.h"
 #include "renderer/error.h"
 #include "renderer/io/reader.h"
+#include "server/random_name.h"
 
 namespace surlens::server {
 
 namespace fs = std::filesystem;
 
 namespace {
-
-std::string Random() {
-    static std::mutex m;
-    static std::mt19937_64 rng(std::random_device{}());
-    std::lock_guard<std::mutex> lock(m);
-    std::ostringstream s;
-    s << std::hex << rng();
-    return s.str();
-}
 
 std::string Get(DcmItem& item, const DcmTagKey& tag) {
     OFString v;
@@ -114,7 +105,7 @@ void DicomArchive::Open() {
     stored_ = sum;
 }
 
-fs::path DicomArchive::NewTempPath() const { return tmp_ / ("dicom-" + Random() + ".part"); }
+fs::path DicomArchive::NewTempPath() const { return tmp_ / ("dicom-" + RandomHex() + ".part"); }
 
 fs::path DicomArchive::SeriesDir(const std::string& study, const std::string& series) const {
     if (!IsDicomUid(study)) {
@@ -280,7 +271,7 @@ std::shared_ptr<const VolumeEntry> DicomArchive::AssembleSeries(const std::strin
     o2["volume"] = r.entry->id;
     o2["created"] = r.created;
     const fs::path rec = dir / ".assembled";
-    const fs::path tmp = tmp_ / ("dicom-" + Random() + ".assembled");
+    const fs::path tmp = tmp_ / ("dicom-" + RandomHex() + ".assembled");
     {
         std::ofstream out(tmp, std::ios::trunc);
         out << boost::json::serialize(o2) << "\n";

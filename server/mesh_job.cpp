@@ -3,8 +3,9 @@
 #include <cctype>
 #include <cerrno>
 #include <iostream>
-#include <random>
 #include <sstream>
+
+#include "server/random_name.h"
 
 namespace surlens::server {
 
@@ -16,12 +17,7 @@ double MsSince(Clock::time_point t0) {
     return std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
 }
 
-std::string TempName() {
-    std::random_device rd;
-    std::ostringstream name;
-    name << "mesh-" << std::hex << rd() << rd();
-    return name.str();
-}
+std::string TempName() { return "mesh-" + RandomHex(); }
 
 bool EndsWithNoCase(const std::string& s, const std::string& suffix) {
     if (s.size() < suffix.size()) return false;

@@ -1,10 +1,10 @@
 // VolumeService: load (from a data root, with or without progress), upload, list, get, delete.
 #include <fstream>
-#include <random>
 #include <sstream>
 
 #include "server/grpc_util.h"
 #include "server/pacs_service.h"
+#include "server/random_name.h"
 #include "server/services.h"
 #include "server/volume_ops.h"
 
@@ -13,15 +13,6 @@ namespace surlens::server {
 namespace fs = std::filesystem;
 
 namespace {
-
-std::string UniquePrefix() {
-    static std::mutex m;
-    static std::mt19937_64 rng(std::random_device{}());
-    std::lock_guard<std::mutex> lock(m);
-    std::ostringstream s;
-    s << std::hex << rng();
-    return s.str();
-}
 
 // Client stream of file chunks -> a temporary file in the state folder -> the readers -> store.
 class UploadReactor final : public grpc::ServerReadReactor<pb::UploadVolumeChunk> {
@@ -63,7 +54,7 @@ class UploadReactor final : public grpc::ServerReadReactor<pb::UploadVolumeChunk
                 return;
             }
             name_ = Excerpt(chunk_.file_name(), 255);
-            path_ = core_.store.TempDir() / (UniquePrefix() + "-" + SafeFileName(name_));
+            path_ = core_.store.TempDir() / (RandomHex() + "-" + SafeFileName(name_));
             out_.open(path_, std::ios::binary | std::ios::trunc);
             if (!out_) {
                 Fail({grpc::StatusCode::UNAVAILABLE,

@@ -9,13 +9,13 @@
 #include <cstring>
 #include <fstream>
 #include <iostream>
-#include <random>
 #include <sstream>
 #include <thread>
 
 #include "renderer/error.h"
 #include "renderer/io/labels.h"
 #include "server/json.h"
+#include "server/random_name.h"
 
 namespace surlens::server {
 
@@ -188,15 +188,6 @@ std::int64_t NowUnix() {
     return std::chrono::duration_cast<std::chrono::seconds>(
                std::chrono::system_clock::now().time_since_epoch())
         .count();
-}
-
-std::string RandomSuffix() {
-    static std::mutex m;
-    static std::mt19937_64 rng(std::random_device{}());
-    std::lock_guard<std::mutex> lock(m);
-    std::ostringstream s;
-    s << std::hex << rng();
-    return s.str();
 }
 
 void WriteBytes(const fs::path& path, const void* data, std::size_t size) {
@@ -500,7 +491,7 @@ void VolumeStore::PublishStaged(const VolumeEntry& e, const fs::path& staged) co
 }
 
 fs::path VolumeStore::StageVoxels(const Volume& v) const {
-    const fs::path tmp = volumes_dir_ / (".tmp-new-" + RandomSuffix());
+    const fs::path tmp = volumes_dir_ / (".tmp-new-" + RandomHex());
     std::error_code ec;
     fs::create_directories(tmp, ec);
     if (ec) {
@@ -736,7 +727,7 @@ bool VolumeStore::Remove(const std::string& id) {
     }
     std::error_code ec;
     // Rename first so a crash mid-delete leaves a ".tmp-" folder that Open() clears.
-    const fs::path doomed = volumes_dir_ / (".tmp-del-" + id + "-" + RandomSuffix());
+    const fs::path doomed = volumes_dir_ / (".tmp-del-" + id + "-" + RandomHex());
     fs::rename(volumes_dir_ / id, doomed, ec);
     fs::remove_all(ec ? volumes_dir_ / id : doomed, ec);
     return true;
@@ -745,7 +736,7 @@ bool VolumeStore::Remove(const std::string& id) {
 std::string VolumeStore::Quarantine(const fs::path& dir, const std::string& id,
                                     const std::string& why) {
     const std::string shown = LooksLikeId(id) ? id : SafeName(id).substr(0, 80);
-    const std::string name = shown + "-" + std::to_string(NowUnix()) + "-" + RandomSuffix();
+    const std::string name = shown + "-" + std::to_string(NowUnix()) + "-" + RandomHex();
     std::error_code ec;
     fs::create_directories(quarantine_dir_, ec);
     if (!ec) fs::rename(dir, quarantine_dir_ / name, ec);
