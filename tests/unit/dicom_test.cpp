@@ -627,7 +627,8 @@ TEST_F(DicomSeries, MissingSliceIsFilledAndWarned) {
 // For previews of a series still arriving: the gap is a copy of its nearer neighbour (slice 16 is
 // as near as 18; the lower wins), the geometry and every other slice as for a volume.
 TEST_F(DicomSeries, MissingSliceFromItsNeighbourForPreviews) {
-    const Volume v = Load("missing", {"missing"});
+    // Its own scratch folder: MissingSliceIsFilledAndWarned writes "missing" at the same time.
+    const Volume v = Load("missing_nearest", {"missing"});
     ReadOptions o;
     o.missing_slices_nearest = true;
     const Volume p = ReadDicomSeries(out_ / "missing", o);
