@@ -3,7 +3,7 @@
 # machine: Ubuntu 24.04, an NVIDIA driver, CUDA's nvJPEG): the daemon, the load generator, the GPU
 # tests and the GPU benchmark, with every non-system shared library they load, and the Colin27
 # volumes, into build-gpu/bundle.tar.xz.
-# Usage: cmake --build build --target surlens-server surlens-loadgen cuda_test surlens-gpu-bench
+# Usage: cmake --build build --target surlens-server surlens-probe surlens-loadgen cuda_test surlens-gpu-bench
 #        bench/gpu_bundle.sh [BASELINE_DAEMON]
 # BASELINE_DAEMON (optional): an older surlens-server binary, carried as surlens-server-baseline so
 # that the same run measures before and after.
@@ -14,7 +14,7 @@ b=$out/bundle
 baseline=${1:-}
 if [ -n "$baseline" ]; then cp "$baseline" "$out/surlens-server-baseline.tmp"; fi
 rm -rf "$b" && mkdir -p "$b/bin" "$b/lib" "$b/data/mricron"
-cp build/server/surlens-server build/bench/surlens-loadgen build/bench/surlens-gpu-bench \
+cp build/server/surlens-server build/server/surlens-probe build/bench/surlens-loadgen build/bench/surlens-gpu-bench \
   build/tests/cuda_test "$b/bin/"
 if [ -n "$baseline" ]; then mv "$out/surlens-server-baseline.tmp" "$b/bin/surlens-server-baseline"; fi
 cp -r web-client "$b/"

@@ -21,6 +21,7 @@ RUN apt-get update -qq \
       build-essential cmake ninja-build pkg-config ca-certificates \
       zlib1g-dev libspng-dev libturbojpeg0-dev libtiff-dev libdcmtk-dev libssl-dev \
       libgrpc++-dev libprotobuf-dev protobuf-compiler protobuf-compiler-grpc libboost1.81-dev \
+      libavcodec-dev libavformat-dev libswscale-dev libavutil-dev \
  && if [ "$SURLENS_CUDA" = 1 ]; then \
       sed -i 's/^Components: main$/Components: main contrib non-free non-free-firmware/' \
         /etc/apt/sources.list.d/debian.sources \
@@ -60,13 +61,15 @@ RUN mkdir -p /opt/surlens/bin /opt/surlens/data \
 FROM ${DEBIAN_IMAGE}
 ARG DEBIAN_FRONTEND=noninteractive
 ARG SURLENS_CUDA=0
-# The daemon's libraries (ldd of surlens-server, by package); curl for the HEALTHCHECK;
+# The daemon's libraries (ldd of surlens-server, by package) and FFmpeg's, which it loads at run
+# time for rotation movies (server/mp4_writer.h); curl for the HEALTHCHECK;
 # ca-certificates for a PACS over HTTPS. With CUDA: nvJPEG, which the daemon loads at run time
 # (the CUDA runtime is linked in statically; the driver comes from the host through the NVIDIA
 # container toolkit).
 RUN apt-get update -qq \
  && apt-get install -y -qq --no-install-recommends \
       libgrpc++1.51 libprotobuf32 libdcmtk17 libturbojpeg0 libspng0 libssl3 \
+      libavcodec59 libavformat59 libswscale6 libavutil57 \
       ca-certificates curl \
  && if [ "$SURLENS_CUDA" = 1 ]; then \
       sed -i 's/^Components: main$/Components: main contrib non-free non-free-firmware/' \

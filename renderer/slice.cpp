@@ -51,11 +51,21 @@ struct IndexMap {
         std::copy(inv, inv + 9, m);
     }
     Vec3d operator()(const Vec3d& p) const {
-        const Vec3d d{p[0] - origin[0], p[1] - origin[1], p[2] - origin[2]};
+        return Linear({p[0] - origin[0], p[1] - origin[1], p[2] - origin[2]});
+    }
+    // A patient-space displacement in index units.
+    Vec3d Linear(const Vec3d& d) const {
         return {m[0] * d[0] + m[1] * d[1] + m[2] * d[2], m[3] * d[0] + m[4] * d[1] + m[5] * d[2],
                 m[6] * d[0] + m[7] * d[1] + m[8] * d[2]};
     }
 };
+
+bool InFootprint(const Volume& v, const Vec3d& ijk) {
+    for (int a = 0; a < 3; ++a) {
+        if (!(ijk[a] >= -0.5 && ijk[a] <= static_cast<double>(v.dims[a]) - 0.5)) return false;
+    }
+    return true;
+}
 
 }  // namespace
 
@@ -207,12 +217,68 @@ Image RenderSlice(const Volume& v, const SlicePlane& plane, WindowLevel wl, int 
         wl.level = (lo + hi) / 2;
     }
     const double lo = wl.level - wl.window / 2;
-    return RenderPlane(v, plane, width, height, labels, colours,
-                       [&](const Vec3d& ijk, double* rgb) {
-                           const double val = SampleAt(v, ijk[0], ijk[1], ijk[2]);
-                           const double g = std::isfinite(val) ? (val - lo) / wl.window : 0.0;
-                           rgb[0] = rgb[1] = rgb[2] = std::clamp(g, 0.0, 1.0);
-                       });
+    const auto grey = [&](double val, double* rgb) {
+        const double g = std::isfinite(val) ? (val - lo) / wl.window : 0.0;
+        rgb[0] = rgb[1] = rgb[2] = std::clamp(g, 0.0, 1.0);
+    };
+    if (!(plane.slab_mm > 0)) {
+        return RenderPlane(
+            v, plane, width, height, labels, colours,
+            [&](const Vec3d& ijk, double* rgb) { grey(SampleAt(v, ijk[0], ijk[1], ijk[2]), rgb); });
+    }
+    const SlabSteps steps = SlabStepsFor(v, plane);
+    const Vec3d dn =
+        IndexMap(v).Linear({steps.normal[0] * steps.step_mm, steps.normal[1] * steps.step_mm,
+                            steps.normal[2] * steps.step_mm});
+    const BlendMode mode = plane.slab_mode;
+    return RenderPlane(
+        v, plane, width, height, labels, colours, [&](const Vec3d& ijk, double* rgb) {
+            double acc = mode == BlendMode::kMinip ? HUGE_VAL
+                         : mode == BlendMode::kMip ? -HUGE_VAL
+                                                   : 0.0;
+            int n = 0;
+            for (int k = -steps.half_count; k <= steps.half_count; ++k) {
+                const Vec3d q{ijk[0] + k * dn[0], ijk[1] + k * dn[1], ijk[2] + k * dn[2]};
+                if (!InFootprint(v, q)) continue;
+                const double val = SampleAt(v, q[0], q[1], q[2]);
+                if (!std::isfinite(val)) continue;
+                ++n;
+                if (mode == BlendMode::kMip) {
+                    acc = std::max(acc, val);
+                } else if (mode == BlendMode::kMinip) {
+                    acc = std::min(acc, val);
+                } else {
+                    acc += val;
+                }
+            }
+            if (n == 0) return grey(NAN, rgb);
+            grey(mode == BlendMode::kAverage ? acc / n : acc, rgb);
+        });
+}
+
+SlabSteps SlabStepsFor(const Volume& v, const SlicePlane& plane) {
+    if (!(plane.slab_mm >= 0) || plane.slab_mm > kMaxSlabMm) {
+        Fail(ErrorCode::kInvalidArgument,
+             "slice: the slab thickness must be 0 to " + std::to_string(int(kMaxSlabMm)) + " mm.");
+    }
+    if (!IsProjection(plane.slab_mode)) {
+        Fail(ErrorCode::kInvalidArgument, "slice: a slab projects by MIP, MinIP or average.");
+    }
+    SlabSteps s;
+    s.normal = Unit(Cross(plane.right, plane.up));
+    // One voxel step: the spacing of the index axis most aligned with the normal (the viewer's
+    // scroll step), so that an axis-aligned slab through voxel centres samples voxel centres.
+    int best = 0;
+    double best_dot = -1;
+    for (int a = 0; a < 3; ++a) {
+        const double d = std::abs(Dot(s.normal, v.axes[a]));
+        if (d > best_dot) best_dot = d, best = a;
+    }
+    s.step_mm = v.spacing[best];
+    const double half = plane.slab_mm / 2;
+    if (half / s.step_mm > kMaxSlabHalfSamples) s.step_mm = half / kMaxSlabHalfSamples;
+    s.half_count = static_cast<int>(std::floor(half / s.step_mm + 1e-9));
+    return s;
 }
 
 Image RenderLabelSlice(const Volume& v, const SlicePlane& plane, const LabelColours& own, int width,
@@ -221,6 +287,11 @@ Image RenderLabelSlice(const Volume& v, const SlicePlane& plane, const LabelColo
     if (IsFloatType(v.type)) {
         Fail(ErrorCode::kInvalidArgument, "slice: a label volume must hold integers.");
     }
+    if (plane.slab_mm > 0) {
+        Fail(ErrorCode::kInvalidArgument,
+             "slice: a label map is drawn by label and has no slab projection; send "
+             "slabThicknessMm 0.");
+    }
     return RenderPlane(
         v, plane, width, height, labels, colours, [&](const Vec3d& ijk, double* rgb) {
             const double label = v.StoredAt(NearestIndex(v, ijk)) * v.slope + v.intercept;
@@ -228,6 +299,100 @@ Image RenderLabelSlice(const Volume& v, const SlicePlane& plane, const LabelColo
                 for (int n = 0; n < 3; ++n) rgb[n] = (*c)[n] * (*c)[3];
             }
         });
+}
+
+RoiStats EllipseStats(const Volume& v, const Vec3d& centre, const Vec3d& right_in,
+                      const Vec3d& up_in, double radius_right_mm, double radius_up_mm) {
+    const auto finite = [](const Vec3d& a) {
+        return std::isfinite(a[0]) && std::isfinite(a[1]) && std::isfinite(a[2]);
+    };
+    if (!finite(centre) || !finite(right_in) || !finite(up_in)) {
+        Fail(ErrorCode::kInvalidArgument, "roiStats: centre, right and up must be finite.");
+    }
+    const double limit =
+        2 * VolumeBounds(v).Radius() + 2 * std::max({v.spacing[0], v.spacing[1], v.spacing[2]});
+    if (!(radius_right_mm > 0) || !(radius_up_mm > 0) || radius_right_mm > limit ||
+        radius_up_mm > limit) {
+        Fail(ErrorCode::kInvalidArgument,
+             "roiStats: the radii must be positive and at most the volume's diagonal.");
+    }
+    const Vec3d right = Unit(right_in);
+    const double along = Dot(up_in, right);
+    const Vec3d up = Unit(
+        {up_in[0] - along * right[0], up_in[1] - along * right[1], up_in[2] - along * right[2]});
+    if (Dot(right, right) < 0.5 || Dot(up, up) < 0.5) {
+        Fail(ErrorCode::kInvalidArgument,
+             "roiStats: right and up must be non-zero and not parallel.");
+    }
+    const IndexMap to_index(v);
+    const Vec3d f = to_index(centre);
+    double min_spacing = v.spacing[0];
+    for (int a = 1; a < 3; ++a) min_spacing = std::min(min_spacing, v.spacing[a]);
+    // The grid along one in-plane direction: a voxel axis's spacing, on voxel centres, when the
+    // direction lies along that axis; else the smallest spacing, from the ellipse's centre.
+    const auto grid = [&](const Vec3d& dir, double* step, double* offset) {
+        *step = min_spacing;
+        *offset = 0;
+        for (int a = 0; a < 3; ++a) {
+            const double d = Dot(dir, v.axes[a]);
+            if (std::abs(d) > 1 - 1e-6) {
+                *step = v.spacing[a];
+                *offset = (std::round(f[a]) - f[a]) * (d > 0 ? 1 : -1) * v.spacing[a];
+            }
+        }
+    };
+    double du = 0, u0 = 0, dv = 0, v0 = 0;
+    grid(right, &du, &u0);
+    grid(up, &dv, &v0);
+    const double expected = M_PI * radius_right_mm * radius_up_mm / (du * dv);
+    if (expected > kMaxRoiSamples) {
+        Fail(ErrorCode::kInvalidArgument, "roiStats: the ellipse covers more than " +
+                                              std::to_string(kMaxRoiSamples) +
+                                              " voxels; draw a smaller one.");
+    }
+    RoiStats r;
+    r.area_mm2 = M_PI * radius_right_mm * radius_up_mm;
+    r.grid_right_mm = du;
+    r.grid_up_mm = dv;
+    double mean = 0, m2 = 0;
+    const auto i0 = static_cast<std::int64_t>(std::ceil((-radius_right_mm - u0) / du - 1e-9));
+    const auto i1 = static_cast<std::int64_t>(std::floor((radius_right_mm - u0) / du + 1e-9));
+    const auto j0 = static_cast<std::int64_t>(std::ceil((-radius_up_mm - v0) / dv - 1e-9));
+    const auto j1 = static_cast<std::int64_t>(std::floor((radius_up_mm - v0) / dv + 1e-9));
+    for (std::int64_t j = j0; j <= j1; ++j) {
+        const double y = v0 + static_cast<double>(j) * dv;
+        for (std::int64_t i = i0; i <= i1; ++i) {
+            const double x = u0 + static_cast<double>(i) * du;
+            const double e = (x / radius_right_mm) * (x / radius_right_mm) +
+                             (y / radius_up_mm) * (y / radius_up_mm);
+            if (e > 1 + 1e-9) continue;
+            const Vec3d p{centre[0] + x * right[0] + y * up[0],
+                          centre[1] + x * right[1] + y * up[1],
+                          centre[2] + x * right[2] + y * up[2]};
+            std::array<std::int64_t, 3> ijk{};
+            if (!VoxelAt(v, p, &ijk)) {
+                r.partial = true;
+                continue;
+            }
+            const double val = v.ValueAt(ijk[0], ijk[1], ijk[2]);
+            ++r.samples;
+            if (r.samples == 1) {
+                r.min = r.max = val;
+            } else {
+                r.min = std::min(r.min, val);
+                r.max = std::max(r.max, val);
+            }
+            // Welford: one pass, no cancellation.
+            const double d = val - mean;
+            mean += d / static_cast<double>(r.samples);
+            m2 += d * (val - mean);
+        }
+    }
+    if (r.samples > 0) {
+        r.mean = mean;
+        r.sd = std::sqrt(std::max(0.0, m2 / static_cast<double>(r.samples)));
+    }
+    return r;
 }
 
 }  // namespace surlens

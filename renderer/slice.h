@@ -17,7 +17,27 @@ struct SlicePlane {
     Vec3d right{1, 0, 0};
     Vec3d up{0, 0, 1};
     double fov_mm = 200;
+    // A thick slab (0: a thin slice): each pixel projects, by `slab_mode` (MIP, MinIP or average),
+    // the samples along the normal (right x up) at the plane and every voxel step up to
+    // slab_mm / 2 on each side (SlabStepsFor). RenderSlice only; a label map has no slab.
+    double slab_mm = 0;
+    BlendMode slab_mode = BlendMode::kMip;
 };
+
+inline constexpr double kMaxSlabMm = 300;
+// Samples on each side of the plane at most; a thicker slab samples more sparsely.
+inline constexpr int kMaxSlabHalfSamples = 512;
+
+// How a slab is sampled: one voxel step is the spacing of the index axis most aligned with the
+// normal (the viewer's scroll step), so an axis-aligned slab through voxel centres samples voxel
+// centres only, and its MIP is the maximum over those voxels. Throws kInvalidArgument for a
+// thickness outside 0..kMaxSlabMm or a mode that is not a projection.
+struct SlabSteps {
+    Vec3d normal{0, 0, 1};
+    double step_mm = 1;
+    int half_count = 0;  // samples at k * step_mm for k in -half_count..half_count
+};
+SlabSteps SlabStepsFor(const Volume& v, const SlicePlane& plane);
 
 // Radiological conventions: axial seen from the feet (patient left on screen right, anterior up),
 // coronal seen from the front (left on the right, superior up), sagittal seen from the patient's
@@ -37,7 +57,8 @@ struct WindowLevel {
     double level = 0;
 };
 
-// Trilinear samples in real units, mapped to grey by window/level; outside the volume is black.
+// Trilinear samples in real units (or their slab projection), mapped to grey by window/level;
+// outside the volume is black.
 // Labels (same grid), when given, are blended over with their colours (nearest sampling).
 Image RenderSlice(const Volume& v, const SlicePlane& plane, WindowLevel wl, int width, int height,
                   const Volume* labels = nullptr, const LabelColours* colours = nullptr);
@@ -48,5 +69,22 @@ Image RenderSlice(const Volume& v, const SlicePlane& plane, WindowLevel wl, int 
 Image RenderLabelSlice(const Volume& v, const SlicePlane& plane, const LabelColours& own, int width,
                        int height, const Volume* labels = nullptr,
                        const LabelColours* colours = nullptr);
+
+// Statistics of an ellipse ROI in a plane: through `centre`, spanned by `right` and `up` (made
+// unit and orthogonal), semi-axes in mm along them. The plane is sampled on a grid: along a
+// direction that lies on a voxel axis, that axis's spacing on voxel centres (so an axial ellipse
+// on an axial volume counts exactly the voxels whose centres fall inside it), else the smallest
+// spacing from the centre; each grid point takes its nearest voxel's real value (VoxelAt, as a
+// pane shows it). Points outside the volume are left out and mark the result partial.
+struct RoiStats {
+    std::uint64_t samples = 0;
+    double mean = 0, sd = 0, min = 0, max = 0;  // sd: population (divides by samples)
+    double area_mm2 = 0;                        // pi * a * b
+    bool partial = false;
+    double grid_right_mm = 0, grid_up_mm = 0;
+};
+inline constexpr double kMaxRoiSamples = 16777216;
+RoiStats EllipseStats(const Volume& v, const Vec3d& centre, const Vec3d& right, const Vec3d& up,
+                      double radius_right_mm, double radius_up_mm);
 
 }  // namespace surlens

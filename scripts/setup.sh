@@ -13,6 +13,7 @@ PACKAGES=(
   libdcmtk-dev dcmtk orthanc orthanc-dicomweb iproute2 util-linux
   libgrpc++-dev libprotobuf-dev protobuf-compiler protobuf-compiler-grpc
   libboost1.81-dev
+  libavcodec-dev libavformat-dev libswscale-dev libavutil-dev ffmpeg
   libgtest-dev libgmock-dev libbenchmark-dev
   clang libclang-rt-14-dev
   python3 python3-pydicom python3-numpy python3-pil openssl

@@ -21,6 +21,11 @@ target_link_libraries(surlens_server_lib
 # The DICOM storage node (dicom_scp.cpp, dicom_archive.cpp) and PACS query/retrieve
 # (pacs_dimse.cpp, pacs_service.cpp): DCMTK's network and data modules.
 target_link_libraries(surlens_server_lib PRIVATE DCMTK::dcmnet DCMTK::dcmdata)
+# Movies (mp4_writer.cpp): Debian's FFmpeg headers at build time; the libraries are loaded at run
+# time (dlopen) by the first movie, so they are not linked.
+pkg_check_modules(LIBAV REQUIRED libavcodec libavformat libavutil libswscale)
+target_include_directories(surlens_server_lib SYSTEM PRIVATE ${LIBAV_INCLUDE_DIRS})
+target_link_libraries(surlens_server_lib PRIVATE ${CMAKE_DL_LIBS})
 
 add_executable(surlens-server main.cpp)
 target_link_libraries(surlens-server PRIVATE surlens_server_lib SurLens::warnings)

@@ -489,6 +489,17 @@ void CheckSlice(const pb::SliceRequest& req, const VolumeStore& store, const Fra
         Fail(ErrorCode::kInvalidArgument,
              "slice.pane: \"3d\" names the 3-D view; give the slice pane another name.");
     }
+    if (!(req.slab_thickness_mm() >= 0) || req.slab_thickness_mm() > kMaxSlabMm) {
+        Fail(ErrorCode::kInvalidArgument, "slice.slab_thickness_mm: give 0 (a thin slice) to " +
+                                              std::to_string(static_cast<int>(kMaxSlabMm)) +
+                                              " mm.");
+    }
+    if (req.slab_mode() != pb::BLEND_MODE_UNSPECIFIED &&
+        !IsProjection(FromProto(req.slab_mode()))) {
+        Fail(ErrorCode::kInvalidArgument,
+             "slice.slab_mode: a slab projects by BLEND_MODE_MIP, BLEND_MODE_MINIP or "
+             "BLEND_MODE_AVERAGE.");
+    }
 }
 
 SliceJob SliceFromProto(const pb::SliceRequest& req, VolumeStore& store,
@@ -536,6 +547,9 @@ SliceJob SliceFromProto(const pb::SliceRequest& req, VolumeStore& store,
              "slice.window and slice.level: must be finite, the window >= 0 (0: automatic).");
     }
     j.wl = WindowLevel{req.window(), req.level()};
+    j.plane.slab_mm = req.slab_thickness_mm();
+    j.plane.slab_mode = req.slab_mode() == pb::BLEND_MODE_UNSPECIFIED ? BlendMode::kMip
+                                                                      : FromProto(req.slab_mode());
     const auto entry = store.Info(req.volume_id());
     if (entry->header.is_label_map && !IsFloatType(entry->header.type)) {
         j.by_label = true;
@@ -570,6 +584,32 @@ pb::ProbeReply ProbeReplyFor(const pb::ProbeRequest& req, const Volume& volume) 
             r.set_label(l->name);
         }
     }
+    return r;
+}
+
+void CheckRoiStats(const pb::RoiStatsRequest& req, const VolumeStore& store) {
+    CheckVolumeId("roiStats.volume_id", req.volume_id(), store);
+    if (!req.has_centre() || !req.has_right() || !req.has_up()) {
+        Fail(ErrorCode::kInvalidArgument,
+             "roiStats: give centre, right and up (the pane's plane, LPS millimetres).");
+    }
+}
+
+pb::RoiStatsReply RoiStatsReplyFor(const pb::RoiStatsRequest& req, const Volume& volume) {
+    const RoiStats s = EllipseStats(volume, FromProto(req.centre()), FromProto(req.right()),
+                                    FromProto(req.up()), req.radius_right_mm(), req.radius_up_mm());
+    pb::RoiStatsReply r;
+    r.set_request_id(req.request_id());
+    r.set_volume_id(req.volume_id());
+    r.set_samples(s.samples);
+    r.set_mean(s.mean);
+    r.set_sd(s.sd);
+    r.set_min(s.min);
+    r.set_max(s.max);
+    r.set_area_mm2(s.area_mm2);
+    r.set_partial(s.partial);
+    r.set_grid_right_mm(s.grid_right_mm);
+    r.set_grid_up_mm(s.grid_up_mm);
     return r;
 }
 

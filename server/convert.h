@@ -97,6 +97,11 @@ SliceJob SliceFromProto(const pb::SliceRequest& req, VolumeStore& store, const F
 void CheckProbe(const pb::ProbeRequest& req, const VolumeStore& store);
 pb::ProbeReply ProbeReplyFor(const pb::ProbeRequest& req, const Volume& volume);
 
+// ROI statistics (an ellipse in a slice pane's plane, renderer/slice.h EllipseStats). CheckRoiStats
+// needs no voxels: the id in the catalogue, the plane given.
+void CheckRoiStats(const pb::RoiStatsRequest& req, const VolumeStore& store);
+pb::RoiStatsReply RoiStatsReplyFor(const pb::RoiStatsRequest& req, const Volume& volume);
+
 // Meshes. crop is an inclusive voxel-index box {i0, j0, k0, i1, j1, k1}.
 struct MeshJob {
     std::shared_ptr<const Volume> volume;

@@ -163,10 +163,11 @@ ApiStatus MeshRefusal(const Core& core) {
     }
     return {grpc::StatusCode::RESOURCE_EXHAUSTED,
             "the daemon is busy with " + std::to_string(core.MeshJobs()) +
-                " other meshes (--mesh-workers, --max-mesh-queue); retry in a few seconds."};
+                " other long jobs (meshes and movies: --mesh-workers, --max-mesh-queue); retry "
+                "in a few seconds."};
 }
 
-std::string MeshFileName(const VolumeEntry& entry, double iso_value, const std::string& extension) {
+std::string DownloadStem(const VolumeEntry& entry) {
     static const char* const kExtensions[] = {".gz",  ".bz2",  ".zip",  ".nii", ".hdr",
                                               ".img", ".mha",  ".mhd",  ".raw", ".vti",
                                               ".vtk", ".nrrd", ".nhdr", ".dcm", ".dicom"};
@@ -183,10 +184,14 @@ std::string MeshFileName(const VolumeEntry& entry, double iso_value, const std::
     std::string base = Sanitise(stem, 64);
     if (base.empty()) base = Sanitise(entry.header.description, 64);
     if (base.empty()) base = "volume-" + entry.id.substr(0, 12);
+    return base;
+}
+
+std::string MeshFileName(const VolumeEntry& entry, double iso_value, const std::string& extension) {
     std::ostringstream iso;
     iso.precision(6);
     iso << iso_value;
-    return base + "-iso" + Sanitise(iso.str(), 24) + extension;
+    return DownloadStem(entry) + "-iso" + Sanitise(iso.str(), 24) + extension;
 }
 
 }  // namespace surlens::server

@@ -47,12 +47,15 @@ enum class MeshApi { kGrpc, kHttp };
 MeshFile RunMeshJob(Core& core, const pb::ExtractMeshRequest& req, MeshApi api,
                     const std::function<bool()>& cancelled = {});
 
-// Why Core::SubmitMesh said no: UNAVAILABLE while draining, RESOURCE_EXHAUSTED when busy.
+// Why Core::SubmitMesh said no (to a mesh or a movie): UNAVAILABLE while draining,
+// RESOURCE_EXHAUSTED when busy.
 ApiStatus MeshRefusal(const Core& core);
 
 // A download name: the volume's name without its file extensions (or its description, or its
 // id's first 12 digits), "-iso" and the iso-value, the extension; only [A-Za-z0-9._-], e.g.
 // "ch2better-iso40.stl".
 std::string MeshFileName(const VolumeEntry& entry, double iso_value, const std::string& extension);
+// The volume part of a download's name (meshes, movies): "ch2better".
+std::string DownloadStem(const VolumeEntry& entry);
 
 }  // namespace surlens::server

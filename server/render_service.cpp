@@ -99,6 +99,15 @@ class StreamReactor final : public grpc::ServerBidiReactor<pb::SceneUpdate, pb::
 
 }  // namespace
 
+grpc::ServerUnaryReactor* RenderServiceImpl::RoiStats(grpc::CallbackServerContext* ctx,
+                                                      const pb::RoiStatsRequest* req,
+                                                      pb::RoiStatsReply* resp) {
+    return UnaryOnJobPool(core_, ctx, [this, req, resp] {
+        CheckRoiStats(*req, core_.store);
+        *resp = RoiStatsReplyFor(*req, *core_.store.Get(req->volume_id()));
+    });
+}
+
 grpc::ServerUnaryReactor* RenderServiceImpl::Pick(grpc::CallbackServerContext* ctx,
                                                   const pb::PickRequest* req, pb::PickReply* resp) {
     // One ray on the host, after the volume is in memory: on the job pool like a probe.

@@ -46,6 +46,12 @@ class RenderServiceImpl final : public pb::RenderService::CallbackService {
                                      pb::Frame* resp) override;
     grpc::ServerUnaryReactor* Pick(grpc::CallbackServerContext* ctx, const pb::PickRequest* req,
                                    pb::PickReply* resp) override;
+    grpc::ServerUnaryReactor* RoiStats(grpc::CallbackServerContext* ctx,
+                                       const pb::RoiStatsRequest* req,
+                                       pb::RoiStatsReply* resp) override;
+    // movie_service.cpp
+    grpc::ServerWriteReactor<pb::MovieChunk>* ExportMovie(grpc::CallbackServerContext* ctx,
+                                                          const pb::MovieRequest* req) override;
     grpc::ServerBidiReactor<pb::SceneUpdate, pb::Frame>* Stream(
         grpc::CallbackServerContext* ctx) override;
 

@@ -11,6 +11,8 @@
 
 #include "renderer/transfer_function.h"
 #include "server/frames.h"
+#include "server/mesh_job.h"
+#include "server/movie_job.h"
 #include "server/pacs_service.h"
 #include "server/thumbnail.h"
 #include "server/volume_ops.h"
@@ -27,6 +29,9 @@ constexpr std::size_t kMaxPanes = 16;
 constexpr int kMaxLoadsPerSession = 2;
 constexpr int kMaxThumbnailsPerSession = 2;
 constexpr int kMaxPicksPerSession = 2;
+constexpr int kMaxRoisPerSession = 2;
+// Movie progress messages: at most one per this many milliseconds (and the last frame's).
+constexpr int kMovieProgressMs = 100;
 
 std::string ToJson(const google::protobuf::Message& m) {
     google::protobuf::util::JsonPrintOptions o;
@@ -77,18 +82,42 @@ void CheckJsonEnums(const boost::json::value& v, const google::protobuf::Descrip
 
 }  // namespace
 
+namespace {
+
+// magic, the header's length (u32 LE), the header, the body.
+std::string BinaryMessage(const char* magic, const std::string& header, const std::string& body) {
+    const auto h = static_cast<std::uint32_t>(header.size());
+    std::string out;
+    out.reserve(8 + header.size() + body.size());
+    out += magic;
+    for (int b = 0; b < 4; ++b) out += static_cast<char>((h >> (8 * b)) & 0xff);
+    out += header;
+    out += body;
+    return out;
+}
+
+}  // namespace
+
 std::string EncodeFrameMessage(pb::Frame frame) {
     std::string image = std::move(*frame.mutable_image());
     frame.clear_image();
-    const std::string header = ToJson(frame);
-    const auto h = static_cast<std::uint32_t>(header.size());
-    std::string out;
-    out.reserve(8 + header.size() + image.size());
-    out += "SLF1";
-    for (int b = 0; b < 4; ++b) out += static_cast<char>((h >> (8 * b)) & 0xff);
-    out += header;
-    out += image;
-    return out;
+    return BinaryMessage("SLF1", ToJson(frame), image);
+}
+
+std::string EncodeMovieMessage(const MovieFile& f, std::uint64_t request_id) {
+    pb::MovieChunk h;
+    h.set_request_id(request_id);
+    h.set_frames_done(f.frames);
+    h.set_frames(f.frames);
+    h.set_file_name(f.file_name);
+    h.set_bytes(f.bytes.size());
+    h.set_width(f.width);
+    h.set_height(f.height);
+    h.set_fps(f.fps);
+    h.set_format("mp4");
+    h.set_ms(f.ms);
+    h.set_encoder(f.encoder);
+    return BinaryMessage("SLM1", ToJson(h), f.bytes);
 }
 
 std::string ServerMessageJson(const pb::ServerMessage& m) { return ToJson(m); }
@@ -347,6 +376,19 @@ void WebSocketSession<Stream>::Handle(const std::string& text) {
         case pb::ClientMessage::kPick:
             Pick(m.pick());
             return;
+        case pb::ClientMessage::kRoiStats:
+            RoiStats(m.roi_stats());
+            return;
+        case pb::ClientMessage::kExportMovie:
+            ExportMovie(m.export_movie());
+            return;
+        case pb::ClientMessage::kCancelMovie:
+            // The job stops before its next frame and answers with a CANCELLED error.
+            if (movie_cancel_ && (m.cancel_movie().request_id() == 0 ||
+                                  m.cancel_movie().request_id() == movie_request_)) {
+                movie_cancel_->store(true);
+            }
+            return;
         case pb::ClientMessage::kSearchStudies:
             StartJob("searchStudies", [req = m.search_studies()](Core& core, const JobPost& post) {
                 pb::ServerMessage out;
@@ -375,7 +417,8 @@ void WebSocketSession<Stream>::Handle(const std::string& text) {
             SendError(core_.Count({grpc::StatusCode::INVALID_ARGUMENT,
                                    "message: empty; send one of hello, update, slice, "
                                    "listVolumes, getVolume, loadVolume, listSeries, "
-                                   "searchStudies, searchSeries, thumbnail, ping, probe, pick."}));
+                                   "searchStudies, searchSeries, thumbnail, ping, probe, pick, "
+                                   "roiStats, exportMovie, cancelMovie."}));
             return;
     }
 }
@@ -519,30 +562,144 @@ void WebSocketSession<Stream>::Probe(const pb::ProbeRequest& req) {
         SendError(core_.Count(StatusOf(std::current_exception())), req.request_id());
         return;
     }
+    Core* core = &core_;
+    RunOnJobPool(req.request_id(), [core, req](pb::ServerMessage* out) {
+        *out->mutable_probe() = ProbeReplyFor(req, *core->store.Get(req.volume_id()));
+    });
+}
+
+template <class Stream>
+void WebSocketSession<Stream>::RunOnJobPool(std::uint64_t request_id,
+                                            std::function<void(pb::ServerMessage*)> work,
+                                            int WebSocketSession::*running) {
     std::weak_ptr<WsSessionBase> weak = weak_from_this();
     auto executor = ws_.get_executor();
     Core* core = &core_;
-    const bool queued = core_.job_pool.Submit([core, req, weak, executor] {
-        pb::ServerMessage out;
-        try {
-            *out.mutable_probe() = ProbeReplyFor(req, *core->store.Get(req.volume_id()));
-        } catch (...) {
-            const ApiStatus s = core->Count(StatusOf(std::current_exception()));
-            out.mutable_error()->set_code(StatusCodeName(s.code));
-            out.mutable_error()->set_message(s.message);
-            out.mutable_error()->set_update_id(req.request_id());
-        }
-        net::post(executor, [weak, out = std::move(out)] {
-            auto base = weak.lock();
-            if (!base) return;
-            std::static_pointer_cast<WebSocketSession>(base)->SendMessage(out);
+    const bool queued =
+        core_.job_pool.Submit([core, request_id, work = std::move(work), weak, executor, running] {
+            pb::ServerMessage out;
+            try {
+                work(&out);
+            } catch (...) {
+                const ApiStatus s = core->Count(StatusOf(std::current_exception()));
+                out.Clear();
+                out.mutable_error()->set_code(StatusCodeName(s.code));
+                out.mutable_error()->set_message(BoundedMessage(s.message));
+                out.mutable_error()->set_update_id(request_id);
+            }
+            net::post(executor, [weak, running, out = std::move(out)] {
+                auto base = weak.lock();
+                if (!base) return;
+                auto self = std::static_pointer_cast<WebSocketSession>(base);
+                if (running) --((*self).*running);
+                self->SendMessage(out);
+            });
         });
-    });
     if (!queued) {
         SendError(core_.Count({grpc::StatusCode::RESOURCE_EXHAUSTED,
                                "the daemon's job queue is full; retry shortly."}),
-                  req.request_id());
+                  request_id);
+        return;
     }
+    if (running) ++(this->*running);
+}
+
+template <class Stream>
+void WebSocketSession<Stream>::RoiStats(const pb::RoiStatsRequest& req) {
+    if (rois_running_ >= kMaxRoisPerSession) {
+        SendError(core_.Count({grpc::StatusCode::RESOURCE_EXHAUSTED,
+                               "roiStats: this session already has " +
+                                   std::to_string(kMaxRoisPerSession) +
+                                   " ROIs being measured; wait for an answer."}),
+                  req.request_id());
+        return;
+    }
+    try {
+        CheckRoiStats(req, core_.store);
+    } catch (...) {
+        SendError(core_.Count(StatusOf(std::current_exception())), req.request_id());
+        return;
+    }
+    Core* core = &core_;
+    RunOnJobPool(
+        req.request_id(),
+        [core, req](pb::ServerMessage* out) {
+            *out->mutable_roi_stats() = RoiStatsReplyFor(req, *core->store.Get(req.volume_id()));
+        },
+        &WebSocketSession::rois_running_);
+}
+
+template <class Stream>
+void WebSocketSession<Stream>::ExportMovie(const pb::MovieRequest& req) {
+    const std::uint64_t id = req.request_id();
+    if (movie_cancel_) {
+        SendError(core_.Count({grpc::StatusCode::RESOURCE_EXHAUSTED,
+                               "exportMovie: this session is already making a movie; wait for "
+                               "it, or send cancelMovie."}),
+                  id);
+        return;
+    }
+    try {
+        CheckMovieRequest(req, core_);
+    } catch (...) {
+        SendError(core_.Count(StatusOf(std::current_exception())), id);
+        return;
+    }
+    auto cancel = std::make_shared<std::atomic<bool>>(false);
+    std::weak_ptr<WsSessionBase> weak = weak_from_this();
+    auto executor = ws_.get_executor();
+    Core* core = &core_;
+    const bool queued = core_.SubmitMesh([core, req, id, cancel, weak,
+                                          executor](Core::MeshSlot& slot) {
+        // Posted to the session's strand; dropped once the session is gone.
+        const auto to_session = [weak, executor](std::function<void(WebSocketSession&)> f) {
+            net::post(executor, [weak, f = std::move(f)] {
+                auto base = weak.lock();
+                if (!base) return;
+                f(*std::static_pointer_cast<WebSocketSession>(base));
+            });
+        };
+        auto last = Clock::now() - std::chrono::seconds(1);
+        std::string movie;
+        pb::ServerMessage error;
+        try {
+            const MovieFile f = RunMovieJob(
+                *core, req,
+                [&](int done, int frames) {
+                    const auto now = Clock::now();
+                    if (done < frames && now - last < std::chrono::milliseconds(kMovieProgressMs))
+                        return;
+                    last = now;
+                    pb::ServerMessage p;
+                    p.mutable_movie_progress()->set_request_id(id);
+                    p.mutable_movie_progress()->set_frames_done(done);
+                    p.mutable_movie_progress()->set_frames(frames);
+                    to_session([p = std::move(p)](WebSocketSession& s) { s.SendMessage(p); });
+                },
+                [&cancel] { return cancel->load(); });
+            slot.Release();
+            movie = EncodeMovieMessage(f, id);
+        } catch (...) {
+            const ApiStatus s = core->Count(StatusOf(std::current_exception()));
+            error.mutable_error()->set_code(StatusCodeName(s.code));
+            error.mutable_error()->set_message(BoundedMessage(s.message));
+            error.mutable_error()->set_update_id(id);
+        }
+        to_session([movie = std::move(movie), error = std::move(error)](WebSocketSession& s) {
+            s.movie_cancel_.reset();
+            if (error.has_error()) {
+                s.SendMessage(error);
+            } else {
+                s.Enqueue(Out{movie, true, "movie", false});
+            }
+        });
+    });
+    if (!queued) {
+        SendError(core_.Count(MeshRefusal(core_)), id);
+        return;
+    }
+    movie_cancel_ = std::move(cancel);
+    movie_request_ = id;
 }
 
 template <class Stream>
@@ -555,34 +712,11 @@ void WebSocketSession<Stream>::Pick(const pb::PickRequest& req) {
             req.request_id());
         return;
     }
-    std::weak_ptr<WsSessionBase> weak = weak_from_this();
-    auto executor = ws_.get_executor();
     Core* core = &core_;
-    const bool queued = core_.job_pool.Submit([core, req, weak, executor] {
-        pb::ServerMessage out;
-        try {
-            *out.mutable_pick() = PickScene(*core, req);
-        } catch (...) {
-            const ApiStatus s = core->Count(StatusOf(std::current_exception()));
-            out.mutable_error()->set_code(StatusCodeName(s.code));
-            out.mutable_error()->set_message(s.message);
-            out.mutable_error()->set_update_id(req.request_id());
-        }
-        net::post(executor, [weak, out = std::move(out)] {
-            auto base = weak.lock();
-            if (!base) return;
-            auto self = std::static_pointer_cast<WebSocketSession>(base);
-            --self->picks_running_;
-            self->SendMessage(out);
-        });
-    });
-    if (!queued) {
-        SendError(core_.Count({grpc::StatusCode::RESOURCE_EXHAUSTED,
-                               "the daemon's job queue is full; retry shortly."}),
-                  req.request_id());
-        return;
-    }
-    ++picks_running_;
+    RunOnJobPool(
+        req.request_id(),
+        [core, req](pb::ServerMessage* out) { *out->mutable_pick() = PickScene(*core, req); },
+        &WebSocketSession::picks_running_);
 }
 
 template <class Stream>
@@ -713,6 +847,7 @@ void WebSocketSession<Stream>::End() {
     if (ended_) return;
     ended_ = true;
     for (auto& [pane, view] : views_) view->Close();
+    if (movie_cancel_) movie_cancel_->store(true);
     hello_deadline_.cancel();
     hello_wait_.Release();
     slot_.Release();

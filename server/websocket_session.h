@@ -1,8 +1,8 @@
 // One interactive browser session on /ws (docs/PROTOCOL.md): ClientMessage JSON in, ServerMessage
-// JSON and "SLF1" binary frames out. The 3-D view and every slice pane have their own
-// ViewScheduler (latest wins, one frame in flight each); the write queue holds text replies in
-// order and at most one frame per pane, and a client that stops reading is disconnected rather
-// than buffered for.
+// JSON, "SLF1" binary frames and "SLM1" binary movies out. The 3-D view and every slice pane have
+// their own ViewScheduler (latest wins, one frame in flight each); the write queue holds text
+// replies in order and at most one frame per pane, and a client that stops reading is disconnected
+// rather than buffered for.
 #pragma once
 
 #include <atomic>
@@ -22,6 +22,10 @@ namespace surlens::server {
 
 // The binary frame message: "SLF1", header length (u32 LE), Frame JSON without image, image.
 std::string EncodeFrameMessage(pb::Frame frame);
+struct MovieFile;
+// The binary movie message: "SLM1", header length (u32 LE), MovieChunk JSON without data, the
+// MP4 file.
+std::string EncodeMovieMessage(const MovieFile& movie, std::uint64_t request_id);
 // ServerMessage -> JSON text.
 std::string ServerMessageJson(const pb::ServerMessage& m);
 
@@ -77,6 +81,15 @@ class WebSocketSession final : public WsSessionBase {
     void Probe(const pb::ProbeRequest& req);
     // At most kMaxPicksPerSession picks run at once for a session; more are refused.
     void Pick(const pb::PickRequest& req);
+    // At most kMaxRoisPerSession run at once.
+    void RoiStats(const pb::RoiStatsRequest& req);
+    // One movie at a time per session, on the long-job pool; progress messages, then SLM1.
+    void ExportMovie(const pb::MovieRequest& req);
+    // Runs `work` on the job pool and sends the message it fills (or its exception, as an error
+    // carrying `request_id`) on this session's strand; `running`, when given, counts the job
+    // while it runs.
+    void RunOnJobPool(std::uint64_t request_id, std::function<void(pb::ServerMessage*)> work,
+                      int WebSocketSession::*running = nullptr);
 
     beast::websocket::stream<Stream> ws_;
     beast::flat_buffer buffer_;
@@ -97,6 +110,11 @@ class WebSocketSession final : public WsSessionBase {
     int loads_running_ = 0;
     int thumbnails_running_ = 0;
     int picks_running_ = 0;
+    int rois_running_ = 0;
+    // The movie being made: its request and the flag that cancels it (set by cancelMovie and
+    // when the session ends).
+    std::shared_ptr<std::atomic<bool>> movie_cancel_;
+    std::uint64_t movie_request_ = 0;
     beast::websocket::close_code close_code_ = beast::websocket::close_code::normal;
     std::string close_reason_;
 };

@@ -1,9 +1,13 @@
 // surlens-probe: a deployment's smoke test from outside. Connects to a daemon's gRPC port, waits
 // for a volume to be listed (the demo loads at start-up), renders one still frame of it and writes
 // the image: what an operator runs after `podman run` or a Kubernetes roll-out to see that the
-// daemon really renders, not only that /healthz answers. Exit status 0 on a frame, 1 otherwise.
+// daemon really renders, not only that /healthz answers. With --movie, it also exports a rotation
+// movie of that volume (RenderService.ExportMovie: every frame rendered, then H.264 in MP4) at
+// the same size and writes it: the encoder is there and the long-job pool works. Exit status 0 on
+// a frame (and a movie), 1 otherwise.
 //
 //   surlens-probe --grpc HOST:PORT [--token-file F] [--wait-s S] [--size N] [--out frame.png]
+//                 [--movie FILE.mp4 [--frames N]]
 #include <grpcpp/grpcpp.h>
 
 #include <chrono>
@@ -22,7 +26,7 @@ namespace {
 int Usage(const char* why) {
     std::cerr << "surlens-probe: " << why
               << "\nusage: surlens-probe --grpc HOST:PORT [--token-file F] [--wait-s S] "
-                 "[--size N] [--out frame.png]\n";
+                 "[--size N] [--out frame.png] [--movie FILE.mp4 [--frames N]]\n";
     return 2;
 }
 
@@ -37,9 +41,9 @@ std::string ReadToken(const std::string& path) {
 }  // namespace
 
 int main(int argc, char** argv) {
-    std::string target, token, out;
+    std::string target, token, out, movie;
     double wait_s = 30;
-    int size = 256;
+    int size = 256, frames = 72;
     for (int i = 1; i < argc; ++i) {
         const std::string a = argv[i];
         auto value = [&]() -> std::string { return i + 1 < argc ? argv[++i] : ""; };
@@ -53,12 +57,17 @@ int main(int argc, char** argv) {
             size = std::atoi(value().c_str());
         } else if (a == "--out") {
             out = value();
+        } else if (a == "--movie") {
+            movie = value();
+        } else if (a == "--frames") {
+            frames = std::atoi(value().c_str());
         } else {
             return Usage(("unknown argument " + a).c_str());
         }
     }
     if (target.empty()) return Usage("give --grpc HOST:PORT");
     if (size < 16 || size > 4096) return Usage("--size: 16..4096");
+    if (frames < 2 || frames > 720) return Usage("--frames: 2..720");
 
     auto channel = grpc::CreateChannel(target, grpc::InsecureChannelCredentials());
     auto volumes = pb::VolumeService::NewStub(channel);
@@ -112,5 +121,31 @@ int main(int argc, char** argv) {
               << "): frame " << f.width() << "x" << f.height() << ", " << f.image().size()
               << " bytes, render " << f.stats().render_ms() << " ms on " << f.stats().backend()
               << (out.empty() ? "" : ", written to " + out) << "\n";
+    if (movie.empty()) return 0;
+
+    pb::MovieRequest mreq;
+    *mreq.mutable_scene() = req.scene();
+    mreq.set_frames(frames);
+    auto mctx = context(600);
+    auto reader = renders->ExportMovie(mctx.get(), mreq);
+    pb::MovieChunk c, head;
+    std::string file;
+    while (reader->Read(&c)) {
+        if (!c.file_name().empty()) head = c;
+        file += c.data();
+    }
+    st = reader->Finish();
+    if (!st.ok()) {
+        std::cerr << "surlens-probe: ExportMovie failed: " << st.error_message() << "\n";
+        return 1;
+    }
+    if (file.size() != head.bytes() || file.size() < 12 || file.compare(4, 4, "ftyp") != 0) {
+        std::cerr << "surlens-probe: the movie is not a whole MP4 file\n";
+        return 1;
+    }
+    std::ofstream(movie, std::ios::binary) << file;
+    std::cout << "surlens-probe: movie " << head.frames() << " frames " << head.width() << "x"
+              << head.height() << " at " << head.fps() << " fps, " << file.size() << " bytes ("
+              << head.encoder() << ") in " << head.ms() << " ms, written to " << movie << "\n";
     return 0;
 }
