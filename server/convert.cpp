@@ -210,6 +210,8 @@ void ToProto(const VolumeEntry& e, bool with_histogram, pb::VolumeInfo* out) {
     for (int a = 0; a < 3; ++a) ToProto(h.axes[a], out->add_axes());
     out->set_scalar_type(ToProto(h.type));
     out->set_frames(h.frames);
+    out->set_frame(h.frame);
+    out->set_frame_group(e.frame_group);
     out->add_value_range(e.value_range[0]);
     out->add_value_range(e.value_range[1]);
     out->set_modality(h.modality);

@@ -38,9 +38,10 @@ void ReplaceAll(std::string* s, const std::string& from, const std::string& to) 
 }
 
 std::shared_ptr<const VolumeEntry> Store(Core& core, Volume&& v, const std::string& name,
-                                         const ProgressFn& progress) {
+                                         const ProgressFn& progress,
+                                         const std::string& frame_group = "") {
     if (progress) progress(0.7, "storing");
-    auto r = core.store.Put(std::move(v), name);
+    auto r = core.store.Put(std::move(v), name, frame_group);
     const auto& h = r.entry->header;
     // Ids and sizes only: names may carry patient identifiers.
     std::ostringstream log;
@@ -125,18 +126,57 @@ std::shared_ptr<const VolumeEntry> LoadFromDataRoot(Core& core, const pb::LoadVo
              "frame: must be 0 or more (got " + std::to_string(req.frame()) + ").");
     }
     io::ReadOptions o = OptionsFor(core);
-    o.frame = req.frame();
     o.series_uid = req.series_uid();
+    const auto read = [&](std::int64_t frame) {
+        o.frame = frame;
+        try {
+            return io::ReadVolume(path, o);
+        } catch (const Error& e) {
+            Rethrow(e, path, req.path());
+        }
+    };
+    const auto name = [&](std::int64_t frame) {
+        std::string n = path.filename().string();
+        if (frame > 0) n += " frame " + std::to_string(frame);
+        return n;
+    };
     if (progress) progress(0.0, "reading");
-    Volume v;
-    try {
-        v = io::ReadVolume(path, o);
-    } catch (const Error& e) {
-        Rethrow(e, path, req.path());
+    Volume v = read(req.frame());
+    if (!req.all_frames() || v.frames <= 1)
+        return Store(core, std::move(v), name(req.frame()), progress);
+
+    // Every frame, each a volume, grouped under the content id of frame 0.
+    const std::int64_t frames = v.frames;
+    if (frames > kMaxFramesPerLoad) {
+        Fail(ErrorCode::kInvalidArgument, req.path() + " holds " + std::to_string(frames) +
+                                              " frames; all_frames loads at most " +
+                                              std::to_string(kMaxFramesPerLoad) +
+                                              " (load frames one by one with `frame`).");
     }
-    std::string name = path.filename().string();
-    if (req.frame() > 0) name += " frame " + std::to_string(req.frame());
-    return Store(core, std::move(v), name, progress);
+    if (static_cast<double>(v.data.size()) * static_cast<double>(frames) >
+        static_cast<double>(core.config.max_volume_bytes)) {
+        Fail(ErrorCode::kResourceExhausted, "all_frames: " + std::to_string(frames) +
+                                                " frames of " + std::to_string(v.data.size()) +
+                                                " bytes are over --max-volume-bytes together; "
+                                                "load frames one by one with `frame`.");
+    }
+    if (req.frame() >= frames) {
+        Fail(ErrorCode::kInvalidArgument, "frame: the file holds " + std::to_string(frames) +
+                                              " frames (0 to " + std::to_string(frames - 1) + ").");
+    }
+    const std::int64_t asked = req.frame();
+    Volume first = asked == 0 ? std::move(v) : read(0);
+    const std::string group = ContentId(first);
+    std::shared_ptr<const VolumeEntry> answer;
+    for (std::int64_t f = 0; f < frames; ++f) {
+        if (progress)
+            progress(0.9 * static_cast<double>(f) / static_cast<double>(frames), "frames");
+        Volume frame = f == 0 ? std::move(first) : f == asked ? std::move(v) : read(f);
+        auto entry = Store(core, std::move(frame), name(f), {}, group);
+        if (f == asked) answer = entry;
+    }
+    if (progress) progress(1.0, "done");
+    return answer;
 }
 
 void ListSeriesInDataRoot(Core& core, const pb::ListSeriesRequest& req,

@@ -12,11 +12,14 @@
 
 namespace surlens::server {
 
-// fraction 0..1 and a stage: "reading", "storing", "done".
+// fraction 0..1 and a stage: "reading", "storing", "frames" (all_frames), "done".
 using ProgressFn = std::function<void(double fraction, const char* stage)>;
 
 // Resolves the request's path inside the data roots (NOT_FOUND otherwise), reads it and stores it.
-// Error messages name the request's path, never the daemon's absolute path.
+// Error messages name the request's path, never the daemon's absolute path. With all_frames, a
+// 4-D file's frames are each read and stored (the file read once per frame), grouped under frame
+// 0's content id (VolumeEntry::frame_group); the answer is the requested frame's entry.
+inline constexpr std::int64_t kMaxFramesPerLoad = 512;
 std::shared_ptr<const VolumeEntry> LoadFromDataRoot(Core& core, const pb::LoadVolumeRequest& req,
                                                     const ProgressFn& progress = {});
 

@@ -417,10 +417,18 @@ std::shared_ptr<const VolumeEntry> VolumeStore::ReadEntry(const fs::path& dir) c
         d.series_number = dr.Int("series_number");
         d.instances = dr.Int("instances");
     }
+    if (root.get_object().if_contains("frame_group")) {  // optional: 4-D frames loaded together
+        e->frame_group = r.String("frame_group");
+        if (!LooksLikeId(e->frame_group)) {
+            Fail(ErrorCode::kInvalidArgument, what + ": 'frame_group' is not a volume id.");
+        }
+    }
     return e;
 }
 
-void VolumeStore::PublishStaged(const VolumeEntry& e, const fs::path& staged) const {
+namespace {
+
+std::string MetaJson(const VolumeEntry& e) {
     const Volume& h = e.header;
     json::object o;
     o["format"] = kFormat;
@@ -477,10 +485,16 @@ void VolumeStore::PublishStaged(const VolumeEntry& e, const fs::path& staged) co
             {"accession", d.accession},         {"series_description", d.series_description},
             {"series_number", d.series_number}, {"instances", d.instances}};
     }
+    if (!e.frame_group.empty()) o["frame_group"] = e.frame_group;
+    return json::serialize(o);
+}
 
+}  // namespace
+
+void VolumeStore::PublishStaged(const VolumeEntry& e, const fs::path& staged) const {
     const fs::path final_dir = volumes_dir_ / e.id;
     std::error_code ec;
-    const std::string text = json::serialize(o);
+    const std::string text = MetaJson(e);
     WriteBytes(staged / "meta.json", text.data(), text.size());
     fs::remove_all(final_dir, ec);  // a stale copy dropped earlier
     fs::rename(staged, final_dir, ec);
@@ -507,7 +521,8 @@ fs::path VolumeStore::StageVoxels(const Volume& v) const {
     return tmp;
 }
 
-VolumeStore::PutResult VolumeStore::Put(Volume&& volume, const std::string& name) {
+VolumeStore::PutResult VolumeStore::Put(Volume&& volume, const std::string& name,
+                                        const std::string& frame_group) {
     volume.Validate(name);
     CheckedVoxelBytes(volume.dims, volume.type, limits_, name);
     // The content id (SHA-256 over every voxel, the longest step: about 0.5 s for 100 MiB on a
@@ -552,8 +567,29 @@ VolumeStore::PutResult VolumeStore::Put(Volume&& volume, const std::string& name
             if (!cache_.count(id)) {
                 CacheLocked(id, std::make_shared<const Volume>(std::move(volume)));
             }
-            return {existing, false};
+            if (frame_group.empty() || existing->frame_group == frame_group) {
+                return {existing, false};
+            }
         }
+    }
+    if (auto existing = Find(id)) {
+        // Stored alone before, now loaded with its other frames: the group goes into its
+        // meta.json (written beside, then renamed over it) and its entry.
+        auto regrouped = std::make_shared<VolumeEntry>(*existing);
+        regrouped->frame_group = frame_group;
+        const fs::path meta = volumes_dir_ / id / "meta.json";
+        const fs::path tmp = volumes_dir_ / id / (".meta-" + RandomHex());
+        const std::string text = MetaJson(*regrouped);
+        WriteBytes(tmp, text.data(), text.size());
+        std::error_code ec;
+        fs::rename(tmp, meta, ec);
+        if (ec) {
+            fs::remove(tmp, ec);
+            Fail(ErrorCode::kUnavailable, "volume store: cannot update a volume's meta.json.");
+        }
+        std::lock_guard<std::mutex> lock(mutex_);
+        entries_[id] = regrouped;
+        return {regrouped, false};
     }
     auto e = std::make_shared<VolumeEntry>();
     e->id = id;
@@ -562,6 +598,7 @@ VolumeStore::PutResult VolumeStore::Put(Volume&& volume, const std::string& name
     e->histogram = std::move(histogram);
     e->value_range = range;
     e->created_unix = NowUnix();
+    e->frame_group = frame_group;
     {
         Volume& h = e->header;
         h.dims = volume.dims;

@@ -39,6 +39,9 @@ struct VolumeEntry {
     std::array<double, 2> value_range{0, 0};
     std::uint64_t native_bytes = 0;
     std::int64_t created_unix = 0;
+    // 4-D frames loaded together (LoadVolumeRequest.all_frames): the content id of their frame 0;
+    // empty for a volume loaded alone. Kept in meta.json.
+    std::string frame_group;
 };
 
 // SHA-256 over a versioned tag, dims, spacing, origin, axes, type, slope, intercept, label-map
@@ -64,8 +67,9 @@ class VolumeStore {
         std::shared_ptr<const VolumeEntry> entry;
         bool created = false;  // false: the same content was already stored
     };
-    // Stores a volume read from a file (validated by its reader) under its content id.
-    PutResult Put(Volume&& volume, const std::string& name);
+    // Stores a volume read from a file (validated by its reader) under its content id. A
+    // non-empty `frame_group` is recorded, also on an entry that was already stored.
+    PutResult Put(Volume&& volume, const std::string& name, const std::string& frame_group = "");
 
     std::vector<std::shared_ptr<const VolumeEntry>> List() const;          // oldest first
     std::shared_ptr<const VolumeEntry> Find(const std::string& id) const;  // null when absent

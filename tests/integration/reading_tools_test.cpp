@@ -8,6 +8,7 @@
 #include <cstdio>
 #include <cstring>
 #include <fstream>
+#include <map>
 #include <sstream>
 
 #include "renderer/image.h"
@@ -438,6 +439,110 @@ TEST(ReadingTools, WsMoviesAreOneAtATimeCancelAndFreeTheirWorkerWhenTheSessionGo
         EXPECT_EQ(mv->header.request_id(), id);
     }
     EXPECT_TRUE(d.Running());
+}
+
+// A 4-D NIfTI-1 file (uint8, 1 mm, no qform/sform) of `frames` frames of n^3 voxels: frame t holds
+// 10 * (t + 1) plus a ramp along i, so that no two frames are equal.
+fs::path Write4dNifti(const fs::path& dir, int n, int frames) {
+    std::string h(352, '\0');
+    const auto put16 = [&](std::size_t at, std::int16_t v) { std::memcpy(&h[at], &v, 2); };
+    const auto put32 = [&](std::size_t at, std::int32_t v) { std::memcpy(&h[at], &v, 4); };
+    const auto putf = [&](std::size_t at, float v) { std::memcpy(&h[at], &v, 4); };
+    put32(0, 348);
+    const std::int16_t dim[8] = {4,
+                                 static_cast<std::int16_t>(n),
+                                 static_cast<std::int16_t>(n),
+                                 static_cast<std::int16_t>(n),
+                                 static_cast<std::int16_t>(frames),
+                                 1,
+                                 1,
+                                 1};
+    for (std::size_t d = 0; d < 8; ++d) {
+        put16(40 + 2 * d, dim[d]);
+        putf(76 + 4 * d, 1.0f);
+    }
+    put16(70, 2);  // DT_UINT8
+    put16(72, 8);
+    putf(108, 352);  // vox_offset
+    putf(112, 1);    // scl_slope
+    h[123] = 2 | 8;  // mm, s
+    std::memcpy(&h[344], "n+1\0", 4);
+    std::string data;
+    for (int t = 0; t < frames; ++t) {
+        for (int k = 0; k < n; ++k) {
+            for (int j = 0; j < n; ++j) {
+                for (int i = 0; i < n; ++i) data += static_cast<char>(10 * (t + 1) + i);
+            }
+        }
+    }
+    fs::create_directories(dir);
+    const fs::path p = dir / "beating.nii";
+    WriteFile(p, h + data);
+    return p;
+}
+
+TEST(ReadingTools, AllFramesOfA4dFileShareAGroupThatSurvivesARestart) {
+    const fs::path root = fs::temp_directory_path() / ("surlens-4d-" + std::to_string(::getpid()));
+    fs::remove_all(root);
+    Write4dNifti(root, 12, 5);
+    DaemonOptions o;
+    o.args = {"--data-root", root.string()};
+    o.state_dir = root / "state";
+    std::string group;
+    {
+        Daemon d(TestName(), o);
+        auto volumes = d.Volumes();
+        pb::LoadVolumeRequest req;
+        req.set_path("beating.nii");
+        req.set_frame(2);
+        req.set_all_frames(true);
+        pb::VolumeInfo info;
+        grpc::Status s = volumes->LoadVolume(Ctx(60s).get(), req, &info);
+        ASSERT_TRUE(s.ok()) << s.error_message();
+        EXPECT_EQ(info.frame(), 2);
+        EXPECT_EQ(info.frames(), 5);
+        EXPECT_EQ(info.name(), "beating.nii frame 2");
+        group = info.frame_group();
+        ASSERT_EQ(group.size(), 64u);
+        pb::ListVolumesResponse list;
+        ASSERT_TRUE(volumes->ListVolumes(Ctx().get(), {}, &list).ok());
+        std::map<std::int64_t, pb::VolumeInfo> frames;
+        for (const auto& v : list.volumes()) {
+            if (v.frame_group() == group) frames[v.frame()] = v;
+        }
+        ASSERT_EQ(frames.size(), 5u);
+        EXPECT_EQ(frames[0].id(), group);  // the group is frame 0's content address
+        EXPECT_EQ(frames[2].id(), info.id());
+        for (int t = 0; t < 5; ++t) {
+            EXPECT_DOUBLE_EQ(frames[t].value_range(0), 10 * (t + 1)) << "frame " << t;
+        }
+        // A frame loaded alone keeps no group; loading the file's frames later gives it one.
+        req.set_all_frames(false);
+        req.set_frame(4);
+        ASSERT_TRUE(volumes->LoadVolume(Ctx(60s).get(), req, &info).ok());
+        EXPECT_EQ(info.frame_group(), group);  // the same content: already grouped
+        // Over the limit of frames' voxels together: refused, nothing half-loaded reported.
+        DaemonOptions small = o;
+        small.state_dir = root / "state-small";
+        small.args.push_back("--max-volume-bytes");
+        small.args.push_back("5000");  // one frame is 1728 bytes, five are 8640
+        Daemon d2(TestName() + "_small", small);
+        req.set_all_frames(true);
+        req.set_frame(0);
+        s = d2.Volumes()->LoadVolume(Ctx(60s).get(), req, &info);
+        EXPECT_EQ(s.error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED) << s.error_message();
+        req.set_frame(9);
+        s = volumes->LoadVolume(Ctx(60s).get(), req, &info);
+        EXPECT_EQ(s.error_code(), grpc::StatusCode::INVALID_ARGUMENT) << s.error_message();
+    }
+    // After a restart the catalogue still knows the group (meta.json).
+    Daemon d(TestName() + "_again", o);
+    pb::ListVolumesResponse list;
+    ASSERT_TRUE(d.Volumes()->ListVolumes(Ctx().get(), {}, &list).ok());
+    int grouped = 0;
+    for (const auto& v : list.volumes()) grouped += v.frame_group() == group;
+    EXPECT_EQ(grouped, 5);
+    fs::remove_all(root);
 }
 
 }  // namespace
