@@ -535,6 +535,24 @@ TEST(ReadingTools, AllFramesOfA4dFileShareAGroupThatSurvivesARestart) {
         s = volumes->LoadVolume(Ctx(60s).get(), req, &info);
         EXPECT_EQ(s.error_code(), grpc::StatusCode::INVALID_ARGUMENT) << s.error_message();
     }
+    {
+        // Frame 3 stored alone first, then the file's frames: frame 3 joins the group.
+        DaemonOptions alone = o;
+        alone.state_dir = root / "state-alone";
+        Daemon d3(TestName() + "_alone", alone);
+        pb::LoadVolumeRequest req;
+        req.set_path("beating.nii");
+        req.set_frame(3);
+        pb::VolumeInfo first, info;
+        ASSERT_TRUE(d3.Volumes()->LoadVolume(Ctx(60s).get(), req, &first).ok());
+        EXPECT_EQ(first.frame_group(), "");
+        req.set_all_frames(true);
+        ASSERT_TRUE(d3.Volumes()->LoadVolume(Ctx(60s).get(), req, &info).ok());
+        EXPECT_EQ(info.id(), first.id());
+        EXPECT_EQ(info.frame_group(), group);
+        const std::string meta = ReadFile(alone.state_dir / "volumes" / first.id() / "meta.json");
+        EXPECT_NE(meta.find(group), std::string::npos) << meta;
+    }
     // After a restart the catalogue still knows the group (meta.json).
     Daemon d(TestName() + "_again", o);
     pb::ListVolumesResponse list;
