@@ -31,48 +31,6 @@ namespace {
 constexpr std::size_t kMaxHeaderBytes = 1u << 20;  // MetaImage headers are a few hundred bytes
 constexpr std::size_t kMaxHeaderLines = 4096;
 
-// A plain (never gunzipped) file with random access: voxel files may start with any bytes.
-class PlainFile {
-  public:
-    PlainFile(const fs::path& path, const std::string& name) : name_(name) {
-        std::error_code ec;
-        if (!fs::exists(path, ec)) Fail(ErrorCode::kNotFound, name + ": no such file.");
-        if (fs::is_directory(path, ec)) {
-            Fail(ErrorCode::kInvalidArgument, name + ": is a folder, not a file.");
-        }
-        file_ = std::fopen(path.c_str(), "rb");
-        if (!file_) Fail(ErrorCode::kInvalidArgument, name + ": the file cannot be opened.");
-        if (fseeko(file_, 0, SEEK_END) != 0) {
-            Fail(ErrorCode::kInvalidArgument, name + ": the file cannot be read.");
-        }
-        const off_t end = ftello(file_);
-        if (end < 0) Fail(ErrorCode::kInvalidArgument, name + ": the file cannot be read.");
-        size_ = static_cast<std::uint64_t>(end);
-    }
-    PlainFile(const PlainFile&) = delete;
-    PlainFile& operator=(const PlainFile&) = delete;
-    ~PlainFile() {
-        if (file_) std::fclose(file_);
-    }
-    std::uint64_t size() const { return size_; }
-    // Reads exactly n bytes at offset or throws "truncated".
-    void ReadAt(std::uint64_t offset, void* dst, std::size_t n, const char* what) {
-        if (offset > size_ || n > size_ - offset) {
-            Fail(ErrorCode::kInvalidArgument, name_ + ": the file is truncated (" + what + ").");
-        }
-        if (n == 0) return;
-        if (fseeko(file_, static_cast<off_t>(offset), SEEK_SET) != 0 ||
-            std::fread(dst, 1, n, file_) != n) {
-            Fail(ErrorCode::kInvalidArgument, name_ + ": the file cannot be read (" + what + ").");
-        }
-    }
-
-  private:
-    std::string name_;
-    std::FILE* file_ = nullptr;
-    std::uint64_t size_ = 0;
-};
-
 std::string Lower(std::string_view s) {
     std::string out(s);
     std::transform(out.begin(), out.end(), out.begin(),

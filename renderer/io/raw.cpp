@@ -1,7 +1,6 @@
 // Headerless raw volumes: the layout comes from a RawHeader given by the user (command line or
 // API). The file is read as plain bytes (never gunzipped: voxel data may start with any bytes).
 #include <cmath>
-#include <cstdio>
 #include <string>
 
 #include "renderer/error.h"
@@ -33,16 +32,8 @@ Volume ReadRaw(const fs::path& path, const RawHeader& header, const ReadOptions&
     }
     const std::uint64_t bytes = CheckedVoxelBytes(vol.dims, vol.type, options.limits, name);
 
-    std::FILE* f = std::fopen(path.c_str(), "rb");
-    if (!f) Fail(ErrorCode::kInvalidArgument, name + ": the file cannot be opened.");
-    struct Closer {
-        std::FILE* f;
-        ~Closer() { std::fclose(f); }
-    } closer{f};
-    if (fseeko(f, 0, SEEK_END) != 0) Fail(ErrorCode::kInvalidArgument, name + ": cannot be read.");
-    const off_t end = ftello(f);
-    if (end < 0) Fail(ErrorCode::kInvalidArgument, name + ": the file cannot be read.");
-    const auto size = static_cast<std::uint64_t>(end);
+    PlainFile file(path, name);
+    const std::uint64_t size = file.size();
     if (header.offset > size) {
         Fail(ErrorCode::kInvalidArgument,
              name + ": the header offset " + std::to_string(header.offset) +
@@ -62,10 +53,7 @@ Volume ReadRaw(const fs::path& path, const RawHeader& header, const ReadOptions&
                                "dimensions, type and offset.");
     }
     vol.data.resize(static_cast<std::size_t>(bytes));
-    if (fseeko(f, static_cast<off_t>(header.offset), SEEK_SET) != 0 ||
-        std::fread(vol.data.data(), 1, vol.data.size(), f) != vol.data.size()) {
-        Fail(ErrorCode::kInvalidArgument, name + ": the voxel data cannot be read.");
-    }
+    file.ReadAt(header.offset, vol.data.data(), vol.data.size(), "voxels");
     if (header.big_endian == HostIsLittleEndian()) {
         SwapBytesInPlace(vol.data.data(), static_cast<std::size_t>(vol.VoxelCount()),
                          ScalarSize(vol.type));

@@ -17,7 +17,7 @@ namespace {
 constexpr std::size_t kChunk = 64u << 20;
 
 class FileSource final : public ByteSource {
-public:
+  public:
     FileSource(const fs::path& path, std::string name) : ByteSource(std::move(name)) {
         file_ = std::fopen(path.c_str(), "rb");
         if (!file_) Fail(ErrorCode::kInvalidArgument, name_ + ": the file cannot be opened.");
@@ -35,14 +35,14 @@ public:
     }
     std::int64_t Remaining() const override { return size_ < 0 ? -1 : size_ - pos_; }
 
-private:
+  private:
     std::FILE* file_ = nullptr;
     std::int64_t size_ = -1;
     std::int64_t pos_ = 0;
 };
 
 class GzipFileSource final : public ByteSource {
-public:
+  public:
     GzipFileSource(const fs::path& path, std::string name) : ByteSource(std::move(name)) {
         compressed_ = true;
         gz_ = gzopen(path.c_str(), "rb");
@@ -71,12 +71,12 @@ public:
     }
     std::int64_t Remaining() const override { return -1; }
 
-private:
+  private:
     gzFile gz_ = nullptr;
 };
 
 class MemorySource final : public ByteSource {
-public:
+  public:
     MemorySource(const std::uint8_t* data, std::size_t size, std::string name)
         : ByteSource(std::move(name)), data_(data), size_(size) {}
     std::size_t Read(void* dst, std::size_t n) override {
@@ -87,7 +87,7 @@ public:
     }
     std::int64_t Remaining() const override { return static_cast<std::int64_t>(size_ - pos_); }
 
-private:
+  private:
     const std::uint8_t* data_;
     std::size_t size_;
     std::size_t pos_ = 0;
@@ -95,7 +95,7 @@ private:
 
 // A memory source whose bytes were inflated from a gzip buffer.
 class OwnedMemorySource final : public ByteSource {
-public:
+  public:
     OwnedMemorySource(std::vector<std::uint8_t> bytes, std::string name)
         : ByteSource(std::move(name)), bytes_(std::move(bytes)) {
         compressed_ = true;
@@ -110,7 +110,7 @@ public:
         return static_cast<std::int64_t>(bytes_.size() - pos_);
     }
 
-private:
+  private:
     std::vector<std::uint8_t> bytes_;
     std::size_t pos_ = 0;
 };
@@ -139,8 +139,7 @@ std::unique_ptr<ByteSource> ByteSource::FromMemory(const std::uint8_t* data, std
                                                    std::string name) {
     if (size >= 2 && data[0] == 0x1f && data[1] == 0x8b) {
         // Bounded: a fuzzer or upload never inflates more than 4 GiB through this path.
-        return std::make_unique<OwnedMemorySource>(Inflate(data, size, 4ull << 30, name),
-                                                   name);
+        return std::make_unique<OwnedMemorySource>(Inflate(data, size, 4ull << 30, name), name);
     }
     return std::make_unique<MemorySource>(data, size, std::move(name));
 }
@@ -218,15 +217,19 @@ bool HostIsLittleEndian() {
 
 void SwapBytesInPlace(std::uint8_t* data, std::size_t count, std::size_t elem_size) {
     if (elem_size <= 1) return;
-    for (std::size_t i = 0; i < count; ++i) std::reverse(data + i * elem_size, data + (i + 1) * elem_size);
+    for (std::size_t i = 0; i < count; ++i)
+        std::reverse(data + i * elem_size, data + (i + 1) * elem_size);
 }
 
 std::vector<std::uint8_t> Inflate(const std::uint8_t* data, std::size_t size, std::uint64_t max_out,
                                   const std::string& what, std::uint64_t expected_out) {
     z_stream zs{};
-    if (inflateInit2(&zs, 15 + 32) != Z_OK) Fail(ErrorCode::kInternal, what + ": zlib init failed.");
+    if (inflateInit2(&zs, 15 + 32) != Z_OK)
+        Fail(ErrorCode::kInternal, what + ": zlib init failed.");
     std::vector<std::uint8_t> out;
-    if (expected_out && expected_out <= max_out) out.reserve(static_cast<std::size_t>(std::min<std::uint64_t>(expected_out, size * 1032ull + 64)));
+    if (expected_out && expected_out <= max_out)
+        out.reserve(
+            static_cast<std::size_t>(std::min<std::uint64_t>(expected_out, size * 1032ull + 64)));
     zs.next_in = const_cast<Bytef*>(data);
     zs.avail_in = static_cast<uInt>(std::min<std::size_t>(size, 0xFFFFFFFFu));
     std::uint8_t buf[1 << 16];
@@ -237,12 +240,14 @@ std::vector<std::uint8_t> Inflate(const std::uint8_t* data, std::size_t size, st
         rc = inflate(&zs, Z_NO_FLUSH);
         if (rc != Z_OK && rc != Z_STREAM_END) {
             inflateEnd(&zs);
-            Fail(ErrorCode::kInvalidArgument, what + ": the compressed data is corrupt or truncated.");
+            Fail(ErrorCode::kInvalidArgument,
+                 what + ": the compressed data is corrupt or truncated.");
         }
         const std::size_t got = sizeof(buf) - zs.avail_out;
         if (out.size() + got > max_out) {
             inflateEnd(&zs);
-            Fail(ErrorCode::kInvalidArgument, what + ": decompressed data is larger than declared.");
+            Fail(ErrorCode::kInvalidArgument,
+                 what + ": decompressed data is larger than declared.");
         }
         out.insert(out.end(), buf, buf + got);
         if (got == 0 && zs.avail_in == 0 && rc != Z_STREAM_END) {
@@ -259,7 +264,8 @@ fs::path ResolveInside(const fs::path& base_dir, const std::string& relative,
     const fs::path rel(relative);
     if (rel.is_absolute()) {
         Fail(ErrorCode::kInvalidArgument,
-             what + ": the data file '" + relative + "' is an absolute path; it must lie in the same folder.");
+             what + ": the data file '" + relative +
+                 "' is an absolute path; it must lie in the same folder.");
     }
     std::error_code ec;
     const fs::path base = fs::weakly_canonical(base_dir, ec);
@@ -272,6 +278,43 @@ fs::path ResolveInside(const fs::path& base_dir, const std::string& relative,
     return full;
 }
 
+PlainFile::PlainFile(const fs::path& path, std::string name) : name_(std::move(name)) {
+    std::error_code ec;
+    if (!fs::exists(path, ec)) Fail(ErrorCode::kNotFound, name_ + ": no such file.");
+    if (fs::is_directory(path, ec)) {
+        Fail(ErrorCode::kInvalidArgument, name_ + ": is a folder, not a file.");
+    }
+    file_ = std::fopen(path.c_str(), "rb");
+    if (!file_) Fail(ErrorCode::kInvalidArgument, name_ + ": the file cannot be opened.");
+    const off_t end = fseeko(file_, 0, SEEK_END) == 0 ? ftello(file_) : -1;
+    if (end < 0) {
+        std::fclose(file_);
+        Fail(ErrorCode::kInvalidArgument, name_ + ": the file cannot be read.");
+    }
+    size_ = static_cast<std::uint64_t>(end);
+}
+
+PlainFile::~PlainFile() {
+    if (file_) std::fclose(file_);
+}
+
+std::size_t PlainFile::ReadSome(std::uint64_t offset, void* dst, std::size_t n) {
+    if (offset >= size_ || n == 0) return 0;
+    n = static_cast<std::size_t>(std::min<std::uint64_t>(n, size_ - offset));
+    if (fseeko(file_, static_cast<off_t>(offset), SEEK_SET) != 0) return 0;
+    return std::fread(dst, 1, n, file_);
+}
+
+void PlainFile::ReadAt(std::uint64_t offset, void* dst, std::size_t n, const char* what) {
+    if (offset > size_ || n > size_ - offset) {
+        Fail(ErrorCode::kInvalidArgument, name_ + ": the file is truncated (" + what + ").");
+    }
+    if (n == 0) return;
+    if (ReadSome(offset, dst, n) != n) {
+        Fail(ErrorCode::kInvalidArgument, name_ + ": the file cannot be read (" + what + ").");
+    }
+}
+
 std::string LowerExtension(const fs::path& path) {
     std::string name = path.filename().string();
     std::transform(name.begin(), name.end(), name.begin(),
@@ -280,7 +323,8 @@ std::string LowerExtension(const fs::path& path) {
     if (dot == std::string::npos) return "";
     std::string ext = name.substr(dot + 1);
     // Keep only the known compound suffix; "a.b.nii.gz" -> "nii.gz".
-    for (const char* known : {"nii.gz", "hdr.gz", "img.gz", "vti", "mha", "mhd", "nii", "hdr", "img", "raw"}) {
+    for (const char* known :
+         {"nii.gz", "hdr.gz", "img.gz", "vti", "mha", "mhd", "nii", "hdr", "img", "raw"}) {
         const std::string k(known);
         if (ext.size() >= k.size() && ext.compare(ext.size() - k.size(), k.size(), k) == 0 &&
             (ext.size() == k.size() || ext[ext.size() - k.size() - 1] == '.')) {

@@ -50,41 +50,6 @@ constexpr std::int64_t kMaxExtent = std::int64_t{1} << 40;
     Fail(ErrorCode::kInvalidArgument, name + ": " + what);
 }
 
-// ---- File access -------------------------------------------------------------------------------
-
-class PlainFile {
-  public:
-    PlainFile(const fs::path& path, const std::string& name) : name_(name) {
-        std::error_code ec;
-        if (!fs::exists(path, ec)) Fail(ErrorCode::kNotFound, name + ": no such file.");
-        if (fs::is_directory(path, ec)) Bad(name, "is a folder, not a file.");
-        file_ = std::fopen(path.c_str(), "rb");
-        if (!file_) Bad(name, "the file cannot be opened.");
-        if (fseeko(file_, 0, SEEK_END) != 0) Bad(name, "the file cannot be read.");
-        const off_t end = ftello(file_);
-        if (end < 0) Bad(name, "the file cannot be read.");
-        size_ = static_cast<std::uint64_t>(end);
-    }
-    PlainFile(const PlainFile&) = delete;
-    PlainFile& operator=(const PlainFile&) = delete;
-    ~PlainFile() {
-        if (file_) std::fclose(file_);
-    }
-    std::uint64_t size() const { return size_; }
-    // Reads up to n bytes at offset; returns the count read.
-    std::size_t ReadSome(std::uint64_t offset, void* dst, std::size_t n) {
-        if (offset >= size_ || n == 0) return 0;
-        n = static_cast<std::size_t>(std::min<std::uint64_t>(n, size_ - offset));
-        if (fseeko(file_, static_cast<off_t>(offset), SEEK_SET) != 0) return 0;
-        return std::fread(dst, 1, n, file_);
-    }
-
-  private:
-    std::string name_;
-    std::FILE* file_ = nullptr;
-    std::uint64_t size_ = 0;
-};
-
 // ---- XML ---------------------------------------------------------------------------------------
 
 struct Element {
