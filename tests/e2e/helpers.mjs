@@ -247,3 +247,102 @@ export function screenshotDir() {
     fs.mkdirSync(abs, { recursive: true });
     return abs;
 }
+
+// ---- synthetic volumes and patient-space geometry (measure, slab and movie tests) --------------
+
+const META_TYPES = {
+    u8: ['MET_UCHAR', 1, 'setUint8'], i16: ['MET_SHORT', 2, 'setInt16'], f32: ['MET_FLOAT', 4, 'setFloat32'],
+};
+
+// Writes a MetaImage (.mha, the voxels after the header) that the daemon reads: `values(i, j, k)`
+// gives each voxel; `axes` are the directions (LPS) of index axes i, j, k (ITK's TransformMatrix
+// rows), `origin` the centre of voxel 0 (Offset), `modality` 'CT', 'MR' or ''. Returns the path.
+export function writeMetaImage(file, { dims, spacing, origin = [0, 0, 0], axes = [[1, 0, 0], [0, 1, 0], [0, 0, 1]],
+    type = 'i16', modality = '', values }) {
+    const [name, size, set] = META_TYPES[type];
+    const [ni, nj, nk] = dims;
+    const buf = Buffer.alloc(ni * nj * nk * size);
+    const view = new DataView(buf.buffer, buf.byteOffset, buf.byteLength);
+    let o = 0;
+    for (let k = 0; k < nk; ++k) {
+        for (let j = 0; j < nj; ++j) {
+            for (let i = 0; i < ni; ++i, o += size) {
+                if (size === 1) view[set](o, values(i, j, k));
+                else view[set](o, values(i, j, k), true);
+            }
+        }
+    }
+    const num = (v) => v.map((x) => Number(x.toPrecision(15))).join(' ');
+    const header = [
+        'ObjectType = Image', 'NDims = 3', 'BinaryData = True', 'BinaryDataByteOrderMSB = False',
+        'CompressedData = False', `TransformMatrix = ${num(axes.flat())}`, `Offset = ${num(origin)}`,
+        `ElementSpacing = ${num(spacing)}`, `DimSize = ${dims.join(' ')}`,
+        ...(modality ? [`Modality = MET_MOD_${modality}`] : []),
+        `ElementType = ${name}`, 'ElementDataFile = LOCAL', '',
+    ].join('\n');
+    fs.mkdirSync(path.dirname(file), { recursive: true });
+    fs.writeFileSync(file, Buffer.concat([Buffer.from(header, 'latin1'), buf]));
+    return file;
+}
+
+// A small deterministic random generator (mulberry32): the same fixture on every run.
+export function seeded(seed) {
+    let a = seed >>> 0;
+    return () => {
+        a = (a + 0x6d2b79f5) >>> 0;
+        let t = a;
+        t = Math.imul(t ^ (t >>> 15), t | 1);
+        t ^= t + Math.imul(t ^ (t >>> 7), t | 61);
+        return ((t ^ (t >>> 14)) >>> 0) / 4294967296;
+    };
+}
+
+export const vdot = (u, v) => u[0] * v[0] + u[1] * v[1] + u[2] * v[2];
+
+// Patient position (LPS mm) of voxel (i, j, k) of a VolumeInfo (proto JSON).
+export function voxelLps(info, i, j, k) {
+    const o = ['x', 'y', 'z'].map((a) => Number(info.origin?.[a] ?? 0));
+    const sp = ['x', 'y', 'z'].map((a) => Number(info.spacing[a]));
+    const ax = (info.axes ?? [{ x: 1 }, { y: 1 }, { z: 1 }]).map((v) => [Number(v.x ?? 0), Number(v.y ?? 0), Number(v.z ?? 0)]);
+    return [0, 1, 2].map((a) => o[a] + ax[0][a] * sp[0] * i + ax[1][a] * sp[1] * j + ax[2][a] * sp[2] * k);
+}
+
+// The bounds' centre of the voxel centres (as js/camera.js volumeBounds).
+export function boundsCentre(info) {
+    const d = info.dims.map(Number);
+    const lo = [Infinity, Infinity, Infinity];
+    const hi = [-Infinity, -Infinity, -Infinity];
+    for (let c = 0; c < 8; ++c) {
+        const p = voxelLps(info, c & 1 ? d[0] - 1 : 0, c & 2 ? d[1] - 1 : 0, c & 4 ? d[2] - 1 : 0);
+        for (let a = 0; a < 3; ++a) {
+            lo[a] = Math.min(lo[a], p[a]);
+            hi[a] = Math.max(hi[a], p[a]);
+        }
+    }
+    return lo.map((l, a) => (l + hi[a]) / 2);
+}
+
+// Where patient point P lies in a slice pane `w` × `h` px whose plane is `plane`
+// (window.__surlens.slicePlane): px from the pane's top-left corner, as the crosshair maps it.
+export function planePixel(plane, P, w, h) {
+    const mm = plane.fov / h;
+    const d = P.map((v, a) => v - plane.centre[a]);
+    return [w / 2 + vdot(d, plane.right) / mm, h / 2 - vdot(d, plane.up) / mm];
+}
+
+// A view link of the viewer at `url` whose state is `compact` (the fields js/state.js encodeHash
+// writes: v, c, ce, pn, l, wl, ...).
+export function viewLinkFor(url, compact) {
+    return `${url}#s=${Buffer.from(JSON.stringify(compact), 'utf8').toString('base64url')}`;
+}
+
+// Opens `pathUnderRoot` with the page's Load form; resolves with the new volume's id once shown.
+export async function loadVolume(page, pathUnderRoot) {
+    const before = await page.evaluate(() => window.__surlens.state.volumeId);
+    await page.fill('#load-path', pathUnderRoot);
+    await page.click('#load-form button[type=submit]');
+    return waitFor(page, (v) => {
+        const s = window.__surlens;
+        return s.state.volumeId !== v && s.info?.id === s.state.volumeId ? s.state.volumeId : null;
+    }, before, 120000, `${pathUnderRoot} to open`);
+}

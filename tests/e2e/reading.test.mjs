@@ -653,12 +653,10 @@ describe('Reading tools', { timeout: 900000 }, () => {
             await other.close();
         }
         if (shots) {
-            // The sidebar's Slice panes and View sections together.
-            await page.locator('section[aria-labelledby="h-view"]').scrollIntoViewIfNeeded();
-            const a = await page.locator('section[aria-labelledby="h-slices"]').boundingBox();
-            const b = await page.locator('section[aria-labelledby="h-view"]').boundingBox();
-            await page.screenshot({ path: path.join(shots, 'reading-controls.png'),
-                clip: { x: a.x, y: a.y, width: a.width, height: b.y + b.height - a.y } });
+            // The sidebar's Slice panes section (with the Slab controls, the Measurements and View
+            // sections below it no longer fit one screen with it).
+            await page.locator('section[aria-labelledby="h-slices"]').scrollIntoViewIfNeeded();
+            await page.locator('section[aria-labelledby="h-slices"]').screenshot({ path: path.join(shots, 'reading-controls.png') });
             await key('?');
             await page.locator('#help .help-box').screenshot({ path: path.join(shots, 'reading-help.png') });
             await key('Escape');

@@ -1,30 +1,55 @@
 // The WebSocket session with the daemon (/ws, docs/PROTOCOL.md): JSON control messages, binary
-// frames ("SLF1" + uint32 LE header length + JSON header + image bytes), reconnection with
+// messages (frames: "SLF1" + uint32 LE header length + JSON header + image bytes; a rotation
+// movie: "SLM1", the same layout with the MP4 file after the header), reconnection with
 // exponential backoff, and update-to-frame latency bookkeeping.
 
-const MAGIC = [0x53, 0x4c, 0x46, 0x31];  // "SLF1"
+const MAGIC = [0x53, 0x4c, 0x46, 0x31];        // "SLF1": a frame
+const MOVIE_MAGIC = [0x53, 0x4c, 0x4d, 0x31];  // "SLM1": a movie file
 const BACKOFF_FIRST_MS = 250;
 const BACKOFF_MAX_MS = 5000;
 const LATENCY_SAMPLES = 1000;
 const STALL_MS = 20000;
 const HEARTBEAT_MS = 2000;
 
-// Splits one binary frame message into its header (a Frame without `image`) and image bytes.
-// Throws an Error naming the problem when the message is malformed.
-export function parseFrameMessage(buffer) {
+// The magic of a binary message: 'SLF1' (a frame), 'SLM1' (a movie) or '' (anything else).
+export function binaryKind(buffer) {
+    const bytes = new Uint8Array(buffer, 0, Math.min(4, buffer.byteLength));
+    const is = (magic) => bytes.length === 4 && magic.every((b, i) => bytes[i] === b);
+    return is(MAGIC) ? 'SLF1' : is(MOVIE_MAGIC) ? 'SLM1' : '';
+}
+
+// Splits one binary message (magic, uint32 LE header length, JSON header, payload) into its header
+// and payload bytes. Throws an Error naming the problem when the message is malformed.
+function parseBinary(buffer, magic, what) {
     const bytes = new Uint8Array(buffer);
-    if (bytes.length < 8) throw new Error(`frame message too short (${bytes.length} bytes)`);
+    const name = String.fromCharCode(...magic);
+    if (bytes.length < 8) throw new Error(`${what} message too short (${bytes.length} bytes)`);
     for (let i = 0; i < 4; ++i) {
-        if (bytes[i] !== MAGIC[i]) throw new Error('frame message does not start with "SLF1"');
+        if (bytes[i] !== magic[i]) throw new Error(`${what} message does not start with "${name}"`);
     }
     const headerLength = new DataView(buffer, bytes.byteOffset, 8).getUint32(4, true);
     if (headerLength > bytes.length - 8) {
-        throw new Error(`frame header length ${headerLength} exceeds the message (${bytes.length})`);
+        throw new Error(`${what} header length ${headerLength} exceeds the message (${bytes.length})`);
     }
     const text = new TextDecoder().decode(bytes.subarray(8, 8 + headerLength));
     const header = JSON.parse(text);
-    if (typeof header !== 'object' || header === null) throw new Error('frame header is not JSON');
-    return { header, image: bytes.subarray(8 + headerLength) };
+    if (typeof header !== 'object' || header === null) throw new Error(`${what} header is not JSON`);
+    return { header, payload: bytes.subarray(8 + headerLength) };
+}
+
+// One frame message: its header (a Frame without `image`) and image bytes.
+export function parseFrameMessage(buffer) {
+    const { header, payload } = parseBinary(buffer, MAGIC, 'frame');
+    return { header, image: payload };
+}
+
+// One movie message: its header (requestId, fileName, format, bytes, frames, width, height, fps,
+// ms) and the file's bytes, which must be as many as the header says.
+export function parseMovieMessage(buffer) {
+    const { header, payload } = parseBinary(buffer, MOVIE_MAGIC, 'movie');
+    const want = Number(header.bytes ?? payload.length);
+    if (want !== payload.length) throw new Error(`movie of ${payload.length} bytes, the header says ${want}`);
+    return { header, data: payload };
 }
 
 // Percentile (0..1) of a list of numbers; NaN when empty.
@@ -205,6 +230,10 @@ export class Connection {
                 this.emit('probe', msg.probe);
             } else if (msg.pick) {
                 this.emit('pick', msg.pick);
+            } else if (msg.roiStats) {
+                this.emit('roiStats', msg.roiStats);
+            } else if (msg.movieProgress) {
+                this.emit('movieProgress', msg.movieProgress);
             } else if (msg.series) {
                 this.emit('series', msg.series.series ?? []);
             } else if (msg.studyResults) {
@@ -215,6 +244,14 @@ export class Connection {
                 this.emit('thumbnail', msg.thumbnail);
             } else if (msg.seriesArrived) {
                 this.emit('seriesArrived', msg.seriesArrived);
+            }
+            return;
+        }
+        if (binaryKind(data) === 'SLM1') {
+            try {
+                this.emit('movie', parseMovieMessage(data));
+            } catch (err) {
+                this.emit('protocolError', { message: `Bad movie from the server: ${err.message}.` });
             }
             return;
         }
@@ -268,6 +305,12 @@ export class Connection {
 
     send(msg) {
         return this.connected && this.sendRaw(msg);
+    }
+
+    // A request id from the counter of update and slice ids, so an error that echoes it as its
+    // `updateId` is never taken for the answer to an update or a slice.
+    nextRequestId() {
+        return String(this.nextUpdateId++);
     }
 
     // Sets the token and sends it now (the daemon answers with an authenticated hello).

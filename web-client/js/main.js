@@ -1,17 +1,20 @@
 // Wires the viewer together: the connection, the view state, the panes, the controls, the status
 // line, the reading tools (CT window presets, typed W/L, invert, standard views, slice zoom and pan,
-// cine). The daemon renders every pixel of the volume; this page only shows frames and draws
-// overlays (crosshair, editor, labels, orientation marker, image number, scale bar).
+// cine, slabs; measurements in js/measure.js, the rotation movie in js/movie.js). The daemon
+// renders every pixel of the volume; this page only shows frames and draws overlays (crosshair,
+// editor, labels, orientation marker, image number, scale bar, measurements).
 
 import {
     STANDARD_VIEWS, cloneCamera, defaultCamera, scale, add, standardView, volumeAxes, volumeBounds,
 } from './camera.js';
 import { Connection } from './connection.js';
+import { Measurements, TOOLS } from './measure.js';
 import { MeshDownload } from './mesh.js';
+import { MovieExport } from './movie.js';
 import { histogramPercentile, knownPreset, presetShade, seedPoints, usePresets } from './presets.js';
 import {
-    MODES, ORIENTATIONS, ZOOM_RANGE, decodeHash, defaultState, encodeHash, hexToRgb, rgbToHex,
-    sceneMessage, sliceViewOf, toVec3,
+    MODES, ORIENTATIONS, SLAB_MM, SLAB_MODES, ZOOM_RANGE, decodeHash, defaultState, encodeHash, hexToRgb,
+    rgbToHex, sceneMessage, sliceViewOf, toVec3,
 } from './state.js';
 import {
     SlicePane, TITLES, clampToBounds, footprintPolygon, scrollDirection, slicePlane, slicePosition,
@@ -81,6 +84,7 @@ const view3d = new View3D($('view3d'), {
     pick: (x, y) => sendPick(x, y),
     // The crosshair is marked in 3-D while slice panes show it (the 2 x 2 layout).
     crosshair: () => (state.layout === '2x2' && state.centre && info ? state.centre : null),
+    overlay: (ctx, camera, dpr, font) => measureUi.drawIn3d(ctx, camera, dpr, font),
 });
 
 const slotEls = [...document.querySelectorAll('.pane-slice')];
@@ -96,12 +100,17 @@ const slicePanes = slotEls.map((el, slot) => {
         },
         windowLevel: (name, delta, start) => windowLevelDrag(delta, start),
         scroll: (name, steps) => scrollSlice(name, steps),
-        hover: (name, p) => hoverProbe(name, p),
+        hover: (name, p) => {
+            hoverProbe(name, p);
+            measureUi.hover(name, p);
+        },
         activate: (name) => { activeSlice = name; },
         pan: (name, deltaMm, start) => panSlice(name, deltaMm, start),
         zoom: (name, factor, about) => zoomSlice(name, factor, about),
         fit: (name) => fitSlice(name),
         key: (name, key) => applyWindowPreset(key),
+        measure: (name, phase, p, at) => measureUi.pointer(name, phase, p, at),
+        overlay: (name, ctx, plane, dpr, font) => measureUi.drawInSlice(name, ctx, plane, dpr, font),
     });
 });
 
@@ -144,8 +153,11 @@ function pickArrived(r) {
             const dir = (v, neg, pos) => `${v < 0 ? neg : pos} ${fmt(Math.abs(v))}`;
             const lps = `${dir(p[0], 'R', 'L')} · ${dir(p[1], 'A', 'P')} · ${dir(p[2], 'I', 'S')} mm`;
             toast(r.inside ? `Picked ${lps} · value ${fmt(Number(r.value ?? 0))}` : `Picked ${lps}`);
+            // With Length or Angle chosen, the picked point is the measurement's next point (its
+            // own toast says which).
+            measureUi.picked(p);
         } else {
-            toast('Nothing visible under the click');
+            toast(measureUi.tool ? 'Nothing visible under the click: no point added' : 'Nothing visible under the click');
         }
     }
     if (pickNext) sendPick(pickNext.x, pickNext.y);
@@ -320,6 +332,7 @@ function resizeCanvases() {
     view3d.paint();
     updatePlanes();
     slicePanes.forEach((p) => p.paint());
+    movieUi.sizeOptions();
     if (changed3d) sceneChanged();
     // Resized panes, and panes that just became visible, need a slice.
     slicesChanged(changedSlices);
@@ -375,6 +388,19 @@ function slicesChanged(force = false) {
     hashChanged();
     if (state.layout === '2x2') view3d.paint();   // the crosshair's mark in 3-D
     if (!slicesTimer) slicesTimer = setTimeout(flushSlices, UPDATE_INTERVAL_MS);
+}
+
+// The slab every slice pane projects, or null for thin slices (a label map has none: the daemon
+// draws it by label).
+function slab() {
+    if (!state.slab?.mode || info?.labelMap) return null;
+    return { mode: state.slab.mode, thickness: state.slab.thickness };
+}
+
+// "MIP slab 10 mm"
+function slabLabel(sl) {
+    const name = SLAB_MODES.find((m) => m.value === sl.mode)?.label ?? 'Slab';
+    return `${name} slab ${Number(sl.thickness.toFixed(1))} mm`;
 }
 
 function windowLevel() {
@@ -433,7 +459,7 @@ function flushSlices() {
         pane.paint();
         if (!visible(pane.name) || !pane.plane) continue;
         const c = pane.canvas;
-        const req = sliceRequest(pane.name, pane.plane, state.volumeId, windowLevel(), c.width, c.height);
+        const req = sliceRequest(pane.name, pane.plane, state.volumeId, windowLevel(), c.width, c.height, slab());
         const text = JSON.stringify(req);
         if (sentSlices.get(pane.name) === text) continue;
         const id = conn.sendSlice(req);
@@ -441,9 +467,10 @@ function flushSlices() {
             sentSlices.set(pane.name, text);
             const wl = windowLevel();
             const preset = wl && isCt(info) ? windowPresetOf(wl.window, wl.level) : null;
+            const slabLine = slab() ? [slabLabel(slab())] : [];
             noteRequest(pane.name, id, {
                 volumeId: req.volumeId, plane: pane.plane, index: slicePosition(info, pane.plane),
-                left: pane.name === 'oblique' ? [] : [sliceLabel(pane.name, state.centre)],
+                left: [...slabLine, ...(pane.name === 'oblique' ? [] : [sliceLabel(pane.name, state.centre)])],
                 right: wl ? [`W ${wlText(wl.window)}  L ${wlText(wl.level)}${preset ? ` · ${preset.label}` : ''}`]
                     : info?.labelMap ? ['labels'] : [],
             });
@@ -498,7 +525,7 @@ function renderVolumeList() {
 // The parts of the view that belong to one volume: kept for each volume seen in this browser
 // session (sessionStorage), so switching back to a volume brings back its view.
 const VIEW_KEYS = ['camera', 'mode', 'preset', 'points', 'shift', 'shade', 'iso', 'highlight', 'crop',
-    'clip', 'centre', 'window', 'level', 'tfByFamily', 'invert', 'sliceViews'];
+    'clip', 'centre', 'window', 'level', 'tfByFamily', 'invert', 'sliceViews', 'slab', 'measurements'];
 const MAX_REMEMBERED = 32;
 const viewMemory = (() => {
     try {
@@ -534,6 +561,7 @@ function selectVolume(id, keepView) {
             shift: 0, shade: null, crop: fresh.crop, clip: fresh.clip,
             highlight: { ...fresh.highlight, colour: state.highlight.colour },
             preset: '', tfByFamily: {}, invert: false, sliceViews: {},
+            slab: { mode: '', thickness: state.slab.thickness }, measurements: [],
         });
         const saved = viewMemory.get(id);
         if (saved) for (const k of VIEW_KEYS) if (saved[k] !== undefined) state[k] = structuredClone(saved[k]);
@@ -605,6 +633,7 @@ function volumeArrived(v) {
     editor.setHistogram(hist);
     cropLegend();
     syncControls();
+    measureUi.volumeReady();
     sceneChanged();
     slicesChanged(true);
 }
@@ -866,6 +895,46 @@ const meshUi = new MeshDownload({
     status: (text) => { $('st-mesh').textContent = text; },
 });
 
+// Length, angle and ellipse ROI (js/measure.js): points in patient space, drawn over the panes.
+const measureUi = new Measurements({
+    tools: Object.fromEntries(TOOLS.map((t) => [t.name, $(`tool-${t.name}`)])),
+    hint: $('measure-hint'), list: $('measure-list'), clear: $('measure-clear'), exportButton: $('measure-export'),
+}, {
+    state,
+    info: () => (info?.id === state.volumeId ? info : null),
+    unit: () => (isCt(info) ? 'HU' : ''),
+    conn,
+    plane: (name) => paneByName(name)?.plane ?? null,
+    changed: (persist) => {
+        if (persist) hashChanged();
+        slicePanes.forEach((p) => p.paint());
+        view3d.paint();
+    },
+    toast: (text) => toast(text),
+    download: (blob, name) => download(blob, name),
+    fileStem: () => fileStem(),
+    goTo: (p) => {
+        if (!info) return;
+        state.centre = clampToBounds(p, volumeBounds(info));
+        slicesChanged();
+    },
+});
+
+// The rotation movie (js/movie.js): the daemon renders and encodes it, the page saves the file.
+const movieUi = new MovieExport({
+    form: $('movie-form'), frames: $('movie-frames'), fps: $('movie-fps'), axis: $('movie-axis'),
+    size: $('movie-size'), go: $('movie-go'), cancel: $('movie-cancel'), bar: $('movie-bar'), status: $('movie-status'),
+}, {
+    conn,
+    scene: (w, h) => (info && state.camera && info.id === state.volumeId
+        ? sceneMessage(state, info, info.histogram, w, h, 'QUALITY_STILL') : null),
+    viewSize: () => ({ w: $('view3d').width, h: $('view3d').height }),
+    viewUp: () => [...state.camera.viewUp],
+    maxSize: () => ({ w: hello?.maxWidth || 4096, h: hello?.maxHeight || 4096 }),
+    download: (blob, name) => download(blob, name),
+    fileStem: () => fileStem(),
+});
+
 const editor = new TfEditor($('tf'), {
     change: (points) => {
         if (!info) return;
@@ -953,7 +1022,7 @@ function modeHint() {
         text = 'MinIP shows the darkest value along each ray. '
             + (cropped ? 'Keep the crop box or clip plane inside the tissue: any air in the box turns the ray black.'
                 : 'Through a whole head that is the air around it, so the view is black: crop the volume '
-                  + '(Crop and clip) to a slab inside the tissue. There is no slab mode yet.');
+                  + '(Crop and clip) to a slab inside the tissue, or use a MinIP slab in the slice panes (Slab).');
     }
     el.textContent = text;
     el.hidden = !text;
@@ -1201,6 +1270,41 @@ $('wl-preset').addEventListener('change', (e) => {
     syncSliceControls();
 });
 
+// The slab of the slice panes: off, or MIP / MinIP / average over a thickness (mm) around each
+// slice, in every slice pane (the daemon projects it, SliceRequest.slabThicknessMm).
+function setSlab(mode, thickness) {
+    const t = Number(thickness);
+    state.slab = {
+        mode: SLAB_MODES.some((m) => m.value === mode) ? mode : '',
+        thickness: t >= SLAB_MM.min && t <= SLAB_MM.max ? t : SLAB_MM.start,
+    };
+    syncSliceControls(true);
+    slicesChanged();
+}
+$('slab-mode').append(...SLAB_MODES.map((m) => new Option(m.label, m.value)));
+$('slab-mode').addEventListener('change', (e) => setSlab(e.target.value, state.slab.thickness));
+$('slab-thickness').addEventListener('input', (e) => setSlab(state.slab.mode, Number(e.target.value)));
+$('slab-mm').addEventListener('change', (e) => {
+    const t = Number(e.target.value);
+    if (!(t >= SLAB_MM.min && t <= SLAB_MM.max)) {
+        toast(`The slab thickness must be ${SLAB_MM.min} to ${SLAB_MM.max} mm.`);
+        syncSliceControls(true);
+        return;
+    }
+    setSlab(state.slab.mode, t);
+});
+// b: off → MIP → MinIP → average → off.
+function cycleSlab() {
+    if (!info || info.labelMap) {
+        toast('A label map is drawn by label: it has no slab.');
+        return;
+    }
+    const i = SLAB_MODES.findIndex((m) => m.value === state.slab.mode);
+    const next = SLAB_MODES[(i + 1) % SLAB_MODES.length];
+    setSlab(next.value, state.slab.thickness);
+    toast(next.value ? `Slab: ${slabLabel(state.slab)}` : 'Slab off: thin slices');
+}
+
 function setInvert(on) {
     state.invert = on;
     syncSliceControls();
@@ -1222,6 +1326,14 @@ function syncSliceControls(force = false) {
     }
     $('wl-preset').value = windowPresetOf(state.window, state.level)?.key ?? '';
     $('invert').checked = state.invert;
+    // The slab: a label map has none; the thickness is set while a mode is chosen.
+    $('slab-mode').disabled = !grey;
+    $('slab-mode').value = state.slab.mode;
+    const thick = grey && Boolean(state.slab.mode);
+    $('slab-thickness').disabled = !thick;
+    $('slab-mm').disabled = !thick;
+    $('slab-thickness').value = String(Math.min(100, Math.max(1, Math.round(state.slab.thickness))));
+    if (force || document.activeElement !== $('slab-mm')) $('slab-mm').value = String(state.slab.thickness);
     const inverted = state.invert && grey;
     for (const pane of slicePanes) {
         if (pane.invert !== inverted) {
@@ -1569,6 +1681,7 @@ conn.on('hello', ({ hello: h, reconnected }) => {
     for (const k of Object.keys(bitmapSeq)) delete bitmapSeq[k];
     sentSlices.clear();
     fetched = false;
+    measureUi.reset();
     hideError('connection');
     resizeCanvases();
     conn.send({ listVolumes: {} });
@@ -1601,6 +1714,7 @@ conn.on('authRequired', () => {
 });
 conn.on('disconnected', () => {
     viewer.classList.add('offline');
+    movieUi.lost();
 });
 conn.on('retrying', ({ delayMs, attempt }) => {
     setConn(`Disconnected — reconnecting in ${(delayMs / 1000).toFixed(1)} s (attempt ${attempt})`, 'bad');
@@ -1651,10 +1765,15 @@ conn.on('volume', (v) => {
 conn.on('progress', (p) => progressArrived(p));
 conn.on('probe', (r) => probeArrived(r));
 conn.on('pick', (r) => pickArrived(r));
+conn.on('roiStats', (r) => measureUi.statsArrived(r));
+conn.on('movieProgress', (p) => movieUi.progress(p));
+conn.on('movie', (m) => movieUi.arrived(m));
 conn.on('frame', (f) => { void frameArrived(f); });
 conn.on('protocolError', ({ message }) => showError('Protocol error.', message));
 conn.on('error', (e) => {
     debug.errors.push(e);
+    // An ellipse's statistics or the movie, by their request ids.
+    if (measureUi.errorArrived(e) || movieUi.errorArrived(e)) return;
     // The studies panel's thumbnails (by request id), searches and series lists.
     if (!loading || Number(e.updateId ?? 0) !== 0) {
         if (studies.errorArrived(e)) return;
@@ -1855,7 +1974,9 @@ $('help').addEventListener('click', (e) => { if (e.target === $('help')) openHel
 
 document.addEventListener('keydown', (e) => {
     if (e.key === 'Escape') {
-        openHelp(false);
+        // Closes the help; else drops the measurement being made, then the tool.
+        if (!$('help').hidden) openHelp(false);
+        else if (measureUi.cancel()) e.preventDefault();
         return;
     }
     const t = e.target;
@@ -1871,7 +1992,10 @@ document.addEventListener('keydown', (e) => {
     const view = e.shiftKey && e.key.length === 1 ? STANDARD_VIEWS.find((v) => v.key === e.key.toUpperCase()) : null;
     const mode = MODES.find((m) => m.key === e.key);
     const toggles = { s: 'shade', g: 'gradient', a: 'stereo' };
+    const tool = TOOLS.find((x) => x.key === e.key);
     if (view) setStandardView(view.name);
+    else if (tool) measureUi.setTool(measureUi.tool === tool.name ? '' : tool.name);
+    else if (e.key === 'b') cycleSlab();
     else if (mode) setMode(mode.value);
     else if (e.key === 'i') $('invert').click();
     else if (e.key === 'c') toggleCine();
@@ -1978,6 +2102,14 @@ window.__surlens = {
         return p ? { centre: p.centre, right: p.right, up: p.up, fov: p.fov, fitFov: p.fitFov, zoom: p.zoom, pan: p.pan } : null;
     },
     lastSlice: (name) => debug.lastSlice[name] ?? null,
+    // Every measurement of the shown volume: type, pane, points (LPS mm), value and unit, the
+    // label's lines, the daemon's statistics, and where it was drawn last (canvas px per pane).
+    measurements: () => measureUi.hook(),
+    get measureTool() { return measureUi.tool; },
+    get roiRequest() { return measureUi.lastRequest ?? null; },
+    measurementReport: () => measureUi.report(),
+    // The last movie (header and byte count), the request, the job and the progress bar.
+    get movie() { return movieUi.hook(); },
     get activeSlice() { return activeSliceName(); },
     get cine() { return { pane: cine.pane, fps: cine.fps, running: Boolean(cine.timer), steps: cine.steps }; },
     // The 3-D pane's orientation marker as drawn: each letter's direction on screen (right, up).

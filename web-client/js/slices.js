@@ -174,7 +174,9 @@ export function clampToBounds(p, b) {
     return p.map((x, a) => Math.min(b.hi[a], Math.max(b.lo[a], x)));
 }
 
-export function sliceRequest(pane, plane, volumeId, windowLevel, widthPx, heightPx) {
+// `slab`: {mode, thickness} of a thick slab ('' mode: a thin slice): each pixel then projects the
+// samples along the pane's normal over ±thickness / 2 (docs/PROTOCOL.md).
+export function sliceRequest(pane, plane, volumeId, windowLevel, widthPx, heightPx, slab = null) {
     const req = {
         volumeId,
         pane,
@@ -192,6 +194,10 @@ export function sliceRequest(pane, plane, volumeId, windowLevel, widthPx, height
         req.window = windowLevel.window;
         req.level = windowLevel.level;
     }
+    if (slab?.mode && slab.thickness > 0) {
+        req.slabThicknessMm = slab.thickness;
+        req.slabMode = slab.mode;
+    }
     return req;
 }
 
@@ -200,7 +206,10 @@ export class SlicePane {
     //            scroll(pane, steps), hover(pane, P | null), activate(pane) (pointer or focus on it),
     //            pan(pane, [right, up] mm from the drag's start | null when released, start),
     //            zoom(pane, factor, about: {x, y} CSS px | null for the centre), fit(pane),
-    //            key(pane, key) for the digit keys (window presets)
+    //            key(pane, key) for the digit keys (window presets),
+    //            measure(pane, phase 'down' | 'move' | 'up', P, {x, y} CSS px) -> true when a
+    //            measuring tool takes the left button (then it sets no crosshair),
+    //            overlay(pane, ctx, plane, dpr, font): draws over the frame (the measurements)
     constructor(root, name, callbacks) {
         this.root = root;
         this.name = name;
@@ -259,6 +268,8 @@ export class SlicePane {
             } else if (e.button === 2) {
                 this.drag = { mode: 'wl', x: p.x, y: p.y, id: e.pointerId };
                 this.cb.windowLevel(this.name, { dx: 0, dy: 0 }, true);
+            } else if (e.button === 0 && this.cb.measure?.(this.name, 'down', this.toPatient(p.x, p.y), p)) {
+                this.drag = { mode: 'measure', id: e.pointerId };
             } else if (e.button === 0) {
                 this.drag = { mode: 'point', id: e.pointerId };
                 this.cb.setCentre(this.toPatient(p.x, p.y), true);
@@ -274,6 +285,7 @@ export class SlicePane {
             const p = this.pos(e);
             if (d.mode === 'wl') this.cb.windowLevel(this.name, { dx: p.x - d.x, dy: p.y - d.y }, false);
             else if (d.mode === 'pan') this.cb.pan?.(this.name, [-(p.x - d.x) * d.mm, (p.y - d.y) * d.mm], false);
+            else if (d.mode === 'measure') this.cb.measure?.(this.name, 'move', this.toPatient(p.x, p.y), p);
             else this.cb.setCentre(this.toPatient(p.x, p.y), true);
         });
         const end = (e) => {
@@ -282,6 +294,10 @@ export class SlicePane {
             this.drag = null;
             if (mode === 'wl') this.cb.windowLevel(this.name, null, false);
             else if (mode === 'pan') this.cb.pan?.(this.name, null, false);
+            else if (mode === 'measure') {
+                const p = this.pos(e);
+                if (this.plane) this.cb.measure?.(this.name, 'up', this.toPatient(p.x, p.y), p);
+            }
             else this.cb.setCentre(null, false);
         };
         c.addEventListener('pointerup', end);
@@ -366,6 +382,8 @@ export class SlicePane {
             ctx.moveTo(x, y + gap); ctx.lineTo(x, c.height);
             ctx.stroke();
         }
+        // The measurements that lie in the plane of the frame shown, under the pane's labels.
+        if (p && shown) this.cb.overlay?.(this.name, ctx, p, dpr, font);
         if (shown?.index) this.drawScrollbar(ctx, shown.index, dpr);
         if (p) {
             const m = Math.round(4 * dpr);

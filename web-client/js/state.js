@@ -14,6 +14,19 @@ export const MODES = [
 export const ORIENTATIONS = ['axial', 'coronal', 'sagittal', 'oblique'];
 export const CLIP_AXES = ['view', 'x', 'y', 'z'];
 export const ZOOM_RANGE = [0.25, 64];   // slice pane magnification, 1 = the volume fits the pane
+// Thick-slab projections of the slice panes (SliceRequest.slabMode); '' is a thin slice.
+export const SLAB_MODES = [
+    { value: '', label: 'Off' },
+    { value: 'BLEND_MODE_MIP', label: 'MIP' },
+    { value: 'BLEND_MODE_MINIP', label: 'MinIP' },
+    { value: 'BLEND_MODE_AVERAGE', label: 'Average' },
+];
+export const SLAB_MM = { min: 0.1, max: 300, start: 10 };   // the daemon caps slabs at 300 mm
+// Measurements: their kinds, the points each has (LPS mm), and how many a view keeps.
+export const MEASURE_POINTS = { length: 2, angle: 3, ellipse: 3 };
+export const MAX_MEASUREMENTS = 200;
+const MEASURE_CODE = { length: 'l', angle: 'a', ellipse: 'e' };
+const MEASURE_PANES = [...ORIENTATIONS, '3d'];
 
 // A slice pane's zoom and pan ({zoom, pan: [mm along the pane's right, mm along its up]}).
 export function sliceViewOf(s, orientation) {
@@ -48,6 +61,11 @@ export function defaultState() {
         level: null,
         invert: false,                // slice panes shown inverted (white air on CT)
         sliceViews: {},               // orientation -> {zoom, pan: [right, up] mm}; absent: fitted
+        slab: { mode: '', thickness: SLAB_MM.start },   // slice panes' slab: '' thin, or a BlendMode
+        // Length, angle and ellipse ROI of this volume: {type, pane (where made: an orientation
+        // or '3d'), points: [[x, y, z] LPS mm]}; an ellipse is [centre, end of the semi-axis along
+        // the pane's right, end of the one along its up].
+        measurements: [],
         tfByFamily: {},               // the other mode family's {preset, points, shift, shade}
     };
 }
@@ -102,6 +120,12 @@ export function encodeHash(s) {
         if (ORIENTATIONS.includes(o) && !isFitted(v)) zp[o] = [round(v.zoom, 5), round(v.pan[0]), round(v.pan[1])];
     }
     if (Object.keys(zp).length) compact.zp = zp;
+    if (s.slab?.mode) compact.sb = [s.slab.mode, round(s.slab.thickness)];
+    if (s.measurements?.length) {
+        // Four decimals (0.1 µm): an ellipse's axes stay along the voxel axes they were drawn on.
+        compact.ms = s.measurements.slice(0, MAX_MEASUREMENTS).map((m) =>
+            [MEASURE_CODE[m.type], m.pane, m.points.flatMap((q) => q.map((x) => round(x, 4)))]);
+    }
     return 's=' + b64urlEncode(JSON.stringify(compact));
 }
 
@@ -171,6 +195,21 @@ export function decodeHash(hash) {
                 v[0] >= ZOOM_RANGE[0] && v[0] <= ZOOM_RANGE[1]) {
                 s.sliceViews[o] = { zoom: v[0], pan: [v[1], v[2]] };
             }
+        }
+    }
+    if (Array.isArray(c.sb) && c.sb.length === 2 && SLAB_MODES.some((m) => m.value && m.value === c.sb[0]) &&
+        isNum(c.sb[1]) && c.sb[1] >= SLAB_MM.min && c.sb[1] <= SLAB_MM.max) {
+        s.slab = { mode: c.sb[0], thickness: c.sb[1] };
+    }
+    if (Array.isArray(c.ms)) {
+        for (const m of c.ms.slice(0, MAX_MEASUREMENTS)) {
+            const type = Object.keys(MEASURE_CODE).find((k) => MEASURE_CODE[k] === m?.[0]);
+            if (!type || !Array.isArray(m) || m.length !== 3 || !MEASURE_PANES.includes(m[1])) continue;
+            const n = MEASURE_POINTS[type];
+            if (!Array.isArray(m[2]) || m[2].length !== 3 * n || !m[2].every(isNum)) continue;
+            const points = [];
+            for (let i = 0; i < n; ++i) points.push(m[2].slice(3 * i, 3 * i + 3));
+            s.measurements.push({ type, pane: m[1], points });
         }
     }
     return s;

@@ -10,7 +10,8 @@ import { drawCornerLabels, drawNotice, labelFont } from './overlay.js';
 export class View3D {
     // callbacks: getCamera() -> camera, setCamera(camera) (while dragging), reset(),
     //            interaction(active: bool), pick(x, y) (a click: canvas pixels), crosshair() ->
-    //            the slice panes' crosshair (LPS mm) to mark, or null
+    //            the slice panes' crosshair (LPS mm) to mark, or null, overlay(ctx, camera, dpr,
+    //            font): draws over the frame with the camera it was rendered with (measurements)
     constructor(canvas, callbacks) {
         this.canvas = canvas;
         this.cb = callbacks;
@@ -225,6 +226,7 @@ export class View3D {
         this.cross = null;
         const centre = this.bitmap && this.shown?.camera ? this.cb.crosshair?.() : null;
         if (centre) this.drawCross(ctx, projectPoint(this.shown.camera, centre, c.width, c.height), dpr);
+        if (this.bitmap && this.shown?.camera) this.cb.overlay?.(ctx, this.shown.camera, dpr, font);
         if (this.bitmap && this.shown) {
             this.boxes.push(...drawCornerLabels(ctx, this.shown.left ?? [], this.shown.right ?? [],
                 { font, dpr, colour: 'rgb(238, 238, 238)' }));
