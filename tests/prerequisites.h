@@ -52,9 +52,14 @@ inline constexpr Prerequisite kOrthancDicomWeb{
     "Orthanc's DICOMweb plugin", "test -f /usr/share/orthanc/plugins/libOrthancDicomWeb.so",
     "orthanc-dicomweb"};
 
+// FFmpeg's command-line tools read the daemon's movies back: a third party's decoding.
+inline constexpr Prerequisite kFfmpeg{"FFmpeg's ffprobe and ffmpeg",
+                                      "command -v ffprobe && command -v ffmpeg", "ffmpeg"};
+
 inline constexpr Prerequisite kAllPrerequisites[] = {
-    kPython,  kNumpy,        kPydicom,      kPillow,  kVtkPython, kAdmesh,  kDcmtkTools,
-    kOpenssl, kDcmtkNetwork, kDcmtkConvert, kOrthanc, kUnshare,   kIproute, kOrthancDicomWeb,
+    kPython,  kNumpy,      kPydicom, kPillow,          kVtkPython,
+    kAdmesh,  kDcmtkTools, kOpenssl, kDcmtkNetwork,    kDcmtkConvert,
+    kOrthanc, kUnshare,    kIproute, kOrthancDicomWeb, kFfmpeg,
 };
 
 // Empty when `p` is there; otherwise one sentence naming the package to install.

@@ -15,6 +15,7 @@
 #include "renderer/io/reader.h"
 #include "renderer/slice.h"
 #include "tests/integration/harness.h"
+#include "tests/prerequisites.h"
 
 namespace surlens::itest {
 namespace {
@@ -27,7 +28,7 @@ std::string TestName() {
 }
 
 // Output of a shell command (stdout), or nullopt when it could not run or failed.
-std::optional<std::string> Run(const std::string& command) {
+std::optional<std::string> Shell(const std::string& command) {
     FILE* p = ::popen(command.c_str(), "r");
     if (!p) return std::nullopt;
     std::string out;
@@ -38,24 +39,16 @@ std::optional<std::string> Run(const std::string& command) {
     return out;
 }
 
-// FFmpeg's tools decode the movies: a third party's reading of the file, not ours.
-bool HaveFfmpeg() {
-    return Run("command -v ffprobe >/dev/null && command -v ffmpeg >/dev/null").has_value();
-}
-#define REQUIRE_FFMPEG()                                                                   \
-    ASSERT_TRUE(HaveFfmpeg()) << "ffprobe and ffmpeg are needed: install Debian's ffmpeg " \
-                                 "(scripts/setup.sh names it)"
-
 struct Probed {
     std::string codec;
     int width = 0, height = 0, frames = 0;
 };
 Probed FfProbe(const fs::path& file) {
-    const auto out =
-        Run("ffprobe -v error -count_frames -select_streams v:0 -show_entries "
-            "stream=codec_name,width,height,nb_read_frames -of "
-            "default=noprint_wrappers=1 '" +
-            file.string() + "'");
+    const auto out = Shell(
+        "ffprobe -v error -count_frames -select_streams v:0 -show_entries "
+        "stream=codec_name,width,height,nb_read_frames -of "
+        "default=noprint_wrappers=1 '" +
+        file.string() + "'");
     Probed p;
     if (!out) return p;
     std::istringstream in(*out);
@@ -73,8 +66,8 @@ Probed FfProbe(const fs::path& file) {
 
 // PSNR (dB) of the movie's first frame, decoded by ffmpeg to RGB, against an image.
 double FirstFramePsnr(const fs::path& movie, const Image& reference) {
-    const auto rgb =
-        Run("ffmpeg -v error -i '" + movie.string() + "' -frames:v 1 -f rawvideo -pix_fmt rgb24 -");
+    const auto rgb = Shell("ffmpeg -v error -i '" + movie.string() +
+                           "' -frames:v 1 -f rawvideo -pix_fmt rgb24 -");
     if (!rgb || rgb->size() != reference.PixelCount() * 3) return 0;
     Image decoded(reference.width, reference.height);
     for (std::size_t i = 0; i < reference.PixelCount(); ++i) {
@@ -139,7 +132,7 @@ pb::Vec3 V(double x, double y, double z) {
 }
 
 TEST(ReadingTools, GrpcExportMovieStreamsProgressThenAnMp4OfTheStillFrames) {
-    REQUIRE_FFMPEG();
+    ASSERT_TRUE(test::Have({test::kFfmpeg}));
     Daemon d(TestName());
     const pb::VolumeInfo info = LoadOrDie(*d.Volumes(), kCh2);
     auto render = d.Renders();
@@ -224,6 +217,38 @@ TEST(ReadingTools, GrpcExportMovieStreamsProgressThenAnMp4OfTheStillFrames) {
     bad = req;
     bad.mutable_scene()->set_volume_id(std::string(64, 'a'));
     EXPECT_EQ(code(bad).error_code(), grpc::StatusCode::NOT_FOUND);
+}
+
+TEST(ReadingTools, WithoutFfmpegAMovieIsUnavailableAndTheDaemonServes) {
+    ASSERT_TRUE(test::Have({test::kUnshare}));
+    // libavcodec hidden in a private mount namespace: the daemon loads FFmpeg only for movies.
+    const auto lib = Shell("ldconfig -p | awk '$1 == \"libavcodec.so.59\" {print $NF; exit}'");
+    ASSERT_TRUE(lib && !lib->empty()) << "libavcodec59 (Debian's FFmpeg) is not installed";
+    const std::string path = lib->substr(0, lib->find('\n'));
+    DaemonOptions o;
+    o.wrapper = {
+        "unshare", "-rm", "sh", "-c", "mount --bind /dev/null \"$0\" || exit 3; exec \"$@\"", path};
+    Daemon d(TestName(), o);
+    const pb::VolumeInfo info = LoadOrDie(*d.Volumes(), kCh2);
+    pb::MovieRequest req;
+    req.mutable_scene()->set_volume_id(info.id());
+    req.mutable_scene()->set_width(64);
+    req.mutable_scene()->set_height(64);
+    req.set_frames(3);
+    auto ctx = Ctx(60s);
+    auto reader = d.Renders()->ExportMovie(ctx.get(), req);
+    pb::MovieChunk c;
+    while (reader->Read(&c)) {
+    }
+    const grpc::Status s = reader->Finish();
+    EXPECT_EQ(s.error_code(), grpc::StatusCode::UNAVAILABLE) << s.error_message();
+    EXPECT_NE(s.error_message().find("libavcodec59"), std::string::npos) << s.error_message();
+    // Everything else still works.
+    pb::RenderRequest still;
+    *still.mutable_scene() = req.scene();
+    pb::Frame f;
+    const grpc::Status rs = d.Renders()->Render(Ctx().get(), still, &f);
+    EXPECT_TRUE(rs.ok()) << rs.error_message();
 }
 
 TEST(ReadingTools, GrpcRoiStatsCountTheVoxelsOfTheFile) {
@@ -369,7 +394,7 @@ TEST(ReadingTools, WsSlabMipIsTheMaximumOfTheThinSlicesInIt) {
 }
 
 TEST(ReadingTools, WsMoviesAreOneAtATimeCancelAndFreeTheirWorkerWhenTheSessionGoes) {
-    REQUIRE_FFMPEG();
+    ASSERT_TRUE(test::Have({test::kFfmpeg}));
     Daemon d(TestName());
     const pb::VolumeInfo info = LoadOrDie(*d.Volumes(), kCh2);
     const auto movie = [&](int frames, int size, std::uint64_t id) {
