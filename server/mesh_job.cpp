@@ -5,6 +5,7 @@
 #include <iostream>
 #include <sstream>
 
+#include "renderer/io/formats.h"
 #include "server/random_name.h"
 
 namespace surlens::server {
@@ -168,15 +169,17 @@ ApiStatus MeshRefusal(const Core& core) {
 }
 
 std::string DownloadStem(const VolumeEntry& entry) {
-    static const char* const kExtensions[] = {".gz",  ".bz2",  ".zip",  ".nii", ".hdr",
-                                              ".img", ".mha",  ".mhd",  ".raw", ".vti",
-                                              ".vtk", ".nrrd", ".nhdr", ".dcm", ".dicom"};
+    // The readers' extensions (renderer/io/formats.h), and archive or DICOM folder suffixes.
+    std::vector<std::string> extensions = {".gz", ".bz2", ".zip", ".dicom"};
+    for (const io::VolumeExtension& e : io::kVolumeExtensions) {
+        extensions.push_back(std::string(".") + e.ext);
+    }
     std::string stem = entry.name;
     for (bool again = true; again;) {
         again = false;
-        for (const char* e : kExtensions) {
-            if (stem.size() > std::string(e).size() && EndsWithNoCase(stem, e)) {
-                stem.resize(stem.size() - std::string(e).size());
+        for (const std::string& e : extensions) {
+            if (stem.size() > e.size() && EndsWithNoCase(stem, e)) {
+                stem.resize(stem.size() - e.size());
                 again = true;
             }
         }

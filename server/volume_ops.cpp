@@ -5,6 +5,7 @@
 #include <sstream>
 
 #include "renderer/error.h"
+#include "renderer/io/formats.h"
 #include "renderer/io/reader.h"
 #include "renderer/io/source.h"
 #include "server/errors.h"
@@ -85,36 +86,51 @@ void CheckUploadHead(const std::string& name, std::string_view head) {
         Fail(ErrorCode::kInvalidArgument, "upload '" + shown + "': the first bytes are not " +
                                               format + "; check the file and its extension.");
     };
-    const bool nifti = ext == "nii" || ext == "hdr";
-    const bool gz = ext == "nii.gz" || ext == "hdr.gz" || ext == "img.gz";
-    if (nifti) {
-        if (head.size() < 4) return;
-        const auto le = U32(head, 0, false), be = U32(head, 0, true);
-        if (le != 348 && le != 540 && be != 348 && be != 540) refuse("a NIfTI or Analyze header");
-    } else if (gz) {
+    const io::VolumeExtension* format = io::FindVolumeExtension(ext);
+    if (!format || format->format == io::VolumeFormat::kRaw) {
+        Fail(ErrorCode::kInvalidArgument, "upload '" + shown + "': no reader for '." +
+                                              Excerpt(ext, 20) + "' files; upload " +
+                                              io::kReadableExtensions + " or .dcm.");
+    }
+    if (format->gzip) {
         if (head.size() >= 2 && (static_cast<unsigned char>(head[0]) != 0x1f ||
                                  static_cast<unsigned char>(head[1]) != 0x8b)) {
             refuse("gzip data (a .gz file starts with 1f 8b)");
         }
-    } else if (ext == "dcm" || ext == "ima" || ext.empty()) {
-        if (head.size() < kUploadHeadBytes) return;
-        const bool preamble = head.substr(128, 4) == "DICM";
-        const auto g = static_cast<unsigned char>(head[0]);
-        const bool bare = (g == 0x02 || g == 0x08) && head[1] == 0;  // no preamble
-        if (!preamble && !bare) refuse("DICOM (no \"DICM\" at byte 128)");
-    } else if (ext == "mha" || ext == "mhd") {
-        if (!TextHeader(head.substr(0, std::min<std::size_t>(head.size(), 64)))) {
-            refuse("a MetaImage text header");
+        return;
+    }
+    switch (format->format) {
+        case io::VolumeFormat::kNifti: {
+            if (ext == "img") return;  // an Analyze pair's voxels: any bytes
+            if (head.size() < 4) return;
+            const auto le = U32(head, 0, false), be = U32(head, 0, true);
+            if (le != 348 && le != 540 && be != 348 && be != 540) {
+                refuse("a NIfTI or Analyze header");
+            }
+            return;
         }
-    } else if (ext == "vti") {
-        std::size_t i = 0;
-        if (head.substr(0, 3) == "\xEF\xBB\xBF") i = 3;
-        while (i < head.size() && std::isspace(static_cast<unsigned char>(head[i]))) ++i;
-        if (i < head.size() && head[i] != '<') refuse("VTK XML");
-    } else if (ext != "img") {
-        Fail(ErrorCode::kInvalidArgument,
-             "upload '" + shown + "': no reader for '." + Excerpt(ext, 20) +
-                 "' files; upload .nii/.nii.gz/.hdr, .mha/.mhd, .vti or .dcm.");
+        case io::VolumeFormat::kDicom: {
+            if (head.size() < kUploadHeadBytes) return;
+            const bool preamble = head.substr(128, 4) == "DICM";
+            const auto g = static_cast<unsigned char>(head[0]);
+            const bool bare = (g == 0x02 || g == 0x08) && head[1] == 0;  // no preamble
+            if (!preamble && !bare) refuse("DICOM (no \"DICM\" at byte 128)");
+            return;
+        }
+        case io::VolumeFormat::kMetaImage:
+            if (!TextHeader(head.substr(0, std::min<std::size_t>(head.size(), 64)))) {
+                refuse("a MetaImage text header");
+            }
+            return;
+        case io::VolumeFormat::kVti: {
+            std::size_t i = 0;
+            if (head.substr(0, 3) == "\xEF\xBB\xBF") i = 3;
+            while (i < head.size() && std::isspace(static_cast<unsigned char>(head[i]))) ++i;
+            if (i < head.size() && head[i] != '<') refuse("VTK XML");
+            return;
+        }
+        case io::VolumeFormat::kRaw:
+            return;  // refused above
     }
 }
 

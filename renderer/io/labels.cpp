@@ -8,6 +8,7 @@
 #include <map>
 
 #include "renderer/error.h"
+#include "renderer/io/formats.h"
 
 namespace surlens::io {
 
@@ -281,10 +282,10 @@ LabelSidecars FindLabelSidecars(const fs::path& volume_file) {
     } else {
         stems.push_back(file);
     }
-    for (const char* ext : {".nii.gz", ".hdr.gz", ".img.gz", ".nii", ".hdr", ".img", ".mha", ".mhd",
-                            ".vti", ".raw"}) {
-        if (EndsWith(lower, ext) && lower.size() > std::char_traits<char>::length(ext)) {
-            stems.push_back(file.substr(0, file.size() - std::char_traits<char>::length(ext)));
+    for (const VolumeExtension& e : kVolumeExtensions) {
+        const std::string ext = std::string(".") + e.ext;
+        if (EndsWith(lower, ext) && lower.size() > ext.size()) {
+            stems.push_back(file.substr(0, file.size() - ext.size()));
             break;
         }
     }

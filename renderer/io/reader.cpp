@@ -1,6 +1,7 @@
 #include "renderer/io/reader.h"
 
 #include "renderer/error.h"
+#include "renderer/io/formats.h"
 #include "renderer/io/labels.h"
 #include "renderer/io/source.h"
 
@@ -24,16 +25,23 @@ Volume ReadVolume(const fs::path& path, const ReadOptions& options) {
     };
     if (options.raw) return with_labels(ReadRaw(path, *options.raw, options));
     const std::string ext = LowerExtension(path);
-    if (ext == "nii" || ext == "nii.gz" || ext == "hdr" || ext == "img" || ext == "hdr.gz" ||
-        ext == "img.gz") {
-        return ReadNifti(path, options);
+    if (const VolumeExtension* e = FindVolumeExtension(ext)) {
+        switch (e->format) {
+            case VolumeFormat::kNifti:
+                return ReadNifti(path, options);
+            case VolumeFormat::kMetaImage:
+                return with_labels(ReadMetaImage(path, options));
+            case VolumeFormat::kVti:
+                return with_labels(ReadVti(path, options));
+            case VolumeFormat::kDicom:
+                return ReadDicomSeries(path, options);
+            case VolumeFormat::kRaw:
+                break;  // only with a header (options.raw, above)
+        }
     }
-    if (ext == "mha" || ext == "mhd") return with_labels(ReadMetaImage(path, options));
-    if (ext == "vti") return with_labels(ReadVti(path, options));
-    if (ext == "dcm" || ext == "ima" || ext.empty()) return ReadDicomSeries(path, options);
-    Fail(ErrorCode::kInvalidArgument,
-         path.string() + ": unknown volume format '." + ext +
-             "'; use .nii/.nii.gz/.hdr, .mha/.mhd, .vti, a DICOM folder, or raw with a header.");
+    Fail(ErrorCode::kInvalidArgument, path.string() + ": unknown volume format '." + ext +
+                                          "'; use " + kReadableExtensions +
+                                          ", a DICOM folder, or raw with a header.");
 }
 
 }  // namespace surlens::io

@@ -7,6 +7,7 @@
 #include <cstring>
 
 #include "renderer/error.h"
+#include "renderer/io/formats.h"
 
 namespace surlens::io {
 
@@ -323,9 +324,8 @@ std::string LowerExtension(const fs::path& path) {
     if (dot == std::string::npos) return "";
     std::string ext = name.substr(dot + 1);
     // Keep only the known compound suffix; "a.b.nii.gz" -> "nii.gz".
-    for (const char* known :
-         {"nii.gz", "hdr.gz", "img.gz", "vti", "mha", "mhd", "nii", "hdr", "img", "raw"}) {
-        const std::string k(known);
+    for (const VolumeExtension& e : kVolumeExtensions) {
+        const std::string k(e.ext);
         if (ext.size() >= k.size() && ext.compare(ext.size() - k.size(), k.size(), k) == 0 &&
             (ext.size() == k.size() || ext[ext.size() - k.size() - 1] == '.')) {
             return k;
