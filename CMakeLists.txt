@@ -61,6 +61,12 @@ if(TARGET surlens_cuda)
 endif()
 
 add_subdirectory(renderer/cli)
+# Scenes, phantoms and samplers shared by the tests and the benchmarks (tests/support/,
+# header-only), so that neither includes the other's files.
+add_library(surlens_test_support INTERFACE)
+add_library(SurLens::test_support ALIAS surlens_test_support)
+target_include_directories(surlens_test_support INTERFACE ${PROJECT_SOURCE_DIR})
+target_link_libraries(surlens_test_support INTERFACE SurLens::renderer)
 add_subdirectory(bench)
 
 option(SURLENS_BUILD_SERVER "Build the daemon (needs gRPC, Protobuf and Boost)" ON)

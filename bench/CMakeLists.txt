@@ -10,7 +10,8 @@ endif()
 
 # The speed/accuracy grid: results.csv + speed_accuracy.svg (docs/ACCURACY.md).
 add_executable(surlens-bench surlens_bench.cpp)
-target_link_libraries(surlens-bench PRIVATE SurLens::backends SurLens::warnings SurLens::fast)
+target_link_libraries(surlens-bench PRIVATE SurLens::backends SurLens::test_support SurLens::warnings
+                                            SurLens::fast)
 
 # surlens-loadgen: a load generator for the daemon's /ws (docs/PROTOCOL.md). It speaks the wire
 # protocol with Beast and Boost.JSON (header-only) and links neither the server nor the protos.

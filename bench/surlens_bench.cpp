@@ -29,8 +29,8 @@
 #include <tuple>
 #include <vector>
 
-#include "bench/hw_trilinear.h"
-#include "bench/scenes.h"
+#include "tests/support/hw_trilinear.h"
+#include "tests/support/scenes.h"
 #include "bench/svg.h"
 #include "renderer/calibration.h"
 #include "renderer/cpu_renderer.h"

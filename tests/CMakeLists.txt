@@ -6,7 +6,8 @@ set(SURLENS_DATA_DIR ${PROJECT_SOURCE_DIR}/data CACHE PATH "Folder with the demo
 
 function(surlens_add_test name)
   add_executable(${name} ${ARGN})
-  target_link_libraries(${name} PRIVATE SurLens::backends SurLens::warnings GTest::gtest_main)
+  target_link_libraries(${name} PRIVATE SurLens::backends SurLens::test_support SurLens::warnings
+                                        GTest::gtest_main)
   target_compile_definitions(${name} PRIVATE
     SURLENS_DATA_DIR="${SURLENS_DATA_DIR}"
     SURLENS_SOURCE_DIR="${PROJECT_SOURCE_DIR}"

@@ -10,45 +10,19 @@
 #include <cmath>
 
 #include "renderer/error.h"
+#include "tests/support/phantoms.h"
 
 namespace surlens {
 namespace {
 
-// n x n x n floats, spacing (sx, sy, sz), centred at the origin: value = R - |p| + 0.5 clamped to
-// [0, 1] (0.5 on the sphere of radius R mm).
-std::shared_ptr<Volume> Sphere(int n, double R, Vec3d spacing = {1, 1, 1}) {
-    auto v = std::make_shared<Volume>();
-    v->dims = {n, n, n};
-    v->spacing = spacing;
-    for (int a = 0; a < 3; ++a) v->origin[a] = -(n - 1) / 2.0 * spacing[a];
-    v->type = ScalarType::kF32;
-    v->data.assign(v->ByteCount(), 0);
-    float* p = reinterpret_cast<float*>(v->data.data());
-    for (int k = 0; k < n; ++k)
-        for (int j = 0; j < n; ++j)
-            for (int i = 0; i < n; ++i) {
-                const double x = v->origin[0] + i * spacing[0], y = v->origin[1] + j * spacing[1],
-                             z = v->origin[2] + k * spacing[2];
-                const double r = std::sqrt(x * x + y * y + z * z);
-                p[i + n * (j + n * k)] = static_cast<float>(std::clamp(R - r + 0.5, 0.0, 1.0));
-            }
-    return v;
-}
-
-TransferFunction White(double threshold, double a) {
-    TransferFunction tf;
-    tf.name = "step";
-    tf.colour = {{0, 1, 1, 1}, {1, 1, 1, 1}};
-    tf.opacity = {{threshold - 1e-4, 0}, {threshold, a}, {1e6, a}};
-    tf.shade = false;
-    return tf;
-}
+using test::SphereVolume;
+using test::StepTf;
 
 // Looking along +y (anterior to posterior) from y = -300 mm.
 Scene SceneOf(std::shared_ptr<Volume> v, BlendMode mode, bool ortho) {
     Scene s;
     s.volume = std::move(v);
-    s.tf = White(0.5, 0.9);
+    s.tf = StepTf(0.5, 0.9);
     s.width = s.height = 200;
     s.camera.orthographic = ortho;
     s.camera.focal_point = {0, 0, 0};
@@ -67,7 +41,7 @@ TEST(Pick, IsosurfaceLandsOnTheAnalyticSphere) {
     const double R = 20;
     for (const Vec3d spacing : {Vec3d{1, 1, 1}, Vec3d{0.6, 1.0, 2.5}}) {
         for (const bool ortho : {true, false}) {
-            const Scene s = SceneOf(Sphere(spacing[2] > 2 ? 64 : 56, R, spacing),
+            const Scene s = SceneOf(SphereVolume(spacing[2] > 2 ? 64 : 56, R, spacing),
                                     BlendMode::kIsosurface, ortho);
             const double half_voxel = 0.5 * *std::max_element(spacing.begin(), spacing.end());
             int hits = 0;
@@ -77,7 +51,8 @@ TEST(Pick, IsosurfaceLandsOnTheAnalyticSphere) {
                                        {130.5, 60.25},
                                        {100.0, 45.0}}) {
                 const PickResult r = Pick(s, x, y);
-                ASSERT_TRUE(r.hit) << x << "," << y << " ortho " << ortho << " spacing z " << spacing[2];
+                ASSERT_TRUE(r.hit)
+                    << x << "," << y << " ortho " << ortho << " spacing z " << spacing[2];
                 ++hits;
                 EXPECT_NEAR(Radius(r.point), R, half_voxel)
                     << "pixel " << x << "," << y << " ortho " << ortho << " spacing " << spacing[0]
@@ -99,22 +74,22 @@ TEST(Pick, IsosurfaceLandsOnTheAnalyticSphere) {
 }
 
 TEST(Pick, MissesSayWhereNothingIsShown) {
-    const Scene s = SceneOf(Sphere(56, 20), BlendMode::kIsosurface, true);
+    const Scene s = SceneOf(SphereVolume(56, 20), BlendMode::kIsosurface, true);
     // A corner pixel: the ray passes the sphere inside the volume's box, or misses the box.
     EXPECT_FALSE(Pick(s, 2, 2).hit);
-    Scene dvr = SceneOf(Sphere(56, 20), BlendMode::kComposite, true);
-    dvr.tf = White(2.0, 0.9);  // nothing reaches the threshold: fully transparent
+    Scene dvr = SceneOf(SphereVolume(56, 20), BlendMode::kComposite, true);
+    dvr.tf = StepTf(2.0, 0.9);  // nothing reaches the threshold: fully transparent
     EXPECT_FALSE(Pick(dvr, 100, 100).hit);
 }
 
 TEST(Pick, MipPicksTheBrightVoxel) {
-    auto v = Sphere(41, 5);  // a small dim ball...
+    auto v = SphereVolume(41, 5);  // a small dim ball...
     float* p = reinterpret_cast<float*>(v->data.data());
     const int n = 41;
     std::fill(p, p + n * n * n, 0.1f);
     p[20 + n * (27 + n * 20)] = 1.0f;  // ...and one bright voxel 7 mm behind the centre
     Scene s = SceneOf(v, BlendMode::kMip, true);
-    s.tf = White(0.0, 1.0);
+    s.tf = StepTf(0.0, 1.0);
     const PickResult r = Pick(s, 100, 100);
     ASSERT_TRUE(r.hit);
     EXPECT_NEAR(r.point[1], 7.0, 0.5);
@@ -126,10 +101,10 @@ TEST(Pick, MipPicksTheBrightVoxel) {
 TEST(Pick, DvrPicksWhereTheOpacityReachesAHalf) {
     // A uniform volume of opacity a per mm: along the ray, opacity 1 - (1 - a)^d reaches 0.5 at
     // d = ln 0.5 / ln(1 - a) mm behind the entry face.
-    auto v = Sphere(41, 100);  // R far beyond the box: every voxel is 1
+    auto v = SphereVolume(41, 100);  // R far beyond the box: every voxel is 1
     Scene s = SceneOf(v, BlendMode::kComposite, true);
     const double a = 0.1;
-    s.tf = White(0.5, a);
+    s.tf = StepTf(0.5, a);
     const PickResult r = Pick(s, 100, 100);
     ASSERT_TRUE(r.hit);
     const double entry = -20;  // the box's front face (voxel centres at -20..20)
@@ -139,7 +114,7 @@ TEST(Pick, DvrPicksWhereTheOpacityReachesAHalf) {
 }
 
 TEST(Pick, RefusesPixelsOutsideTheFrame) {
-    const Scene s = SceneOf(Sphere(24, 8), BlendMode::kIsosurface, true);
+    const Scene s = SceneOf(SphereVolume(24, 8), BlendMode::kIsosurface, true);
     for (const auto& [x, y] : {std::pair{-1.0, 5.0}, {5.0, 201.0}, {NAN, 3.0}}) {
         try {
             (void)Pick(s, x, y);

@@ -9,6 +9,7 @@
 #include "renderer/cpu_renderer.h"
 #include "renderer/error.h"
 #include "renderer/frame_plan.h"
+#include "tests/support/phantoms.h"
 
 namespace surlens {
 namespace {
@@ -29,15 +30,7 @@ void SetF32(Volume& v, int i, int j, int k, float value) {
     p[i + v.dims[0] * (j + v.dims[1] * k)] = value;
 }
 
-// Unshaded white medium whose opacity per mm is `a` at and above `threshold`, 0 below.
-TransferFunction StepTf(double threshold, double a) {
-    TransferFunction tf;
-    tf.name = "step";
-    tf.colour = {{0, 1, 1, 1}, {1, 1, 1, 1}};
-    tf.opacity = {{threshold - 1e-4, 0}, {threshold, a}, {1e6, a}};
-    tf.shade = false;
-    return tf;
-}
+using test::StepTf;
 
 Camera OrthoAlongY(const Volume& v, double half_height) {
     Camera c;
@@ -87,18 +80,7 @@ TEST(ClosedForm, ConstantExtinctionBoxTransmittanceIsExact) {
 }
 
 // Sphere of radius R (mm) as a clamped distance ramp, 0.5 at r = R.
-std::shared_ptr<Volume> SpherePhantom(int n, double R) {
-    auto v = MakeVolume(n);
-    const double c = (n - 1) / 2.0;
-    for (int k = 0; k < n; ++k)
-        for (int j = 0; j < n; ++j)
-            for (int i = 0; i < n; ++i) {
-                const double r =
-                    std::sqrt((i - c) * (i - c) + (j - c) * (j - c) + (k - c) * (k - c));
-                SetF32(*v, i, j, k, static_cast<float>(std::clamp(R - r + 0.5, 0.0, 1.0)));
-            }
-    return v;
-}
+std::shared_ptr<Volume> SpherePhantom(int n, double R) { return test::SphereVolume(n, R); }
 
 double SphereMaxError(CpuRenderer& r, const std::shared_ptr<Volume>& v, double R, Quality q,
                       double step) {

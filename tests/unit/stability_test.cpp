@@ -13,8 +13,8 @@
 #include <random>
 #include <string>
 
-#include "bench/hw_trilinear.h"
-#include "bench/scenes.h"
+#include "tests/support/hw_trilinear.h"
+#include "tests/support/scenes.h"
 #include "renderer/calibration.h"
 #include "renderer/cpu_renderer.h"
 #include "renderer/error.h"

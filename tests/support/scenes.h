@@ -143,7 +143,7 @@ inline std::shared_ptr<const Volume> SyntheticCt(const Volume& t1, const Volume&
     v->axes = t1.axes;
     v->type = ScalarType::kI16;
     v->modality = "CT";
-    v->description = "synthetic CT from Colin27 ch2.nii.gz + ch2bet.nii.gz (bench/scenes.h)";
+    v->description = "synthetic CT from Colin27 ch2.nii.gz + ch2bet.nii.gz (tests/support/scenes.h)";
     v->data.resize(v->ByteCount());
     auto* out = reinterpret_cast<std::int16_t*>(v->data.data());
     for (std::size_t i = 0; i < n; ++i)
