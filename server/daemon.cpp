@@ -13,7 +13,7 @@
 #include <sstream>
 #include <stdexcept>
 
-#include "server/core.h"
+#include "server/daemon_context.h"
 #include "server/dicom_scp.h"
 #include "server/listener.h"
 #include "server/pacs_client.h"
@@ -85,11 +85,11 @@ Daemon::~Daemon() {
 
 void Daemon::Start(std::ostream& out) {
     try {
-        core_ = std::make_unique<Core>(config_);
+        core_ = std::make_unique<DaemonContext>(config_);
     } catch (const Error& e) {
         throw std::runtime_error(std::string("renderer: ") + e.what());
     }
-    Core& core = *core_;
+    DaemonContext& core = *core_;
     for (const auto& p : core.root_problems) std::cerr << "surlens-server: warning: " << p << "\n";
     if (core.roots.roots().empty()) {
         std::cerr << "surlens-server: warning: no data root; LoadVolume will find nothing (give "
@@ -263,7 +263,7 @@ void Daemon::Start(std::ostream& out) {
 bool Daemon::Drain(std::ostream& log) {
     if (drained_ || !core_) return true;
     drained_ = true;
-    Core& core = *core_;
+    DaemonContext& core = *core_;
     core.draining = true;
     if (grpc_) grpc_->GetHealthCheckService()->SetServingStatus(false);
     if (listener_) listener_->Stop();

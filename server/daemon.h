@@ -13,7 +13,7 @@
 
 namespace surlens::server {
 
-class Core;
+class DaemonContext;
 class DicomScp;
 class Listener;
 class SharedState;
@@ -45,7 +45,7 @@ class Daemon {
 
   private:
     Config config_;
-    std::unique_ptr<Core> core_;
+    std::unique_ptr<DaemonContext> core_;
     std::unique_ptr<DicomScp> dicom_;
     std::unique_ptr<VolumeServiceImpl> volume_service_;
     std::unique_ptr<RenderServiceImpl> render_service_;

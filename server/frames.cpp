@@ -23,7 +23,7 @@ Quality FinalQuality(const pb::Scene& scene) {
                                                                : Quality::kStill;
 }
 
-pb::PickReply PickScene(Core& core, const pb::PickRequest& req) {
+pb::PickReply PickScene(DaemonContext& core, const pb::PickRequest& req) {
     CheckScene(req.scene(), core.store, core.limits);
     if (!std::isfinite(req.x()) || !std::isfinite(req.y())) {
         Fail(ErrorCode::kInvalidArgument, "pick: x and y must be finite (frame pixels).");
@@ -45,7 +45,7 @@ pb::PickReply PickScene(Core& core, const pb::PickRequest& req) {
     return out;
 }
 
-pb::Frame RenderSceneFrame(Core& core, const pb::Scene& scene, Quality quality,
+pb::Frame RenderSceneFrame(DaemonContext& core, const pb::Scene& scene, Quality quality,
                            std::uint64_t update_id, Clock::time_point since, bool preview,
                            const LinkFit* fit) {
     if (preview) quality = Quality::kInteractive;
@@ -104,8 +104,8 @@ std::string SlicePaneName(const pb::SliceRequest& slice) {
     }
 }
 
-pb::Frame RenderSliceFrame(Core& core, const pb::SliceRequest& req, std::uint64_t update_id,
-                           Clock::time_point since) {
+pb::Frame RenderSliceFrame(DaemonContext& core, const pb::SliceRequest& req,
+                           std::uint64_t update_id, Clock::time_point since) {
     const SliceJob job = SliceFromProto(req, core.store, core.limits);
     const auto t0 = Clock::now();
     const LabelColours* overlay = job.labels ? &job.colours : nullptr;

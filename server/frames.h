@@ -5,7 +5,7 @@
 #include <cstdint>
 #include <string>
 
-#include "server/core.h"
+#include "server/daemon_context.h"
 
 namespace surlens::server {
 
@@ -21,18 +21,18 @@ struct LinkFit {
     double resolution_scale = 0;
     double link_mbit = 0;
 };
-pb::Frame RenderSceneFrame(Core& core, const pb::Scene& scene, Quality quality,
+pb::Frame RenderSceneFrame(DaemonContext& core, const pb::Scene& scene, Quality quality,
                            std::uint64_t update_id, Clock::time_point since, bool preview = false,
                            const LinkFit* fit = nullptr);
 
 // Slices are always lossless PNG. The frame's pane is the request's pane, or the orientation's
 // name ("axial", "coronal", "sagittal", "oblique") when empty.
-pb::Frame RenderSliceFrame(Core& core, const pb::SliceRequest& slice, std::uint64_t update_id,
-                           Clock::time_point since);
+pb::Frame RenderSliceFrame(DaemonContext& core, const pb::SliceRequest& slice,
+                           std::uint64_t update_id, Clock::time_point since);
 
 // Answers a pick (the point a pixel of the scene's frame shows: renderer/pick.h) from the scene's
 // voxels, on the calling thread. Checks the request as a Render would (CheckScene) first.
-pb::PickReply PickScene(Core& core, const pb::PickRequest& req);
+pb::PickReply PickScene(DaemonContext& core, const pb::PickRequest& req);
 
 // The pane name a slice request's frames carry.
 std::string SlicePaneName(const pb::SliceRequest& slice);

@@ -29,7 +29,7 @@ std::string PeerAddress(const grpc::CallbackServerContext* ctx) {
     return peer;
 }
 
-ApiStatus AdmitCall(Core& core, const grpc::CallbackServerContext* ctx) {
+ApiStatus AdmitCall(DaemonContext& core, const grpc::CallbackServerContext* ctx) {
     return core.Count(core.Admit(AuthorizationOf(ctx)));
 }
 
@@ -37,7 +37,7 @@ const ApiStatus kJobQueueFull{grpc::StatusCode::RESOURCE_EXHAUSTED,
                               "the daemon's job queue is full (loads, uploads, searches); retry "
                               "shortly."};
 
-void FinishWithCurrentException(Core& core, grpc::ServerUnaryReactor* reactor) {
+void FinishWithCurrentException(DaemonContext& core, grpc::ServerUnaryReactor* reactor) {
     reactor->Finish(core.Count(StatusOf(std::current_exception())).ToGrpc());
 }
 

@@ -10,7 +10,7 @@
 #include <optional>
 #include <string_view>
 
-#include "server/core.h"
+#include "server/daemon_context.h"
 
 namespace surlens::server {
 
@@ -22,10 +22,10 @@ std::string_view AuthorizationOf(const grpc::CallbackServerContext* ctx);
 std::string PeerAddress(const grpc::CallbackServerContext* ctx);
 
 // OK, or UNAVAILABLE (draining) / UNAUTHENTICATED (counted in /metrics).
-ApiStatus AdmitCall(Core& core, const grpc::CallbackServerContext* ctx);
+ApiStatus AdmitCall(DaemonContext& core, const grpc::CallbackServerContext* ctx);
 
 // Finishes a unary reactor with the status of the exception being handled (counted).
-void FinishWithCurrentException(Core& core, grpc::ServerUnaryReactor* reactor);
+void FinishWithCurrentException(DaemonContext& core, grpc::ServerUnaryReactor* reactor);
 
 // The answer when the job pool (loads, uploads, folder listings, PACS searches) is full.
 extern const ApiStatus kJobQueueFull;
@@ -34,7 +34,8 @@ extern const ApiStatus kJobQueueFull;
 // call (AdmitCall), then runs `work()` there, which fills the response or throws, and finishes
 // with OK or the exception's status; a full queue is kJobQueueFull (all counted in /metrics).
 template <typename Work>
-grpc::ServerUnaryReactor* UnaryOnJobPool(Core& core, grpc::CallbackServerContext* ctx, Work work) {
+grpc::ServerUnaryReactor* UnaryOnJobPool(DaemonContext& core, grpc::CallbackServerContext* ctx,
+                                         Work work) {
     auto* reactor = ctx->DefaultReactor();
     const ApiStatus admitted = AdmitCall(core, ctx);
     if (!admitted.ok()) {
@@ -61,7 +62,7 @@ grpc::ServerUnaryReactor* UnaryOnJobPool(Core& core, grpc::CallbackServerContext
 template <typename T>
 class QueuedWriter : public grpc::ServerWriteReactor<T> {
   public:
-    explicit QueuedWriter(Core& core) : core_(core) {}
+    explicit QueuedWriter(DaemonContext& core) : core_(core) {}
 
     void Push(T message) {
         std::lock_guard<std::mutex> lock(mutex_);
@@ -83,7 +84,7 @@ class QueuedWriter : public grpc::ServerWriteReactor<T> {
     }
 
   protected:
-    Core& core_;
+    DaemonContext& core_;
 
   private:
     void WriteNextLocked() {

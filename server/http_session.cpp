@@ -119,7 +119,7 @@ void HttpSession<Stream>::OnRead(beast::error_code ec, std::size_t) {
         return;  // timeout, reset, TLS failure: nothing to answer
     }
     auto& req = parser_->get();
-    Core& core = state_->core();
+    DaemonContext& core = state_->core();
     const std::string path = PathOf(req.target());
 
     if (websocket::is_upgrade(req)) {
@@ -219,7 +219,7 @@ void HttpSession<Stream>::SendApiError(http::status status, const ApiStatus& s) 
 template <class Stream>
 void HttpSession<Stream>::Api(const std::string& path) {
     auto& req = parser_->get();
-    Core& core = state_->core();
+    DaemonContext& core = state_->core();
     const auto id = MeshRouteId(path);
     if (!id) {
         return SendApiError(http::status::not_found,
@@ -265,20 +265,21 @@ void HttpSession<Stream>::Api(const std::string& path) {
     beast::get_lowest_layer(stream_).expires_never();
     auto self = this->shared_from_this();
     auto executor = stream_.get_executor();
-    Core* c = &core;
-    const bool queued = core.SubmitMesh([self, executor, c, mreq, filename](Core::MeshSlot& slot) {
-        MeshFile file;
-        ApiStatus status;
-        try {
-            file = RunMeshJob(*c, mreq, MeshApi::kHttp);
-        } catch (...) {
-            status = c->Count(StatusOf(std::current_exception()));
-        }
-        slot.Release();  // before the answer: a client may ask again as soon as it has it
-        net::post(executor, [self, file = std::move(file), status, filename]() mutable {
-            self->SendMesh(std::move(file), status, filename);
+    DaemonContext* c = &core;
+    const bool queued =
+        core.SubmitMesh([self, executor, c, mreq, filename](DaemonContext::MeshSlot& slot) {
+            MeshFile file;
+            ApiStatus status;
+            try {
+                file = RunMeshJob(*c, mreq, MeshApi::kHttp);
+            } catch (...) {
+                status = c->Count(StatusOf(std::current_exception()));
+            }
+            slot.Release();  // before the answer: a client may ask again as soon as it has it
+            net::post(executor, [self, file = std::move(file), status, filename]() mutable {
+                self->SendMesh(std::move(file), status, filename);
+            });
         });
-    });
     if (!queued) {
         // Busy is worth a retry (503 + Retry-After), unlike a mesh over the limits (507).
         return SendApiError(http::status::service_unavailable, core.Count(MeshRefusal(core)));

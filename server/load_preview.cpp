@@ -70,7 +70,7 @@ void CheckPreviewSize(const pb::LoadVolumeRequest& req) {
     }
 }
 
-SeriesPreviewer::SeriesPreviewer(Core& core, std::filesystem::path series_dir,
+SeriesPreviewer::SeriesPreviewer(DaemonContext& core, std::filesystem::path series_dir,
                                  std::string series_uid, int width, int height,
                                  std::int64_t expected, PreviewFn send)
     : core_(core),

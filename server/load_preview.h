@@ -14,7 +14,7 @@
 #include <functional>
 #include <string>
 
-#include "server/core.h"
+#include "server/daemon_context.h"
 #include "surlens/v1/surlens.pb.h"
 
 namespace surlens::server {
@@ -39,8 +39,8 @@ class SeriesPreviewer {
   public:
     // Renders nothing unless width and height are positive and `send` is set. `expected`: the
     // images the PACS lists for the series (frames the preview as the whole series).
-    SeriesPreviewer(Core& core, std::filesystem::path series_dir, std::string series_uid, int width,
-                    int height, std::int64_t expected, PreviewFn send);
+    SeriesPreviewer(DaemonContext& core, std::filesystem::path series_dir, std::string series_uid,
+                    int width, int height, std::int64_t expected, PreviewFn send);
 
     // The retrieve's progress: `received` images archived so far, `fraction` the load's own.
     // Makes and sends a preview when one is due. Never throws: a preview that cannot be made (too
@@ -52,7 +52,7 @@ class SeriesPreviewer {
   private:
     void Make(std::int64_t received, double fraction);
 
-    Core& core_;
+    DaemonContext& core_;
     const std::filesystem::path dir_;
     const std::string series_;
     const int width_, height_;

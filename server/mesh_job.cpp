@@ -83,7 +83,7 @@ void MeshFile::Remove() {
     path.clear();
 }
 
-MeshFile RunMeshJob(Core& core, const pb::ExtractMeshRequest& req, MeshApi api,
+MeshFile RunMeshJob(DaemonContext& core, const pb::ExtractMeshRequest& req, MeshApi api,
                     const std::function<bool()>& cancelled) {
     const auto t0 = Clock::now();
     const bool http = api == MeshApi::kHttp;
@@ -157,7 +157,7 @@ MeshFile RunMeshJob(Core& core, const pb::ExtractMeshRequest& req, MeshApi api,
     }
 }
 
-ApiStatus MeshRefusal(const Core& core) {
+ApiStatus MeshRefusal(const DaemonContext& core) {
     if (core.draining) {
         return {grpc::StatusCode::UNAVAILABLE,
                 "the daemon is shutting down; retry once it has restarted."};

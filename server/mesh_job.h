@@ -1,7 +1,7 @@
 // The one mesh pipeline behind MeshService.ExtractMesh (gRPC) and POST /api/v1/volumes/{id}/mesh
 // (HTTP): the request's checks, the voxels, extraction, largest component, smoothing,
 // decimation, statistics and the file, written to the store's temporary folder. Both APIs queue
-// it with Core::SubmitMesh and run it on a mesh worker, never on a gRPC or Asio thread.
+// it with DaemonContext::SubmitMesh and run it on a mesh worker, never on a gRPC or Asio thread.
 #pragma once
 
 #include <cstdint>
@@ -10,7 +10,7 @@
 #include <string>
 
 #include "renderer/mesh/mesh.h"
-#include "server/core.h"
+#include "server/daemon_context.h"
 
 namespace surlens::server {
 
@@ -44,12 +44,12 @@ enum class MeshApi { kGrpc, kHttp };
 // Runs the pipeline on the calling thread (a mesh worker). `cancelled`, when given, is asked
 // between the steps (a gRPC client that went away): the job then stops with CANCELLED. Throws
 // what the steps throw (surlens::Error, ApiError, std::bad_alloc); counts the job in /metrics.
-MeshFile RunMeshJob(Core& core, const pb::ExtractMeshRequest& req, MeshApi api,
+MeshFile RunMeshJob(DaemonContext& core, const pb::ExtractMeshRequest& req, MeshApi api,
                     const std::function<bool()>& cancelled = {});
 
-// Why Core::SubmitMesh said no (to a mesh or a movie): UNAVAILABLE while draining,
+// Why DaemonContext::SubmitMesh said no (to a mesh or a movie): UNAVAILABLE while draining,
 // RESOURCE_EXHAUSTED when busy.
-ApiStatus MeshRefusal(const Core& core);
+ApiStatus MeshRefusal(const DaemonContext& core);
 
 // A download name: the volume's name without its file extensions (or its description, or its
 // id's first 12 digits), "-iso" and the iso-value, the extension; only [A-Za-z0-9._-], e.g.

@@ -16,7 +16,8 @@ constexpr std::size_t kChunkBytes = 1u << 20;
 
 class MeshReactor final : public grpc::ServerWriteReactor<pb::MeshChunk> {
   public:
-    MeshReactor(Core& core, grpc::CallbackServerContext* ctx, const pb::ExtractMeshRequest* req)
+    MeshReactor(DaemonContext& core, grpc::CallbackServerContext* ctx,
+                const pb::ExtractMeshRequest* req)
         : core_(core), ctx_(ctx) {
         const ApiStatus s = AdmitCall(core_, ctx);
         if (!s.ok()) {
@@ -32,7 +33,7 @@ class MeshReactor final : public grpc::ServerWriteReactor<pb::MeshChunk> {
             return;
         }
         const bool queued =
-            core_.SubmitMesh([this, req](Core::MeshSlot& slot) { Extract(*req, slot); });
+            core_.SubmitMesh([this, req](DaemonContext::MeshSlot& slot) { Extract(*req, slot); });
         if (!queued) {
             finished_ = true;
             Finish(core_.Count(MeshRefusal(core_)).ToGrpc());
@@ -61,7 +62,7 @@ class MeshReactor final : public grpc::ServerWriteReactor<pb::MeshChunk> {
     }
 
   private:
-    void Extract(const pb::ExtractMeshRequest& req, Core::MeshSlot& slot) {
+    void Extract(const pb::ExtractMeshRequest& req, DaemonContext::MeshSlot& slot) {
         ApiStatus status;
         MeshFile file;
         try {
@@ -136,7 +137,7 @@ class MeshReactor final : public grpc::ServerWriteReactor<pb::MeshChunk> {
         file_.Remove();
     }
 
-    Core& core_;
+    DaemonContext& core_;
     grpc::CallbackServerContext* ctx_;
     std::mutex mutex_;
     pb::MeshChunk chunk_;

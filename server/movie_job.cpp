@@ -37,7 +37,7 @@ int EvenDown(int n) { return n - n % 2; }
 
 }  // namespace
 
-void CheckMovieRequest(const pb::MovieRequest& req, Core& core) {
+void CheckMovieRequest(const pb::MovieRequest& req, DaemonContext& core) {
     CheckEnums(req, "exportMovie");
     CheckScene(req.scene(), core.store, core.limits);
     const int frames = FramesOf(req), fps = FpsOf(req);
@@ -70,7 +70,7 @@ void CheckMovieRequest(const pb::MovieRequest& req, Core& core) {
     }
 }
 
-MovieFile RunMovieJob(Core& core, const pb::MovieRequest& req,
+MovieFile RunMovieJob(DaemonContext& core, const pb::MovieRequest& req,
                       const std::function<void(int, int)>& progress,
                       const std::function<bool()>& cancelled) {
     const auto t0 = std::chrono::steady_clock::now();

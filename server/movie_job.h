@@ -1,13 +1,13 @@
 // The one movie pipeline behind RenderService.ExportMovie (gRPC) and the WebSocket's exportMovie:
 // the request's checks, the camera turned about an axis through its focal point, each frame
 // rendered at still quality by the daemon's renderer and encoded into an MP4 (mp4_writer.h). Both
-// APIs queue it with Core::SubmitMesh (the pool of long jobs), never on a network thread.
+// APIs queue it with DaemonContext::SubmitMesh (the pool of long jobs), never on a network thread.
 #pragma once
 
 #include <functional>
 #include <string>
 
-#include "server/core.h"
+#include "server/daemon_context.h"
 
 namespace surlens::server {
 
@@ -27,11 +27,11 @@ struct MovieFile {
 
 // Checks what needs no voxels (the scene, frames, fps, axis, the pixel budget); throws ApiError /
 // surlens::Error. Called before queueing, so that a bad request never takes a slot.
-void CheckMovieRequest(const pb::MovieRequest& req, Core& core);
+void CheckMovieRequest(const pb::MovieRequest& req, DaemonContext& core);
 
 // Runs the pipeline on the calling thread (a long-job worker). `progress(done, frames)` is called
 // after each frame; `cancelled`, when given, is asked between frames (CANCELLED when true).
-MovieFile RunMovieJob(Core& core, const pb::MovieRequest& req,
+MovieFile RunMovieJob(DaemonContext& core, const pb::MovieRequest& req,
                       const std::function<void(int, int)>& progress,
                       const std::function<bool()>& cancelled = {});
 

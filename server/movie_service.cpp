@@ -49,7 +49,7 @@ grpc::ServerWriteReactor<pb::MovieChunk>* RenderServiceImpl::ExportMovie(
         return w;
     }
     // The request lives until the call finishes, which is not before Close.
-    const bool queued = core_.SubmitMesh([this, w, req](Core::MeshSlot& slot) {
+    const bool queued = core_.SubmitMesh([this, w, req](DaemonContext::MeshSlot& slot) {
         ApiStatus status;
         try {
             const MovieFile f = RunMovieJob(

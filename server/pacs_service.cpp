@@ -214,7 +214,7 @@ void AddPacsResults(PacsClient* pacs, pb::SearchSource src, Query query, Key key
 
 bool PatientFieldsAllowed(const Config& config) { return !config.token.empty(); }
 
-pb::SearchStudiesResponse SearchStudies(Core& core, const pb::SearchStudiesRequest& req) {
+pb::SearchStudiesResponse SearchStudies(DaemonContext& core, const pb::SearchStudiesRequest& req) {
     CheckSource(req.source());
     const bool allowed = PatientFieldsAllowed(core.config);
     if (!allowed && (!req.patient_name().empty() || !req.patient_id().empty() ||
@@ -286,7 +286,7 @@ pb::SearchStudiesResponse SearchStudies(Core& core, const pb::SearchStudiesReque
     return out;
 }
 
-pb::SearchSeriesResponse SearchSeries(Core& core, const pb::SearchSeriesRequest& req) {
+pb::SearchSeriesResponse SearchSeries(DaemonContext& core, const pb::SearchSeriesRequest& req) {
     CheckSource(req.source());
     const std::string& study = req.study_instance_uid();
     if (!IsDicomUid(study)) {
@@ -340,7 +340,8 @@ pb::SearchSeriesResponse SearchSeries(Core& core, const pb::SearchSeriesRequest&
     return out;
 }
 
-std::shared_ptr<const VolumeEntry> LoadRequested(Core& core, const pb::LoadVolumeRequest& req,
+std::shared_ptr<const VolumeEntry> LoadRequested(DaemonContext& core,
+                                                 const pb::LoadVolumeRequest& req,
                                                  const ProgressFn& progress,
                                                  const PreviewFn& preview) {
     CheckPreviewSize(req);

@@ -10,7 +10,7 @@
 
 #include <memory>
 
-#include "server/core.h"
+#include "server/daemon_context.h"
 #include "server/load_preview.h"
 #include "server/volume_ops.h"
 #include "surlens/v1/surlens.grpc.pb.h"
@@ -21,8 +21,8 @@ bool PatientFieldsAllowed(const Config& config);
 
 // Studies / series from the PACS and the archive, merged by UID. A PACS that does not answer is a
 // warning in the response when the archive may still answer (source ALL), an error otherwise.
-pb::SearchStudiesResponse SearchStudies(Core& core, const pb::SearchStudiesRequest& req);
-pb::SearchSeriesResponse SearchSeries(Core& core, const pb::SearchSeriesRequest& req);
+pb::SearchStudiesResponse SearchStudies(DaemonContext& core, const pb::SearchStudiesRequest& req);
+pb::SearchSeriesResponse SearchSeries(DaemonContext& core, const pb::SearchSeriesRequest& req);
 
 // LoadVolume for every caller: by path (LoadFromDataRoot) or, with `study_uid` set and `path`
 // empty, the archived series when complete (every image the PACS lists is there), else retrieved
@@ -31,13 +31,14 @@ pb::SearchSeriesResponse SearchSeries(Core& core, const pb::SearchSeriesRequest&
 // and a retry fetches the series again.
 // With preview_width/height set and `preview` given, a retrieve sends previews of the images
 // received so far through `preview` (server/load_preview.h).
-std::shared_ptr<const VolumeEntry> LoadRequested(Core& core, const pb::LoadVolumeRequest& req,
+std::shared_ptr<const VolumeEntry> LoadRequested(DaemonContext& core,
+                                                 const pb::LoadVolumeRequest& req,
                                                  const ProgressFn& progress = {},
                                                  const PreviewFn& preview = {});
 
 class PacsServiceImpl final : public pb::PacsService::CallbackService {
   public:
-    explicit PacsServiceImpl(Core& core) : core_(core) {}
+    explicit PacsServiceImpl(DaemonContext& core) : core_(core) {}
 
     grpc::ServerUnaryReactor* SearchStudies(grpc::CallbackServerContext* ctx,
                                             const pb::SearchStudiesRequest* req,
@@ -50,7 +51,7 @@ class PacsServiceImpl final : public pb::PacsService::CallbackService {
                                            pb::Thumbnail* resp) override;
 
   private:
-    Core& core_;
+    DaemonContext& core_;
 };
 
 }  // namespace surlens::server

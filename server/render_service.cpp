@@ -15,7 +15,7 @@ namespace {
 // writes gets the pending scene as a final still frame, then OK.
 class StreamReactor final : public grpc::ServerBidiReactor<pb::SceneUpdate, pb::Frame> {
   public:
-    StreamReactor(Core& core, grpc::CallbackServerContext* ctx) : core_(core) {
+    StreamReactor(DaemonContext& core, grpc::CallbackServerContext* ctx) : core_(core) {
         ApiStatus s = AdmitCall(core_, ctx);
         if (s.ok()) {
             try {
@@ -88,8 +88,8 @@ class StreamReactor final : public grpc::ServerBidiReactor<pb::SceneUpdate, pb::
         Finish(s.ToGrpc());
     }
 
-    Core& core_;
-    Core::SessionSlot slot_;
+    DaemonContext& core_;
+    DaemonContext::SessionSlot slot_;
     std::shared_ptr<ViewScheduler> scheduler_;
     pb::SceneUpdate in_;
     pb::Frame out_;

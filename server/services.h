@@ -5,14 +5,14 @@
 
 #include <grpcpp/grpcpp.h>
 
-#include "server/core.h"
+#include "server/daemon_context.h"
 #include "surlens/v1/surlens.grpc.pb.h"
 
 namespace surlens::server {
 
 class VolumeServiceImpl final : public pb::VolumeService::CallbackService {
   public:
-    explicit VolumeServiceImpl(Core& core) : core_(core) {}
+    explicit VolumeServiceImpl(DaemonContext& core) : core_(core) {}
 
     grpc::ServerUnaryReactor* LoadVolume(grpc::CallbackServerContext* ctx,
                                          const pb::LoadVolumeRequest* req,
@@ -35,12 +35,12 @@ class VolumeServiceImpl final : public pb::VolumeService::CallbackService {
                                          pb::ListSeriesResponse* resp) override;
 
   private:
-    Core& core_;
+    DaemonContext& core_;
 };
 
 class RenderServiceImpl final : public pb::RenderService::CallbackService {
   public:
-    explicit RenderServiceImpl(Core& core) : core_(core) {}
+    explicit RenderServiceImpl(DaemonContext& core) : core_(core) {}
 
     grpc::ServerUnaryReactor* Render(grpc::CallbackServerContext* ctx, const pb::RenderRequest* req,
                                      pb::Frame* resp) override;
@@ -56,18 +56,18 @@ class RenderServiceImpl final : public pb::RenderService::CallbackService {
         grpc::CallbackServerContext* ctx) override;
 
   private:
-    Core& core_;
+    DaemonContext& core_;
 };
 
 class MeshServiceImpl final : public pb::MeshService::CallbackService {
   public:
-    explicit MeshServiceImpl(Core& core) : core_(core) {}
+    explicit MeshServiceImpl(DaemonContext& core) : core_(core) {}
 
     grpc::ServerWriteReactor<pb::MeshChunk>* ExtractMesh(
         grpc::CallbackServerContext* ctx, const pb::ExtractMeshRequest* req) override;
 
   private:
-    Core& core_;
+    DaemonContext& core_;
 };
 
 }  // namespace surlens::server

@@ -10,7 +10,7 @@
 #include <unordered_map>
 #include <vector>
 
-#include "server/core.h"
+#include "server/daemon_context.h"
 
 namespace surlens::server {
 
@@ -27,9 +27,9 @@ class WsSessionBase : public std::enable_shared_from_this<WsSessionBase> {
 
 class SharedState {
   public:
-    SharedState(Core& core, boost::asio::ssl::context* tls) : core_(core), tls_(tls) {}
+    SharedState(DaemonContext& core, boost::asio::ssl::context* tls) : core_(core), tls_(tls) {}
 
-    Core& core() { return core_; }
+    DaemonContext& core() { return core_; }
     boost::asio::ssl::context* tls() { return tls_; }
 
     void Join(WsSessionBase* s);
@@ -56,7 +56,7 @@ class SharedState {
     std::string MetricsText() const;
 
   private:
-    Core& core_;
+    DaemonContext& core_;
     boost::asio::ssl::context* tls_;
     std::vector<std::string> own_origins_;      // normalised: scheme://host:port
     std::vector<std::string> allowed_origins_;  // --allow-origin, normalised where possible

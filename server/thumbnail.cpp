@@ -76,7 +76,7 @@ struct RenderSlot {
 
 // The volume made of the series: the one the archive assembled last, else the newest loaded one
 // whose DICOM identity names the series (a DICOM folder under a data root).
-std::shared_ptr<const VolumeEntry> SeriesVolume(Core& core, const std::string& study,
+std::shared_ptr<const VolumeEntry> SeriesVolume(DaemonContext& core, const std::string& study,
                                                 const std::string& series) {
     const std::string assembled = core.dicom_archive.AssembledId(study, series);
     if (!assembled.empty()) {
@@ -130,7 +130,7 @@ void SliceViewCamera(const Volume& v, pb::Camera* cam) {
 
 }  // namespace
 
-pb::Thumbnail MakeThumbnail(Core& core, const pb::ThumbnailRequest& req) {
+pb::Thumbnail MakeThumbnail(DaemonContext& core, const pb::ThumbnailRequest& req) {
     const std::string& study = req.study_instance_uid();
     const std::string& series = req.series_instance_uid();
     if (!IsDicomUid(study)) {

@@ -10,7 +10,7 @@
 // and size, so that reopening a study renders nothing.
 #pragma once
 
-#include "server/core.h"
+#include "server/daemon_context.h"
 
 namespace surlens::server {
 
@@ -22,6 +22,6 @@ constexpr std::size_t kThumbnailCacheEntries = 256;
 // The thumbnail of the request's series. INVALID_ARGUMENT for malformed UIDs or size; NOT_FOUND
 // for a series that is neither a volume, nor in the archive, nor on the PACS; the PACS's error
 // when it must be asked and cannot answer.
-pb::Thumbnail MakeThumbnail(Core& core, const pb::ThumbnailRequest& req);
+pb::Thumbnail MakeThumbnail(DaemonContext& core, const pb::ThumbnailRequest& req);
 
 }  // namespace surlens::server

@@ -28,10 +28,11 @@ constexpr double kLinkWindowS = 0.1;
 constexpr int kLinkCalmFrames = 3;
 }  // namespace
 
-ViewScheduler::ViewScheduler(Core& core, Options options, Hooks hooks)
+ViewScheduler::ViewScheduler(DaemonContext& core, Options options, Hooks hooks)
     : core_(core), options_(options), hooks_(std::move(hooks)), timer_(core.io) {}
 
-std::shared_ptr<ViewScheduler> ViewScheduler::Create(Core& core, Options options, Hooks hooks) {
+std::shared_ptr<ViewScheduler> ViewScheduler::Create(DaemonContext& core, Options options,
+                                                     Hooks hooks) {
     return std::make_shared<ViewScheduler>(core, options, std::move(hooks));
 }
 

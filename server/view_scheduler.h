@@ -30,7 +30,7 @@
 #include <optional>
 
 #include "renderer/cancel.h"
-#include "server/core.h"
+#include "server/daemon_context.h"
 #include "server/frames.h"
 
 namespace surlens::server {
@@ -69,7 +69,7 @@ class ViewScheduler : public std::enable_shared_from_this<ViewScheduler> {
         double link_target_fps = 0;        // 0: frames are never fitted to the link
     };
 
-    static std::shared_ptr<ViewScheduler> Create(Core& core, Options options, Hooks hooks);
+    static std::shared_ptr<ViewScheduler> Create(DaemonContext& core, Options options, Hooks hooks);
     static Options OptionsFor(const Config& c, bool still_frames);
 
     void Update(ViewRequest request);
@@ -78,7 +78,7 @@ class ViewScheduler : public std::enable_shared_from_this<ViewScheduler> {
     // After Close returns no hook runs any more (hooks running on other threads are waited for).
     void Close();
 
-    ViewScheduler(Core& core, Options options, Hooks hooks);
+    ViewScheduler(DaemonContext& core, Options options, Hooks hooks);
 
   private:
     struct Action {
@@ -100,7 +100,7 @@ class ViewScheduler : public std::enable_shared_from_this<ViewScheduler> {
     template <typename F>
     void CallHook(std::unique_lock<std::mutex>& lock, F&& f);
 
-    Core& core_;
+    DaemonContext& core_;
     const Options options_;
     Hooks hooks_;
     boost::asio::steady_timer timer_;

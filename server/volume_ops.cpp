@@ -38,7 +38,7 @@ void ReplaceAll(std::string* s, const std::string& from, const std::string& to) 
     Fail(e.code(), m);
 }
 
-std::shared_ptr<const VolumeEntry> Store(Core& core, Volume&& v, const std::string& name,
+std::shared_ptr<const VolumeEntry> Store(DaemonContext& core, Volume&& v, const std::string& name,
                                          const ProgressFn& progress,
                                          const std::string& frame_group = "") {
     if (progress) progress(0.7, "storing");
@@ -54,7 +54,7 @@ std::shared_ptr<const VolumeEntry> Store(Core& core, Volume&& v, const std::stri
     return r.entry;
 }
 
-io::ReadOptions OptionsFor(const Core& core) {
+io::ReadOptions OptionsFor(const DaemonContext& core) {
     io::ReadOptions o;
     o.limits.max_bytes = core.config.max_volume_bytes;
     return o;
@@ -134,7 +134,8 @@ void CheckUploadHead(const std::string& name, std::string_view head) {
     }
 }
 
-std::shared_ptr<const VolumeEntry> LoadFromDataRoot(Core& core, const pb::LoadVolumeRequest& req,
+std::shared_ptr<const VolumeEntry> LoadFromDataRoot(DaemonContext& core,
+                                                    const pb::LoadVolumeRequest& req,
                                                     const ProgressFn& progress) {
     const fs::path path = core.roots.Resolve(req.path());
     if (req.frame() < 0) {
@@ -195,7 +196,7 @@ std::shared_ptr<const VolumeEntry> LoadFromDataRoot(Core& core, const pb::LoadVo
     return answer;
 }
 
-void ListSeriesInDataRoot(Core& core, const pb::ListSeriesRequest& req,
+void ListSeriesInDataRoot(DaemonContext& core, const pb::ListSeriesRequest& req,
                           pb::ListSeriesResponse* out) {
     const fs::path path = core.roots.Resolve(req.path());
     std::vector<io::DicomSeriesInfo> list;
@@ -207,7 +208,7 @@ void ListSeriesInDataRoot(Core& core, const pb::ListSeriesRequest& req,
     for (const auto& s : list) ToProto(s, out->add_series());
 }
 
-std::shared_ptr<const VolumeEntry> LoadUploadedFile(Core& core, const fs::path& file,
+std::shared_ptr<const VolumeEntry> LoadUploadedFile(DaemonContext& core, const fs::path& file,
                                                     const std::string& name) {
     io::ReadOptions o = OptionsFor(core);
     o.label_sidecars = false;  // the spool folder holds other clients' files, not this one's tables
@@ -223,7 +224,7 @@ std::shared_ptr<const VolumeEntry> LoadUploadedFile(Core& core, const fs::path& 
     return Store(core, std::move(v), name, {});
 }
 
-std::shared_ptr<const VolumeEntry> LoadLocalFile(Core& core, const fs::path& file) {
+std::shared_ptr<const VolumeEntry> LoadLocalFile(DaemonContext& core, const fs::path& file) {
     Volume v = io::ReadVolume(file, OptionsFor(core));
     return Store(core, std::move(v), file.filename().string(), {});
 }

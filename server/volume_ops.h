@@ -8,7 +8,7 @@
 #include <string>
 #include <string_view>
 
-#include "server/core.h"
+#include "server/daemon_context.h"
 
 namespace surlens::server {
 
@@ -20,16 +20,18 @@ using ProgressFn = std::function<void(double fraction, const char* stage)>;
 // 4-D file's frames are each read and stored (the file read once per frame), grouped under frame
 // 0's content id (VolumeEntry::frame_group); the answer is the requested frame's entry.
 inline constexpr std::int64_t kMaxFramesPerLoad = 512;
-std::shared_ptr<const VolumeEntry> LoadFromDataRoot(Core& core, const pb::LoadVolumeRequest& req,
+std::shared_ptr<const VolumeEntry> LoadFromDataRoot(DaemonContext& core,
+                                                    const pb::LoadVolumeRequest& req,
                                                     const ProgressFn& progress = {});
 
 // The DICOM series of the request's path inside the data roots (NOT_FOUND otherwise).
-void ListSeriesInDataRoot(Core& core, const pb::ListSeriesRequest& req,
+void ListSeriesInDataRoot(DaemonContext& core, const pb::ListSeriesRequest& req,
                           pb::ListSeriesResponse* out);
 
 // Reads an uploaded file (a temporary file; its extension picks the reader) and stores it under
 // `name`. Messages name `name`, not the temporary file.
-std::shared_ptr<const VolumeEntry> LoadUploadedFile(Core& core, const std::filesystem::path& file,
+std::shared_ptr<const VolumeEntry> LoadUploadedFile(DaemonContext& core,
+                                                    const std::filesystem::path& file,
                                                     const std::string& name);
 
 // The bytes of an upload's start that CheckUploadHead looks at.
@@ -43,6 +45,7 @@ constexpr std::size_t kUploadHeadBytes = 132;
 void CheckUploadHead(const std::string& name, std::string_view head);
 
 // Reads any file the operator named (--demo) and stores it.
-std::shared_ptr<const VolumeEntry> LoadLocalFile(Core& core, const std::filesystem::path& file);
+std::shared_ptr<const VolumeEntry> LoadLocalFile(DaemonContext& core,
+                                                 const std::filesystem::path& file);
 
 }  // namespace surlens::server

@@ -17,7 +17,7 @@ namespace {
 // Client stream of file chunks -> a temporary file in the state folder -> the readers -> store.
 class UploadReactor final : public grpc::ServerReadReactor<pb::UploadVolumeChunk> {
   public:
-    UploadReactor(Core& core, grpc::CallbackServerContext* ctx, pb::VolumeInfo* resp)
+    UploadReactor(DaemonContext& core, grpc::CallbackServerContext* ctx, pb::VolumeInfo* resp)
         : core_(core), resp_(resp) {
         const ApiStatus s = AdmitCall(core_, ctx);
         if (!s.ok()) {
@@ -166,7 +166,7 @@ class UploadReactor final : public grpc::ServerReadReactor<pb::UploadVolumeChunk
         }
     }
 
-    Core& core_;
+    DaemonContext& core_;
     pb::VolumeInfo* resp_;
     pb::UploadVolumeChunk chunk_;
     std::string name_;

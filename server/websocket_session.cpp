@@ -338,37 +338,39 @@ void WebSocketSession<Stream>::Handle(const std::string& text) {
             return;
         }
         case pb::ClientMessage::kLoadVolume:
-            StartJob("loadVolume", [req = m.load_volume()](Core& core, const JobPost& post) {
-                auto entry = LoadRequested(
-                    core, req,
-                    [&post](double f, const char* stage) {
-                        if (std::string(stage) == "done") return;
-                        pb::ServerMessage p;
-                        p.mutable_progress()->set_fraction(f);
-                        p.mutable_progress()->set_stage(stage);
-                        post(std::move(p), false);
-                    },
-                    [&post](pb::LoadProgress&& preview) {
-                        pb::ServerMessage p;
-                        *p.mutable_progress() = std::move(preview);
-                        post(std::move(p), false);
-                    });
-                pb::ServerMessage done;
-                done.mutable_progress()->set_fraction(1.0);
-                done.mutable_progress()->set_stage("done");
-                ToProto(*entry, false, done.mutable_progress()->mutable_volume());
-                post(std::move(done), false);
-                pb::ServerMessage info;
-                ToProto(*entry, true, info.mutable_volume());
-                post(std::move(info), true);
-            });
+            StartJob("loadVolume",
+                     [req = m.load_volume()](DaemonContext& core, const JobPost& post) {
+                         auto entry = LoadRequested(
+                             core, req,
+                             [&post](double f, const char* stage) {
+                                 if (std::string(stage) == "done") return;
+                                 pb::ServerMessage p;
+                                 p.mutable_progress()->set_fraction(f);
+                                 p.mutable_progress()->set_stage(stage);
+                                 post(std::move(p), false);
+                             },
+                             [&post](pb::LoadProgress&& preview) {
+                                 pb::ServerMessage p;
+                                 *p.mutable_progress() = std::move(preview);
+                                 post(std::move(p), false);
+                             });
+                         pb::ServerMessage done;
+                         done.mutable_progress()->set_fraction(1.0);
+                         done.mutable_progress()->set_stage("done");
+                         ToProto(*entry, false, done.mutable_progress()->mutable_volume());
+                         post(std::move(done), false);
+                         pb::ServerMessage info;
+                         ToProto(*entry, true, info.mutable_volume());
+                         post(std::move(info), true);
+                     });
             return;
         case pb::ClientMessage::kListSeries:
-            StartJob("listSeries", [req = m.list_series()](Core& core, const JobPost& post) {
-                pb::ServerMessage out;
-                ListSeriesInDataRoot(core, req, out.mutable_series());
-                post(std::move(out), true);
-            });
+            StartJob("listSeries",
+                     [req = m.list_series()](DaemonContext& core, const JobPost& post) {
+                         pb::ServerMessage out;
+                         ListSeriesInDataRoot(core, req, out.mutable_series());
+                         post(std::move(out), true);
+                     });
             return;
         case pb::ClientMessage::kProbe:
             Probe(m.probe());
@@ -390,18 +392,20 @@ void WebSocketSession<Stream>::Handle(const std::string& text) {
             }
             return;
         case pb::ClientMessage::kSearchStudies:
-            StartJob("searchStudies", [req = m.search_studies()](Core& core, const JobPost& post) {
-                pb::ServerMessage out;
-                *out.mutable_study_results() = SearchStudies(core, req);
-                post(std::move(out), true);
-            });
+            StartJob("searchStudies",
+                     [req = m.search_studies()](DaemonContext& core, const JobPost& post) {
+                         pb::ServerMessage out;
+                         *out.mutable_study_results() = SearchStudies(core, req);
+                         post(std::move(out), true);
+                     });
             return;
         case pb::ClientMessage::kSearchSeries:
-            StartJob("searchSeries", [req = m.search_series()](Core& core, const JobPost& post) {
-                pb::ServerMessage out;
-                *out.mutable_series_results() = SearchSeries(core, req);
-                post(std::move(out), true);
-            });
+            StartJob("searchSeries",
+                     [req = m.search_series()](DaemonContext& core, const JobPost& post) {
+                         pb::ServerMessage out;
+                         *out.mutable_series_results() = SearchSeries(core, req);
+                         post(std::move(out), true);
+                     });
             return;
         case pb::ClientMessage::kThumbnail:
             ThumbnailJob(m.thumbnail());
@@ -484,7 +488,7 @@ void WebSocketSession<Stream>::ThumbnailJob(const pb::ThumbnailRequest& req) {
     }
     StartJob(
         "thumbnail",
-        [req, id](Core& core, const JobPost& post) {
+        [req, id](DaemonContext& core, const JobPost& post) {
             pb::ServerMessage out;
             try {
                 *out.mutable_thumbnail() = MakeThumbnail(core, req);
@@ -502,7 +506,7 @@ void WebSocketSession<Stream>::ThumbnailJob(const pb::ThumbnailRequest& req) {
 
 template <class Stream>
 void WebSocketSession<Stream>::StartJob(const char* what,
-                                        std::function<void(Core&, const JobPost&)> job,
+                                        std::function<void(DaemonContext&, const JobPost&)> job,
                                         bool thumbnail) {
     if (!thumbnail && loads_running_ >= kMaxLoadsPerSession) {
         SendError(core_.Count({grpc::StatusCode::RESOURCE_EXHAUSTED,
@@ -526,7 +530,7 @@ void WebSocketSession<Stream>::StartJob(const char* what,
             }
         });
     };
-    Core* core = &core_;
+    DaemonContext* core = &core_;
     const bool queued = core_.job_pool.Submit([core, job = std::move(job), post] {
         try {
             job(*core, post);
@@ -562,7 +566,7 @@ void WebSocketSession<Stream>::Probe(const pb::ProbeRequest& req) {
         SendError(core_.Count(StatusOf(std::current_exception())), req.request_id());
         return;
     }
-    Core* core = &core_;
+    DaemonContext* core = &core_;
     RunOnJobPool(req.request_id(), [core, req](pb::ServerMessage* out) {
         *out->mutable_probe() = ProbeReplyFor(req, *core->store.Get(req.volume_id()));
     });
@@ -574,7 +578,7 @@ void WebSocketSession<Stream>::RunOnJobPool(std::uint64_t request_id,
                                             int WebSocketSession::*running) {
     std::weak_ptr<WsSessionBase> weak = weak_from_this();
     auto executor = ws_.get_executor();
-    Core* core = &core_;
+    DaemonContext* core = &core_;
     const bool queued =
         core_.job_pool.Submit([core, request_id, work = std::move(work), weak, executor, running] {
             pb::ServerMessage out;
@@ -620,7 +624,7 @@ void WebSocketSession<Stream>::RoiStats(const pb::RoiStatsRequest& req) {
         SendError(core_.Count(StatusOf(std::current_exception())), req.request_id());
         return;
     }
-    Core* core = &core_;
+    DaemonContext* core = &core_;
     RunOnJobPool(
         req.request_id(),
         [core, req](pb::ServerMessage* out) {
@@ -648,9 +652,9 @@ void WebSocketSession<Stream>::ExportMovie(const pb::MovieRequest& req) {
     auto cancel = std::make_shared<std::atomic<bool>>(false);
     std::weak_ptr<WsSessionBase> weak = weak_from_this();
     auto executor = ws_.get_executor();
-    Core* core = &core_;
+    DaemonContext* core = &core_;
     const bool queued = core_.SubmitMesh([core, req, id, cancel, weak,
-                                          executor](Core::MeshSlot& slot) {
+                                          executor](DaemonContext::MeshSlot& slot) {
         // Posted to the session's strand; dropped once the session is gone.
         const auto to_session = [weak, executor](std::function<void(WebSocketSession&)> f) {
             net::post(executor, [weak, f = std::move(f)] {
@@ -712,7 +716,7 @@ void WebSocketSession<Stream>::Pick(const pb::PickRequest& req) {
             req.request_id());
         return;
     }
-    Core* core = &core_;
+    DaemonContext* core = &core_;
     RunOnJobPool(
         req.request_id(),
         [core, req](pb::ServerMessage* out) { *out->mutable_pick() = PickScene(*core, req); },

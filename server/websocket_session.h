@@ -75,7 +75,7 @@ class WebSocketSession final : public WsSessionBase {
     using JobPost = std::function<void(pb::ServerMessage, bool finished)>;
     // `thumbnail`: counted apart (kMaxThumbnailsPerSession), so that a panel's thumbnails never
     // hold up a load.
-    void StartJob(const char* what, std::function<void(Core&, const JobPost&)> job,
+    void StartJob(const char* what, std::function<void(DaemonContext&, const JobPost&)> job,
                   bool thumbnail = false);
     void ThumbnailJob(const pb::ThumbnailRequest& req);
     void Probe(const pb::ProbeRequest& req);
@@ -94,9 +94,10 @@ class WebSocketSession final : public WsSessionBase {
     beast::websocket::stream<Stream> ws_;
     beast::flat_buffer buffer_;
     std::shared_ptr<SharedState> state_;
-    Core& core_;
-    Core::SessionSlot slot_;
-    Core::SessionSlot hello_wait_;  // while unauthenticated: a place among those waiting for hello
+    DaemonContext& core_;
+    DaemonContext::SessionSlot slot_;
+    DaemonContext::SessionSlot
+        hello_wait_;  // while unauthenticated: a place among those waiting for hello
     std::string address_;
     net::steady_timer hello_deadline_;
     bool authed_ = false;

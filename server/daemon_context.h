@@ -30,13 +30,13 @@ using Clock = std::chrono::steady_clock;
 // canonical text, IPv4-mapped IPv6 addresses as IPv4 ("::ffff:10.0.0.1" -> "10.0.0.1").
 std::string ClientAddressKey(std::string_view ip);
 
-class Core {
+class DaemonContext {
   public:
     // Creates the renderer (throws kUnavailable for an unusable --backend) and the pools; the
     // store is opened by Daemon::Start.
-    explicit Core(Config config);
-    Core(const Core&) = delete;
-    Core& operator=(const Core&) = delete;
+    explicit DaemonContext(Config config);
+    DaemonContext(const DaemonContext&) = delete;
+    DaemonContext& operator=(const DaemonContext&) = delete;
 
     const Config config;
     const FrameLimits limits;
@@ -92,7 +92,7 @@ class Core {
     class SessionSlot {
       public:
         SessionSlot() = default;
-        SessionSlot(Core* core, std::string address, bool hello_wait = false)
+        SessionSlot(DaemonContext* core, std::string address, bool hello_wait = false)
             : core_(core), address_(std::move(address)), hello_wait_(hello_wait) {}
         SessionSlot(SessionSlot&& o) noexcept
             : core_(o.core_), address_(std::move(o.address_)), hello_wait_(o.hello_wait_) {
@@ -106,7 +106,7 @@ class Core {
         bool held() const { return core_ != nullptr; }
 
       private:
-        Core* core_ = nullptr;
+        DaemonContext* core_ = nullptr;
         std::string address_;
         bool hello_wait_ = false;  // an AcquireHelloWait place, not a session
     };

@@ -1,4 +1,4 @@
-#include "server/core.h"
+#include "server/daemon_context.h"
 
 #include <openssl/crypto.h>
 
@@ -31,7 +31,7 @@ std::string ClientAddressKey(std::string_view ip) {
     return a.to_string();
 }
 
-Core::Core(Config c)
+DaemonContext::DaemonContext(Config c)
     : config(std::move(c)),
       limits{config.max_width, config.max_height},
       roots(config.data_roots, &root_problems),
@@ -45,7 +45,7 @@ Core::Core(Config c)
       mesh_pool("mesh", config.mesh_workers,
                 static_cast<std::size_t>(config.mesh_workers + config.max_mesh_queue)) {}
 
-bool Core::SubmitMesh(std::function<void(MeshSlot&)> job) {
+bool DaemonContext::SubmitMesh(std::function<void(MeshSlot&)> job) {
     const int limit = config.mesh_workers + config.max_mesh_queue;
     int n = mesh_jobs_.load();
     for (;;) {
@@ -60,13 +60,13 @@ bool Core::SubmitMesh(std::function<void(MeshSlot&)> job) {
     return queued;
 }
 
-bool Core::BareTokenOk(std::string_view token) const {
+bool DaemonContext::BareTokenOk(std::string_view token) const {
     if (config.token.empty()) return true;
     if (token.size() != config.token.size()) return false;
     return CRYPTO_memcmp(token.data(), config.token.data(), token.size()) == 0;
 }
 
-bool Core::TokenOk(std::string_view authorization) const {
+bool DaemonContext::TokenOk(std::string_view authorization) const {
     if (config.token.empty()) return true;
     constexpr std::string_view kBearer = "Bearer ";
     if (authorization.size() < kBearer.size()) return false;
@@ -82,7 +82,7 @@ bool Core::TokenOk(std::string_view authorization) const {
     return BareTokenOk(token);
 }
 
-ApiStatus Core::Admit(std::string_view authorization) const {
+ApiStatus DaemonContext::Admit(std::string_view authorization) const {
     if (draining) {
         return {grpc::StatusCode::UNAVAILABLE,
                 "the daemon is shutting down; retry once it has restarted."};
@@ -97,12 +97,12 @@ ApiStatus Core::Admit(std::string_view authorization) const {
     return {};
 }
 
-ApiStatus Core::Count(ApiStatus s) {
+ApiStatus DaemonContext::Count(ApiStatus s) {
     if (!s.ok()) metrics.Error(StatusCodeName(s.code));
     return s;
 }
 
-Core::SessionSlot& Core::SessionSlot::operator=(SessionSlot&& o) noexcept {
+DaemonContext::SessionSlot& DaemonContext::SessionSlot::operator=(SessionSlot&& o) noexcept {
     if (this != &o) {
         Release();
         core_ = o.core_;
@@ -113,7 +113,7 @@ Core::SessionSlot& Core::SessionSlot::operator=(SessionSlot&& o) noexcept {
     return *this;
 }
 
-void Core::SessionSlot::Release() {
+void DaemonContext::SessionSlot::Release() {
     if (!core_) return;
     {
         std::lock_guard<std::mutex> lock(core_->sessions_mutex_);
@@ -127,7 +127,7 @@ void Core::SessionSlot::Release() {
     core_ = nullptr;
 }
 
-Core::SessionSlot Core::AcquireHelloWait(std::string_view address) {
+DaemonContext::SessionSlot DaemonContext::AcquireHelloWait(std::string_view address) {
     std::lock_guard<std::mutex> lock(sessions_mutex_);
     auto it = hello_waits_by_address_.find(address);
     const int mine = it == hello_waits_by_address_.end() ? 0 : it->second;
@@ -145,7 +145,7 @@ Core::SessionSlot Core::AcquireHelloWait(std::string_view address) {
     return SessionSlot(this, std::string(address), true);
 }
 
-Core::SessionSlot Core::AcquireSession(std::string_view address) {
+DaemonContext::SessionSlot DaemonContext::AcquireSession(std::string_view address) {
     if (draining) {
         Refuse(grpc::StatusCode::UNAVAILABLE,
                "the daemon is shutting down; retry once it has restarted.");
