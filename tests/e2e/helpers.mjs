@@ -346,3 +346,37 @@ export async function loadVolume(page, pathUnderRoot) {
         return s.state.volumeId !== v && s.info?.id === s.state.volumeId ? s.state.volumeId : null;
     }, before, 120000, `${pathUnderRoot} to open`);
 }
+
+// Writes an uncompressed 4-D NIfTI-1 file (.nii: the 348-byte header, 4 bytes of no extension,
+// then the voxels at vox_offset 352) of uint8 voxels: `dims` [ni, nj, nk, nt], `spacing` [x, y, z]
+// mm, `values(i, j, k, t)` each voxel. No qform or sform (codes 0): the daemon then places it by
+// the spacing alone, as NIfTI's "method 1" does. Returns the path.
+export function writeNifti4d(file, { dims, spacing = [1, 1, 1], values }) {
+    const [ni, nj, nk, nt] = dims;
+    const header = Buffer.alloc(352);
+    header.writeInt32LE(348, 0);                  // sizeof_hdr
+    header.write('r', 38, 'latin1');              // regular
+    [4, ni, nj, nk, nt, 1, 1, 1].forEach((d, n) => header.writeInt16LE(d, 40 + 2 * n));   // dim
+    header.writeInt16LE(2, 70);                   // datatype: DT_UINT8
+    header.writeInt16LE(8, 72);                   // bitpix
+    [1, ...spacing, 1, 1, 1, 1].forEach((p, n) => header.writeFloatLE(p, 76 + 4 * n));   // pixdim (qfac 1, dt 1 s)
+    header.writeFloatLE(352, 108);                // vox_offset
+    header.writeFloatLE(1, 112);                  // scl_slope
+    header.writeFloatLE(0, 116);                  // scl_inter
+    header.writeUInt8(10, 123);                   // xyzt_units: mm and s
+    header.writeInt16LE(0, 252);                  // qform_code
+    header.writeInt16LE(0, 254);                  // sform_code
+    header.write('n+1\0', 344, 'latin1');         // magic
+    const data = Buffer.alloc(ni * nj * nk * nt);
+    let o = 0;
+    for (let t = 0; t < nt; ++t) {
+        for (let k = 0; k < nk; ++k) {
+            for (let j = 0; j < nj; ++j) {
+                for (let i = 0; i < ni; ++i) data[o++] = values(i, j, k, t);
+            }
+        }
+    }
+    fs.mkdirSync(path.dirname(file), { recursive: true });
+    fs.writeFileSync(file, Buffer.concat([header, data]));
+    return file;
+}

@@ -1,8 +1,8 @@
 // Wires the viewer together: the connection, the view state, the panes, the controls, the status
 // line, the reading tools (CT window presets, typed W/L, invert, standard views, slice zoom and pan,
-// cine, slabs; measurements in js/measure.js, the rotation movie in js/movie.js). The daemon
-// renders every pixel of the volume; this page only shows frames and draws overlays (crosshair,
-// editor, labels, orientation marker, image number, scale bar, measurements).
+// cine, slabs; the frames of a 4-D volume; measurements in js/measure.js, the rotation movie in
+// js/movie.js). The daemon renders every pixel of the volume; this page only shows frames and draws
+// overlays (crosshair, editor, labels, orientation marker, image number, scale bar, measurements).
 
 import {
     STANDARD_VIEWS, cloneCamera, defaultCamera, scale, add, standardView, volumeAxes, volumeBounds,
@@ -11,7 +11,9 @@ import { Connection } from './connection.js';
 import { Measurements, TOOLS } from './measure.js';
 import { MeshDownload } from './mesh.js';
 import { MovieExport } from './movie.js';
-import { histogramPercentile, knownPreset, presetShade, seedPoints, usePresets } from './presets.js';
+import {
+    histogramPercentile, knownPreset, presetFunctions, presetShade, seedPoints, usePresets,
+} from './presets.js';
 import {
     MODES, ORIENTATIONS, SLAB_MM, SLAB_MODES, ZOOM_RANGE, decodeHash, defaultState, encodeHash, hexToRgb,
     rgbToHex, sceneMessage, sliceViewOf, toVec3,
@@ -119,7 +121,6 @@ const slicePanes = slotEls.map((el, slot) => {
 // The daemon marches the clicked pixel's ray of the frame on screen (renderer/pick.h): the first
 // point where DVR reaches half opacity, the isosurface, the MIP maximum. One pick at a time; a
 // newer click replaces one that waits.
-let pickSeq = 0;
 let pickInFlight = null;   // {id, at}
 let pickNext = null;       // {x, y}
 
@@ -129,8 +130,10 @@ function sendPick(x, y) {
     if (pickInFlight && performance.now() - pickInFlight.at < 3000) return;
     if (!conn.connected) return;
     const c = $('view3d');
-    const scene = sceneMessage(state, info, info.histogram, c.width, c.height, 'QUALITY_STILL');
-    const id = String(++pickSeq);
+    const scene = sceneOf(c.width, c.height, 'QUALITY_STILL');
+    // From the counter of update and slice ids: an error echoing it as its `updateId` is never
+    // taken for the answer to a frame request (and the reverse).
+    const id = conn.nextRequestId();
     const req = { scene, x: pickNext.x, y: pickNext.y, requestId: id };
     pickNext = null;
     if (conn.send({ pick: req })) {
@@ -212,7 +215,8 @@ function reprobe() {
     if (pane?.hoverAt && pane.plane) hoverProbe(pane.name, pane.toPatient(pane.hoverAt.x, pane.hoverAt.y));
 }
 
-// "■ Precentral_L · 1" (the table's colour, name and value), "background · 0", or nothing.
+// "■ Precentral_L · 1" (the table's colour, name and value), "background · 0", or nothing; a
+// frame of a 4-D volume says which ("147.0 · frame 3/5": the pane may still show the previous one).
 function setProbeText(name, r) {
     const pane = slicePanes.find((p) => p.name === name);
     const out = pane?.root.querySelector('.pane-probe');
@@ -220,9 +224,10 @@ function setProbeText(name, r) {
     out.replaceChildren();
     if (!r || !r.inside) return;
     const value = Number(r.value ?? 0);
+    const frame = frameLabel(info) ? ` · ${frameLabel(info)}` : '';
     if (!info?.labelMap) {
         // The voxel's own value (nearest, not interpolated), in Hounsfield units for a CT.
-        out.append(`${fmt(value)}${isCt(info) ? ' HU' : ''}`);
+        out.append(`${fmt(value)}${isCt(info) ? ' HU' : ''}${frame}`);
         out.title = `value ${fmt(value)} at voxel ${(r.voxel ?? []).join(', ')}`;
         return;
     }
@@ -234,7 +239,7 @@ function setProbeText(name, r) {
         out.append(sw);
     }
     const text = r.labelled && r.label ? r.label : value === 0 ? 'background' : 'no name';
-    out.append(`${text} · ${fmt(value)}`);
+    out.append(`${text} · ${fmt(value)}${frame}`);
     out.title = `label ${fmt(value)}${r.label ? `: ${r.label}` : ''} at voxel ${(r.voxel ?? []).join(', ')}`;
 }
 
@@ -359,6 +364,15 @@ function sceneChanged() {
     }
 }
 
+// The 3-D view's scene for the shown volume. The frames of a 4-D study share one transfer
+// function: the histogram and fitted presets of the group's first frame (viewBase), its preset's
+// points sent as explicit points, so every frame is classified alike.
+function sceneOf(width, height, quality) {
+    const grouped = Boolean(info?.frameGroup) && !state.points;
+    return sceneMessage(state, info, viewHist(), width, height, quality,
+        grouped ? presetFunctions(state.preset) : null);
+}
+
 function flushScene() {
     sceneTimer = null;
     if (!sceneDirty || !info || !state.camera || !conn.connected || !visible('3d')) return;
@@ -369,7 +383,7 @@ function flushScene() {
     sceneDirty = false;
     lastSceneSent = performance.now();
     const c = $('view3d');
-    const scene = sceneMessage(state, info, info.histogram, c.width, c.height, 'QUALITY_INTERACTIVE');
+    const scene = sceneOf(c.width, c.height, 'QUALITY_INTERACTIVE');
     const id = conn.sendUpdate(scene);
     if (id) {
         // The camera goes with the request: the orientation marker turns with the frame shown.
@@ -425,12 +439,14 @@ function sliceLabel(name, p) {
     return `${l} ${Math.abs(v).toFixed(1)} mm`;
 }
 
-// The 3-D pane's label: what the frame shows (mode, and the preset or the iso-value).
+// The 3-D pane's label: what the frame shows (mode, and the preset or the iso-value; the frame of
+// a 4-D volume).
 function sceneLabel() {
     const mode = MODES.find((m) => m.value === state.mode)?.label ?? '';
-    if (state.mode === 'BLEND_MODE_ISO') return `${mode} ${fmt(state.iso)}`;
-    if (info?.labelMap) return `${mode} · labels`;
-    return `${mode} · ${state.preset}${state.points ? ' (edited)' : ''}`;
+    const frame = frameLabel(info) ? ` · ${frameLabel(info)}` : '';
+    if (state.mode === 'BLEND_MODE_ISO') return `${mode} ${fmt(state.iso)}${frame}`;
+    if (info?.labelMap) return `${mode} · labels${frame}`;
+    return `${mode} · ${state.preset}${state.points ? ' (edited)' : ''}${frame}`;
 }
 
 // A request went out: remember what its frame will show; the pane waits for it from now on.
@@ -468,9 +484,10 @@ function flushSlices() {
             const wl = windowLevel();
             const preset = wl && isCt(info) ? windowPresetOf(wl.window, wl.level) : null;
             const slabLine = slab() ? [slabLabel(slab())] : [];
+            const frameLine = frameLabel(info) ? [frameLabel(info)] : [];
             noteRequest(pane.name, id, {
                 volumeId: req.volumeId, plane: pane.plane, index: slicePosition(info, pane.plane),
-                left: [...slabLine, ...(pane.name === 'oblique' ? [] : [sliceLabel(pane.name, state.centre)])],
+                left: [...frameLine, ...slabLine, ...(pane.name === 'oblique' ? [] : [sliceLabel(pane.name, state.centre)])],
                 right: wl ? [`W ${wlText(wl.window)}  L ${wlText(wl.level)}${preset ? ` · ${preset.label}` : ''}`]
                     : info?.labelMap ? ['labels'] : [],
             });
@@ -491,6 +508,281 @@ function describe(v) {
     return `${d.join(' × ')} · ${sp} mm${v.modality ? ` · ${v.modality}` : ''}`;
 }
 
+// ---- 4-D volumes: the frames of a file ----------------------------------------------------------
+
+// The frames of a 4-D file loaded together (loadVolume with allFrames) are volumes of their own
+// that share `frameGroup` (the id of their frame 0; docs/PROTOCOL.md). The page lists them as one
+// entry and shows one frame at a time; the frames are one study, so they share one view (camera,
+// transfer function, W/L, crosshair, measurements...: the view memory is keyed by the group).
+const int = (x) => (x === undefined || x === null || x === '' ? 0 : Number(x));
+const frameIndex = (v) => int(v?.frame);                 // which frame of its file (0-based)
+const frameCount = (v) => Math.max(1, int(v?.frames));   // how many frames its file holds
+
+// "frame 3/5" for a volume of a 4-D file, '' for a 3-D one.
+function frameLabel(v) {
+    return v && frameCount(v) > 1 ? `frame ${frameIndex(v) + 1}/${frameCount(v)}` : '';
+}
+
+// The file's name without the daemon's " frame N" (the name of the frames after the first).
+function baseName(v) {
+    return (v?.name || v?.id || '').replace(/ frame \d+$/, '');
+}
+
+// The listed volumes of a group in frame order (the shown one too, before the list knows it).
+function groupMembers(group) {
+    const list = volumes.filter((v) => v.frameGroup === group);
+    if (info?.frameGroup === group && !list.some((v) => v.id === info.id)) list.push(info);
+    return list.sort((a, b) => frameIndex(a) - frameIndex(b));
+}
+
+// The group of the shown volume: its frames and the shown one's place among them; null for a
+// volume loaded alone.
+function shownGroup() {
+    if (!info?.frameGroup) return null;
+    const members = groupMembers(info.frameGroup);
+    return { group: info.frameGroup, members, index: members.findIndex((v) => v.id === info.id) };
+}
+
+// What a volume's view is remembered under: its group for a frame of one, else its id (frame 0's
+// id is the group's, so a load answered with frame 0 finds the group's view before the list does).
+function viewKey(id) {
+    const v = info?.id === id ? info : volumes.find((x) => x.id === id);
+    return v?.frameGroup || id;
+}
+
+// The volume that shows frame `frame` of the group `id` belongs to (`id` itself when it has no
+// group, no frame is asked for, or the group has no such frame).
+function frameMember(id, frame) {
+    const v = info?.id === id ? info : volumes.find((x) => x.id === id);
+    if (!v?.frameGroup || !Number.isInteger(frame)) return id;
+    return groupMembers(v.frameGroup).find((m) => frameIndex(m) === frame)?.id ?? id;
+}
+
+// The getVolume answers of the frames of groups (histogram, presets) met on this connection, so
+// switching frames needs no round trip once a frame has been shown.
+const frameInfos = new Map();   // volume id -> VolumeInfo
+const framesAsked = new Set();  // frame ids asked for with getVolume, not answered yet
+let pendingFrameId = '';        // the frame to show as soon as its details arrive
+let groupBase = null;           // {group, info}: the group's frame 0, whose histogram and fitted
+                                // presets the view of every frame of the group uses
+let openAfterBase = null;       // {id, baseId}: a frame to open once its group's frame 0 arrives
+
+function askVolume(id) {
+    if (framesAsked.has(id)) return;
+    if (conn.send({ getVolume: { id } })) framesAsked.add(id);
+}
+
+// The volume whose histogram and fitted presets the view uses: the group's frame 0 for a frame of
+// a 4-D study (every frame then has the same transfer function and defaults), else the volume.
+function viewBase() {
+    return groupBase && info?.frameGroup === groupBase.group ? groupBase.info : info;
+}
+function viewHist() {
+    return viewBase()?.histogram;
+}
+
+// The id of the group's frame 0 (its id is the group's), or the first frame listed when the list
+// shows the group without it.
+function baseIdOf(v) {
+    const g = v.frameGroup;
+    const listed = volumes.filter((x) => x.frameGroup === g);
+    if (v.id === g || listed.length === 0 || listed.some((x) => x.id === g)) return g;
+    return groupMembers(g)[0].id;
+}
+
+// Shows frame `pos` (its place in the group, taken round the loop) of the shown group. The view
+// stays as it is: no pane is blanked, each keeps its frame until the new frame's own arrives.
+function showFrameAt(pos) {
+    const g = shownGroup();
+    if (!g || g.members.length === 0) return;
+    const n = g.members.length;
+    const target = g.members[((pos % n) + n) % n];
+    if (target.id === state.volumeId) {
+        pendingFrameId = '';
+        syncFrames();
+        return;
+    }
+    const known = frameInfos.get(target.id);
+    if (known) {
+        pendingFrameId = '';
+        switchFrame(known);
+        return;
+    }
+    pendingFrameId = target.id;
+    askVolume(target.id);
+    syncFrames();
+}
+
+function stepFrame(delta) {
+    const g = shownGroup();
+    if (!g) {
+        toast(info && frameCount(info) > 1 ? 'This frame was loaded alone: load its file again to get all its frames.'
+            : 'This volume has one frame: frames need a 4-D file.');
+        return;
+    }
+    const from = pendingFrameId ? g.members.findIndex((v) => v.id === pendingFrameId) : g.index;
+    showFrameAt(from + delta);
+}
+
+// Another frame of the shown group, its details at hand: the same view, on that frame's voxels.
+function switchFrame(v) {
+    info = v;
+    state.volumeId = v.id;
+    state.frame = frameIndex(v);
+    fetched = true;
+    lastStill = null;   // "3-D frame only" saves a still of the frame shown, not of the previous one
+    $('volume-title').textContent = volumeTitle(info);
+    meshUi.setVolume(info, state.iso);
+    renderVolumeList();
+    syncFrames();
+    measureUi.frameChanged();
+    sceneChanged();
+    slicesChanged(true);
+    // The next frame's details before they are needed (play and the step buttons go that way).
+    const g = shownGroup();
+    const next = g && g.members.length > 1 ? g.members[(g.index + 1) % g.members.length] : null;
+    if (next && !frameInfos.has(next.id)) askVolume(next.id);
+}
+
+// Play: the frames in a loop at the set rate. A step waits until the 3-D frame and the slice panes
+// of the frame shown have arrived (or are overdue), so a slow daemon slows the loop rather than
+// piling up requests.
+const play = { timer: null, fps: 5, steps: 0, at: 0 };
+function playRate() {
+    const v = Math.round(Number($('frames-fps').value));
+    return Number.isFinite(v) && v > 0 ? Math.min(30, Math.max(1, v)) : 5;
+}
+function startPlay() {
+    const g = shownGroup();
+    if (!g) {
+        stepFrame(0);   // says why there is nothing to play
+        return;
+    }
+    if (g.members.length < 2) {
+        toast('Only one frame of this file is loaded: there is nothing to play.');
+        return;
+    }
+    stopPlay();
+    play.fps = playRate();
+    play.steps = 0;
+    play.at = performance.now();
+    play.timer = setInterval(playStep, 1000 / play.fps);
+    syncFrames();
+}
+function stopPlay() {
+    if (!play.timer) return;
+    clearInterval(play.timer);
+    play.timer = null;
+    syncFrames();
+}
+function togglePlay() {
+    if (play.timer) stopPlay();
+    else startPlay();
+}
+function frameOnScreen() {
+    if (pendingFrameId || sceneTimer !== null || slicesTimer !== null || (sceneDirty && visible('3d'))) return false;
+    const now = performance.now();
+    for (const name of ['3d', ...state.panes]) {
+        if (!visible(name)) continue;
+        const w = waiting[name];
+        // Its frame is on its way (an overdue one holds the loop no longer than it holds cine).
+        if (w?.since) {
+            if (now - w.since < OVERDUE_MS) return false;
+            continue;
+        }
+        // Answered but not drawn yet (decoding), or refused: a refusal holds it for OVERDUE_MS.
+        if (paneByName(name)?.shown?.volumeId !== state.volumeId && now - play.at < OVERDUE_MS) return false;
+    }
+    return true;
+}
+function playStep() {
+    const g = shownGroup();
+    if (!g || g.members.length < 2) {
+        stopPlay();
+        return;
+    }
+    if (!conn.connected || !frameOnScreen()) return;
+    play.steps += 1;
+    play.at = performance.now();
+    showFrameAt(g.index + 1);
+}
+
+// The Frames control: a slider, the step buttons, Play/Pause and the rate for a grouped 4-D volume;
+// for a frame of a 4-D file loaded alone, what it is and how to get the others.
+function syncFrames() {
+    const g = shownGroup();
+    $('frames').hidden = !g;
+    if (g) {
+        const n = g.members.length;
+        const shown = g.members[g.index] ?? info;
+        const aim = pendingFrameId ? g.members.findIndex((v) => v.id === pendingFrameId) : g.index;
+        const slider = $('frames-slider');
+        slider.max = String(Math.max(1, n));
+        if (document.activeElement !== slider || !pendingFrameId) slider.value = String(aim + 1);
+        slider.setAttribute('aria-valuetext', `frame ${frameIndex(shown) + 1} of ${frameCount(shown)}`);
+        $('frames-out').textContent = `frame ${frameIndex(shown) + 1} / ${frameCount(shown)}`;
+        $('frames-note').textContent = n < frameCount(shown)
+            ? `${n} of the file's ${frameCount(shown)} frames are loaded.` : '';
+        $('frames-note').hidden = n >= frameCount(shown);
+        for (const id of ['frames-prev', 'frames-next', 'frames-play', 'frames-slider']) $(id).disabled = n < 2;
+        const playing = Boolean(play.timer);
+        $('frames-play').setAttribute('aria-pressed', String(playing));
+        $('frames-play').firstChild.textContent = playing ? 'Pause ' : 'Play ';
+    }
+    const alone = !g && info && frameCount(info) > 1 ? info : null;
+    $('frames-alone').hidden = !alone;
+    if (alone) {
+        const path = loadedPaths.get(alone.id);
+        $('frames-alone-text').textContent = `This volume holds frame ${frameIndex(alone) + 1} of the ` +
+            `${frameCount(alone)} in its file, loaded alone. ` + (path
+            ? `Load all frames loads ${path} again with every frame, to play them.`
+            : 'The page does not know where the file is: load it again with Load above (which loads every frame) to play its frames.');
+        $('frames-load-all').hidden = !path;
+        $('frames-load-all').disabled = Boolean(loading);
+    }
+}
+
+$('frames-slider').addEventListener('input', (e) => showFrameAt(Number(e.target.value) - 1));
+$('frames-prev').addEventListener('click', () => stepFrame(-1));
+$('frames-next').addEventListener('click', () => stepFrame(1));
+$('frames-play').addEventListener('click', () => togglePlay());
+$('frames-fps').addEventListener('change', () => {
+    $('frames-fps').value = String(playRate());
+    if (play.timer) startPlay();
+});
+$('frames-load-all').addEventListener('click', () => {
+    const path = info ? loadedPaths.get(info.id) : '';
+    if (!path) return;
+    startLoad({ path, frame: frameIndex(info), allFrames: true }, { keepViewOf: info.id });
+});
+
+// Where the volumes loaded with this page's Load form came from (the daemon does not say), for
+// "Load all frames" on a frame of a 4-D file that was loaded alone.
+const MAX_PATHS = 64;
+const loadedPaths = (() => {
+    try {
+        const m = JSON.parse(sessionStorage.getItem('surlens-paths') ?? '[]');
+        return new Map(Array.isArray(m) ? m.filter((e) => Array.isArray(e) && e.length === 2 &&
+            typeof e[0] === 'string' && typeof e[1] === 'string') : []);
+    } catch {
+        return new Map();
+    }
+})();
+function rememberPath(id, path) {
+    loadedPaths.delete(id);
+    loadedPaths.set(id, path);
+    while (loadedPaths.size > MAX_PATHS) loadedPaths.delete(loadedPaths.keys().next().value);
+    try {
+        sessionStorage.setItem('surlens-paths', JSON.stringify([...loadedPaths]));
+    } catch { /* storage off: the paths stay in this page */ }
+}
+
+// "beating.nii · frame 3/5 — 24 × 24 × 24 · ..." for a frame of a group, else name and size.
+function volumeTitle(v) {
+    if (v.frameGroup) return `${baseName(v)} · ${frameLabel(v)} — ${describe(v)}`;
+    return `${v.name || v.id} — ${describe(v)}`;
+}
+
 function renderVolumeList() {
     const ul = $('volume-list');
     ul.replaceChildren();
@@ -501,31 +793,51 @@ function renderVolumeList() {
         ul.append(li);
         return;
     }
+    // One entry per volume, and one per group of frames (listed where its first frame is).
+    const groupsDone = new Set();
     for (const v of volumes) {
+        if (v.frameGroup && groupsDone.has(v.frameGroup)) continue;
+        const members = v.frameGroup ? groupMembers(v.frameGroup) : [v];
+        if (v.frameGroup) groupsDone.add(v.frameGroup);
+        const first = members[0];
         const li = document.createElement('li');
         const b = document.createElement('button');
         b.type = 'button';
         b.setAttribute('role', 'option');
-        b.setAttribute('aria-selected', String(v.id === state.volumeId));
-        b.dataset.id = v.id;
+        const selected = v.frameGroup ? info?.frameGroup === v.frameGroup || members.some((m) => m.id === state.volumeId)
+            : v.id === state.volumeId;
+        b.setAttribute('aria-selected', String(selected));
+        b.dataset.id = first.id;
         const name = document.createElement('span');
         name.className = 'name';
-        name.textContent = v.name || v.id;
         const meta = document.createElement('span');
         meta.className = 'meta';
-        meta.textContent = describe(v);
+        if (v.frameGroup) {
+            b.dataset.group = v.frameGroup;
+            const of = frameCount(first);
+            name.textContent = `${baseName(first)} · ${members.length < of ? `${members.length} of ${of}` : members.length} frames`;
+            meta.textContent = describe(first);
+            b.title = `${baseName(first)}: ${members.length} frames of a 4-D file, played with Frames below`;
+        } else {
+            name.textContent = v.name || v.id;
+            meta.textContent = describe(v);
+            b.title = v.description || v.name || v.id;
+        }
         b.append(name, meta);
-        b.title = v.description || v.name || v.id;
-        b.addEventListener('click', () => selectVolume(v.id, false));
+        b.addEventListener('click', () => {
+            // The study shown already: its frames are the Frames control's.
+            if (v.frameGroup && info?.frameGroup === v.frameGroup) return;
+            selectVolume(first.id, false);
+        });
         li.append(b);
         ul.append(li);
     }
 }
 
-// The parts of the view that belong to one volume: kept for each volume seen in this browser
-// session (sessionStorage), so switching back to a volume brings back its view.
+// The parts of the view that belong to one volume (or one group of frames): kept for each seen in
+// this browser session (sessionStorage), so switching back brings back its view.
 const VIEW_KEYS = ['camera', 'mode', 'preset', 'points', 'shift', 'shade', 'iso', 'highlight', 'crop',
-    'clip', 'centre', 'window', 'level', 'tfByFamily', 'invert', 'sliceViews', 'slab', 'measurements'];
+    'clip', 'centre', 'window', 'level', 'tfByFamily', 'invert', 'sliceViews', 'slab', 'measurements', 'frame'];
 const MAX_REMEMBERED = 32;
 const viewMemory = (() => {
     try {
@@ -540,8 +852,9 @@ function rememberView() {
     if (!state.volumeId || info?.id !== state.volumeId || !state.camera) return;
     const v = {};
     for (const k of VIEW_KEYS) v[k] = structuredClone(state[k]);
-    viewMemory.delete(state.volumeId);
-    viewMemory.set(state.volumeId, v);
+    const key = viewKey(state.volumeId);
+    viewMemory.delete(key);
+    viewMemory.set(key, v);
     while (viewMemory.size > MAX_REMEMBERED) viewMemory.delete(viewMemory.keys().next().value);
     try {
         sessionStorage.setItem('surlens-views', JSON.stringify([...viewMemory]));
@@ -549,9 +862,13 @@ function rememberView() {
 }
 
 function selectVolume(id, keepView) {
-    const switching = id !== state.volumeId;
+    // The frames of one group are one view: going from one to another is no switch.
+    const switching = viewKey(id) !== viewKey(state.volumeId);
     if (switching) rememberView();
-    if (switching) stopCine();
+    if (switching) {
+        stopCine();
+        stopPlay();
+    }
     if (!keepView && switching) {
         // A volume seen before gets its view back; a new one starts from its own defaults. The
         // layout, the panes and the blend mode stay.
@@ -561,21 +878,25 @@ function selectVolume(id, keepView) {
             shift: 0, shade: null, crop: fresh.crop, clip: fresh.clip,
             highlight: { ...fresh.highlight, colour: state.highlight.colour },
             preset: '', tfByFamily: {}, invert: false, sliceViews: {},
-            slab: { mode: '', thickness: state.slab.thickness }, measurements: [],
+            slab: { mode: '', thickness: state.slab.thickness }, measurements: [], frame: null,
         });
-        const saved = viewMemory.get(id);
+        const saved = viewMemory.get(viewKey(id));
         if (saved) for (const k of VIEW_KEYS) if (saved[k] !== undefined) state[k] = structuredClone(saved[k]);
         lastStill = null;
     }
+    // A group opens at the view's frame (remembered, or the link's), else at the frame asked for.
+    id = frameMember(id, state.frame);
+    pendingFrameId = '';
     if (info?.id !== id) {
         // Until the new volume's frames come, no pane may show the old one's pixels.
         info = null;
         lastStill = null;
         meshUi.setVolume(null);
-        const name = volumes.find((v) => v.id === id)?.name || 'the volume';
+        const name = baseName(volumes.find((v) => v.id === id)) || 'the volume';
         $('volume-title').textContent = `Loading ${name}…`;
         showPatient(null);
         clearPanes(`Loading ${name}…`);
+        syncFrames();
     }
     state.volumeId = id;
     pendingVolumeId = id;
@@ -597,19 +918,49 @@ function clearPanes(notice) {
 }
 
 function volumeArrived(v) {
-    if (v.id !== pendingVolumeId && v.id !== state.volumeId) return;
+    v.histogram = v.histogram ?? { lo: v.valueRange?.[0] ?? 0, hi: v.valueRange?.[1] ?? 1, counts: [] };
+    framesAsked.delete(v.id);
+    if (v.frameGroup) frameInfos.set(v.id, v);
+    // A frame of the shown group, asked for to be shown: the same view goes on with it.
+    if (v.id === pendingFrameId) {
+        pendingFrameId = '';
+        if (info && v.frameGroup && info.frameGroup === v.frameGroup && !pendingVolumeId) switchFrame(v);
+        return;
+    }
+    // The group's frame 0, which a frame to be opened waited for.
+    if (openAfterBase && v.id === openAfterBase.baseId) {
+        const next = frameInfos.get(openAfterBase.id);
+        openAfterBase = null;
+        if (!next || (next.id !== pendingVolumeId && next.id !== state.volumeId)) return;
+        v = next;
+    }
+    if (v.id !== pendingVolumeId && v.id !== state.volumeId) return;   // a frame fetched ahead
+    if (v.frameGroup) {
+        // Every frame of a group is seen through its frame 0's histogram and fitted presets.
+        const baseId = baseIdOf(v);
+        const base = frameInfos.get(baseId);
+        if (!base) {
+            openAfterBase = { id: v.id, baseId };
+            askVolume(baseId);
+            return;
+        }
+        groupBase = { group: v.frameGroup, info: base };
+    } else {
+        groupBase = null;
+    }
     pendingVolumeId = '';
     fetched = true;
     info = v;
-    usePresets(info);
+    const baseInfo = viewBase();
+    usePresets(baseInfo);
     const b = volumeBounds(info);
-    const hist = info.histogram ?? { lo: info.valueRange?.[0] ?? 0, hi: info.valueRange?.[1] ?? 1, counts: [] };
-    info.histogram = hist;
+    const hist = baseInfo.histogram;
     const lo = Number(hist.lo ?? 0);
     const hi = Number(hist.hi ?? 1);
     if (!state.camera) state.camera = defaultCamera(info);
     if (!state.centre) state.centre = b.centre;
     state.centre = clampToBounds(state.centre, b);
+    state.frame = frameCount(info) > 1 ? frameIndex(info) : null;
     if (state.window === null) {
         const p1 = histogramPercentile(hist, 0.01);
         const p99 = histogramPercentile(hist, 0.99);
@@ -623,7 +974,7 @@ function volumeArrived(v) {
     }
     if (!state.preset || !(hello?.presets ?? []).includes(state.preset)) state.preset = defaultPreset(info, state.mode);
     presetPicker();
-    $('volume-title').textContent = `${info.name || info.id} — ${describe(info)}`;
+    $('volume-title').textContent = volumeTitle(info);
     showPatient(info);
     for (const w of info.warnings ?? []) toast(`${info.name}: ${w}`);
     setRange('iso', lo, hi, state.iso);
@@ -633,6 +984,8 @@ function volumeArrived(v) {
     editor.setHistogram(hist);
     cropLegend();
     syncControls();
+    renderVolumeList();
+    syncFrames();
     measureUi.volumeReady();
     sceneChanged();
     slicesChanged(true);
@@ -691,11 +1044,15 @@ $('load-form').addEventListener('submit', (e) => {
         return;
     }
     $('series-chooser').hidden = true;
-    startLoad({ path });
+    // Every frame of a 4-D file (a 3-D file loads as without the flag): the frames are one entry,
+    // played with the Frames control. The path is kept for "Load all frames" (docs/WEB_CLIENT.md).
+    startLoad({ path, frame: 0, allFrames: true }, { formPath: path });
 });
 
-// Sends a load (a path, and for a DICOM folder of several series the chosen one's UID).
-function startLoad(request) {
+// Sends a load (a path, and for a DICOM folder of several series the chosen one's UID). `how`:
+// `formPath`, the path typed in the Load form; `keepViewOf`, the shown volume's id when the load
+// brings its other frames (its view stays).
+function startLoad(request, how = {}) {
     // A series retrieved from the PACS over a slow link shows the images received so far while it
     // arrives (previews at the 3-D pane's size, at most 1024 a side, aspect kept).
     if (request.studyUid) {
@@ -709,7 +1066,9 @@ function startLoad(request) {
         showError('Not connected.', 'The daemon is unreachable; loading will work once the connection is back.');
         return;
     }
-    loading = { ...request };
+    loading = { ...request, ...how };
+    debug.loadRequest = request;
+    syncFrames();
     $('load-progress').hidden = false;
     $('load-bar').value = 0;
     $('load-stage').textContent = 'starting';
@@ -863,8 +1222,10 @@ function progressArrived(p) {
     bar.value = Math.min(1, Math.max(0, Number(p.fraction ?? 0)));
     $('load-stage').textContent = `${p.stage || 'loading'} ${Math.round(bar.value * 100)} %`;
     if (p.volume) {
+        const done = loading;
         if (loading) offerOtherSeries(loading, p.volume);
         loading = null;
+        if (done?.formPath) rememberPath(p.volume.id, done.formPath);
         setTimeout(() => { $('load-progress').hidden = true; }, 800);
         toast(`Loaded ${p.volume.name || p.volume.id}`);
         if (launch?.pending) {
@@ -875,6 +1236,12 @@ function progressArrived(p) {
                 conn.send({ listVolumes: {} });
                 return;
             }
+        }
+        if (done?.keepViewOf && done.keepViewOf === p.volume.id && p.volume.id === state.volumeId) {
+            // The shown frame with its file's other frames now: the same view, now with Frames.
+            selectVolume(p.volume.id, true);
+            conn.send({ listVolumes: {} });
+            return;
         }
         state.volumeId = '';   // so selecting it starts fresh
         selectVolume(p.volume.id, false);
@@ -927,7 +1294,7 @@ const movieUi = new MovieExport({
 }, {
     conn,
     scene: (w, h) => (info && state.camera && info.id === state.volumeId
-        ? sceneMessage(state, info, info.histogram, w, h, 'QUALITY_STILL') : null),
+        ? sceneOf(w, h, 'QUALITY_STILL') : null),
     viewSize: () => ({ w: $('view3d').width, h: $('view3d').height }),
     viewUp: () => [...state.camera.viewUp],
     maxSize: () => ({ w: hello?.maxWidth || 4096, h: hello?.maxHeight || 4096 }),
@@ -969,7 +1336,7 @@ $('tf-reset').addEventListener('click', () => {
 
 function syncEditor() {
     if (!info) return;
-    const hist = info.histogram;
+    const hist = viewHist();
     const pts = state.points
         ? state.points.map((p) => ({ ...p, x: p.x + state.shift }))
         : seedPoints(state.preset, hist, state.shift);
@@ -1062,7 +1429,7 @@ $('shift-value').addEventListener('change', (e) => {
 // the middle half of its travel covers ±25 % of the range and a pixel near the centre moves the
 // preset by a fraction of a unit. The number field beside it takes exact values.
 function shiftRange() {
-    const h = info?.histogram;
+    const h = viewHist();
     return h ? Math.max(Number(h.hi) - Number(h.lo), 1e-6) : 1;
 }
 function sliderToShift(u) {
@@ -1199,7 +1566,7 @@ function windowLevelDrag(delta, start) {
         wlStart = null;
         return;
     }
-    const hist = info.histogram;
+    const hist = viewHist();
     const range = Math.max(Number(hist.hi) - Number(hist.lo), 1e-6);
     const k = range / 400;
     state.window = Math.max(range / 1000, wlStart.window + delta.dx * k);
@@ -1681,6 +2048,11 @@ conn.on('hello', ({ hello: h, reconnected }) => {
     for (const k of Object.keys(bitmapSeq)) delete bitmapSeq[k];
     sentSlices.clear();
     fetched = false;
+    // Volume details are asked for again on this connection (the daemon may have restarted).
+    frameInfos.clear();
+    framesAsked.clear();
+    pendingFrameId = '';
+    openAfterBase = null;
     measureUi.reset();
     hideError('connection');
     resizeCanvases();
@@ -1735,6 +2107,7 @@ conn.on('volumes', (answer) => {
     }
     volumes = list;
     renderVolumeList();
+    syncFrames();
     if (pendingVolumeId && volumes.some((v) => v.id === pendingVolumeId)) return;
     // A launch link shows its own series once loaded, not whichever volume is listed first.
     if (launch?.pending) return;
@@ -1752,9 +2125,15 @@ conn.on('volumes', (answer) => {
         meshUi.setVolume(null);
         showPatient(null);
         $('volume-title').textContent = 'no volume loaded';
+        syncFrames();
     }
 });
 conn.on('volume', (v) => {
+    // The details of a frame asked for (to show it, or ahead of time), not a load's answer.
+    if (framesAsked.has(v.id)) {
+        volumeArrived(v);
+        return;
+    }
     // A load may end with the volume itself rather than a last progress message carrying it.
     if (loading && v.id !== pendingVolumeId && v.id !== state.volumeId) {
         progressArrived({ fraction: 1, stage: 'done', volume: v });
@@ -1794,6 +2173,7 @@ conn.on('error', (e) => {
     if (loading) {
         const byUid = Boolean(loading.studyUid);
         loading = null;
+        syncFrames();
         $('load-progress').hidden = true;
         if (previewShownFor === loadSerial) {
             // The preview of a load that failed is no picture of anything: show the view again.
@@ -1809,6 +2189,17 @@ conn.on('error', (e) => {
             return;
         }
         showError('Loading failed.', `${e.message || code}`);
+        return;
+    }
+    if (code === 'NOT_FOUND' && !pendingVolumeId && (pendingFrameId || openAfterBase)) {
+        // A frame of the shown group is gone from the daemon: stop waiting for it.
+        pendingFrameId = '';
+        openAfterBase = null;
+        framesAsked.clear();
+        stopPlay();
+        showError('Frame not found.', `${e.message} The list is refreshed.`);
+        conn.send({ listVolumes: {} });
+        syncFrames();
         return;
     }
     if (code === 'NOT_FOUND' && pendingVolumeId) {
@@ -1999,6 +2390,9 @@ document.addEventListener('keydown', (e) => {
     else if (mode) setMode(mode.value);
     else if (e.key === 'i') $('invert').click();
     else if (e.key === 'c') toggleCine();
+    else if (e.key === 'f') togglePlay();
+    else if (e.key === ',') stepFrame(-1);
+    else if (e.key === '.') stepFrame(1);
     else if (e.key === 'r') resetCamera();
     else if (toggles[e.key]) $(toggles[e.key]).click();
     else if (e.key === 'l') toggleLayout(null);
@@ -2112,6 +2506,19 @@ window.__surlens = {
     get movie() { return movieUi.hook(); },
     get activeSlice() { return activeSliceName(); },
     get cine() { return { pane: cine.pane, fps: cine.fps, running: Boolean(cine.timer), steps: cine.steps }; },
+    // The frames of the shown 4-D volume: its group ('' for a volume loaded alone), the shown
+    // frame's place in it (0-based), how many, whether they play, and the frames' volume ids in
+    // order; the file's frame index and count of the shown volume, the frame asked for and not
+    // shown yet, the rate and the steps played.
+    frames: () => {
+        const g = shownGroup();
+        return {
+            group: g?.group ?? '', index: g ? g.index : info ? 0 : -1, count: g ? g.members.length : info ? 1 : 0,
+            playing: Boolean(play.timer), ids: g ? g.members.map((v) => v.id) : info ? [info.id] : [],
+            frame: info ? frameIndex(info) : -1, frames: info ? frameCount(info) : 0,
+            pending: pendingFrameId, fps: play.fps, steps: play.steps,
+        };
+    },
     // The 3-D pane's orientation marker as drawn: each letter's direction on screen (right, up).
     orientationMarker: () => view3d.marker,
     // What the 3-D pane draws now (a frame, or a load's preview), without overlays.

@@ -282,12 +282,15 @@ export class Measurements {
         if (!f) return;
         this.inFlight.delete(String(r.requestId));
         clearTimeout(f.timer);
-        if (String(r.volumeId ?? '') === f.volumeId) {
+        if (String(r.volumeId ?? '') === f.volumeId && f.volumeId === this.cb.info()?.id) {
             f.m.stats = statsOf(r);
             delete f.m.statsError;
             this.lastAnswer = r;
             this.sync();
             this.cb.changed(false);
+        } else if (this.list.includes(f.m) && !f.m.stats) {
+            // Measured on a frame no longer shown (a 4-D volume): again, on the frame shown now.
+            this.requestStats(f.m, f.tries);
         }
         this.pump();
     }
@@ -318,6 +321,19 @@ export class Measurements {
         this.pending = null;
         this.pending3d = null;
         this.sync();
+    }
+
+    // Another frame of the same 4-D study is shown: the points stay (the frames share their
+    // patient space), the ellipses are measured again on the new frame's voxels.
+    frameChanged() {
+        for (const m of this.list) {
+            if (m.type !== 'ellipse') continue;
+            delete m.stats;
+            delete m.statsError;
+            this.requestStats(m);
+        }
+        this.sync();
+        this.cb.changed(false);
     }
 
     // A new connection: answers to what was asked on the old one will not come.

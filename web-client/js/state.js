@@ -27,6 +27,7 @@ export const MEASURE_POINTS = { length: 2, angle: 3, ellipse: 3 };
 export const MAX_MEASUREMENTS = 200;
 const MEASURE_CODE = { length: 'l', angle: 'a', ellipse: 'e' };
 const MEASURE_PANES = [...ORIENTATIONS, '3d'];
+const MAX_FRAME = 1 << 20;            // no file has more frames (the daemon loads 512 at once)
 
 // A slice pane's zoom and pan ({zoom, pan: [mm along the pane's right, mm along its up]}).
 export function sliceViewOf(s, orientation) {
@@ -67,6 +68,7 @@ export function defaultState() {
         // the pane's right, end of the one along its up].
         measurements: [],
         tfByFamily: {},               // the other mode family's {preset, points, shift, shade}
+        frame: null,                  // a 4-D volume's shown frame (its index in the file); null: 3-D
     };
 }
 
@@ -121,6 +123,7 @@ export function encodeHash(s) {
     }
     if (Object.keys(zp).length) compact.zp = zp;
     if (s.slab?.mode) compact.sb = [s.slab.mode, round(s.slab.thickness)];
+    if (Number.isInteger(s.frame) && s.frame >= 0) compact.fr = s.frame;
     if (s.measurements?.length) {
         // Four decimals (0.1 µm): an ellipse's axes stay along the voxel axes they were drawn on.
         compact.ms = s.measurements.slice(0, MAX_MEASUREMENTS).map((m) =>
@@ -201,6 +204,7 @@ export function decodeHash(hash) {
         isNum(c.sb[1]) && c.sb[1] >= SLAB_MM.min && c.sb[1] <= SLAB_MM.max) {
         s.slab = { mode: c.sb[0], thickness: c.sb[1] };
     }
+    if (Number.isInteger(c.fr) && c.fr >= 0 && c.fr <= MAX_FRAME) s.frame = c.fr;
     if (Array.isArray(c.ms)) {
         for (const m of c.ms.slice(0, MAX_MEASUREMENTS)) {
             const type = Object.keys(MEASURE_CODE).find((k) => MEASURE_CODE[k] === m?.[0]);
@@ -240,13 +244,22 @@ export function clipPlane(s, info) {
     return { point: toVec3(point), normal: toVec3(s.clip.flip ? scale(n, -1) : n) };
 }
 
-export function transferFunctionMessage(s, hist) {
+// `fixed`: the preset's colour and opacity functions ({colour, opacity}, real units, as the daemon
+// fitted them to one volume) to send as explicit points instead of the preset's name, so that
+// volumes with other histograms (the frames of a 4-D study) get the very same transfer function.
+export function transferFunctionMessage(s, hist, fixed = null) {
     const tf = { preset: s.preset };
     const lighting = presetLighting(s.preset);
     if (s.points) {
         // Explicit points carry the shift themselves, so the daemon need not apply it to them.
         tf.colour = s.points.map((p) => ({ x: p.x + s.shift, r: p.r, g: p.g, b: p.b }));
         tf.opacity = s.points.map((p) => ({ x: p.x + s.shift, a: p.a }));
+        tf.gradientOpacity = defaultGradientOpacity(hist);
+        tf.shade = s.shade ?? presetShade(s.preset);
+        Object.assign(tf, lighting);
+    } else if (fixed?.colour?.length && fixed?.opacity?.length) {
+        tf.colour = fixed.colour.map((p) => ({ x: p.x + s.shift, r: p.r, g: p.g, b: p.b }));
+        tf.opacity = fixed.opacity.map((p) => ({ x: p.x + s.shift, a: p.a }));
         tf.gradientOpacity = defaultGradientOpacity(hist);
         tf.shade = s.shade ?? presetShade(s.preset);
         Object.assign(tf, lighting);
@@ -257,7 +270,8 @@ export function transferFunctionMessage(s, hist) {
     return tf;
 }
 
-export function sceneMessage(s, info, hist, width, height, quality) {
+// `fixedPreset`: see transferFunctionMessage.
+export function sceneMessage(s, info, hist, width, height, quality, fixedPreset = null) {
     const settings = {
         mode: s.mode,
         quality,
@@ -283,7 +297,7 @@ export function sceneMessage(s, info, hist, width, height, quality) {
             parallelScale: cam.parallelScale,
         },
         // A label map goes without: the daemon then colours it by its label table.
-        ...(info?.labelMap ? {} : { transferFunction: transferFunctionMessage(s, hist) }),
+        ...(info?.labelMap ? {} : { transferFunction: transferFunctionMessage(s, hist, fixedPreset) }),
         settings,
         width,
         height,
