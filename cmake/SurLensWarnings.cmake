@@ -15,3 +15,31 @@ target_compile_options(surlens_fast INTERFACE $<$<AND:$<COMPILE_LANGUAGE:CXX>,$<
 if(SURLENS_CPU_ARCH AND CMAKE_SYSTEM_PROCESSOR MATCHES "x86_64|AMD64")
   target_compile_options(surlens_fast INTERFACE $<$<COMPILE_LANGUAGE:CXX>:-march=${SURLENS_CPU_ARCH}>)
 endif()
+
+# SURLENS_WERROR: warnings fail the build (CI turns it on: .ci/run).
+option(SURLENS_WERROR "Treat compiler warnings as errors" OFF)
+if(SURLENS_WERROR)
+  target_compile_options(surlens_warnings INTERFACE $<$<COMPILE_LANGUAGE:CXX>:-Werror>)
+endif()
+
+# SURLENS_SANITIZE: "address" (with undefined), "thread" or "undefined" instruments every C++
+# target of the build, daemon and tests alike, in a build folder of its own:
+#   cmake -S . -B build-tsan -G Ninja -DSURLENS_SANITIZE=thread -DCMAKE_BUILD_TYPE=RelWithDebInfo
+#   cmake --build build-tsan && ctest --test-dir build-tsan -L integration
+# The CUDA code and the system libraries (gRPC, Protobuf) are not instrumented.
+set(SURLENS_SANITIZE "" CACHE STRING "Sanitizer build: address, thread, undefined (empty: none)")
+if(SURLENS_SANITIZE)
+  if(SURLENS_SANITIZE STREQUAL "address")
+    set(surlens_sanitize_flags -fsanitize=address,undefined -fno-sanitize-recover=undefined)
+  elseif(SURLENS_SANITIZE STREQUAL "thread")
+    set(surlens_sanitize_flags -fsanitize=thread)
+  elseif(SURLENS_SANITIZE STREQUAL "undefined")
+    set(surlens_sanitize_flags -fsanitize=undefined -fno-sanitize-recover=undefined)
+  else()
+    message(FATAL_ERROR "SURLENS_SANITIZE: give address, thread or undefined (got '${SURLENS_SANITIZE}')")
+  endif()
+  foreach(flag ${surlens_sanitize_flags} -fno-omit-frame-pointer)
+    add_compile_options($<$<COMPILE_LANGUAGE:CXX>:${flag}>)
+  endforeach()
+  add_link_options(${surlens_sanitize_flags})
+endif()

@@ -15,7 +15,7 @@ PACKAGES=(
   libboost1.81-dev
   libavcodec-dev libavformat-dev libswscale-dev libavutil-dev ffmpeg
   libgtest-dev libgmock-dev libbenchmark-dev
-  clang libclang-rt-14-dev
+  clang libclang-rt-14-dev clang-tidy
   python3 python3-pydicom python3-numpy python3-pil openssl
   admesh python3-vtk9 xvfb xauth
 )

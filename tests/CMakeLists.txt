@@ -80,6 +80,22 @@ if(TARGET surlens-server AND SURLENS_NODE AND EXISTS ${PROJECT_SOURCE_DIR}/tests
     ENVIRONMENT "SURLENS_SERVER_BIN=$<TARGET_FILE:surlens-server>;SURLENS_DATA_DIR=${SURLENS_DATA_DIR}")
 endif()
 
+# ESLint over every JavaScript file (eslint.config.mjs; `npm ci` installs it): warnings fail too.
+if(SURLENS_NODE AND EXISTS ${PROJECT_SOURCE_DIR}/eslint.config.mjs)
+  add_test(NAME Lint.JavaScript
+           COMMAND ${SURLENS_NODE} node_modules/eslint/bin/eslint.js --max-warnings 0 .
+           WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
+  set_tests_properties(Lint.JavaScript PROPERTIES LABELS lint TIMEOUT 300)
+endif()
+
+# clang-tidy (.clang-tidy) over the renderer's sources, through scripts/tidy.sh and the build's
+# compile_commands.json: any check that fires fails.
+find_program(SURLENS_CLANG_TIDY clang-tidy)
+if(SURLENS_CLANG_TIDY)
+  add_test(NAME Lint.ClangTidy COMMAND bash scripts/tidy.sh WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
+  set_tests_properties(Lint.ClangTidy PROPERTIES LABELS lint TIMEOUT 900)
+endif()
+
 # The Kubernetes manifests (deploy/kubernetes), validated offline against the API schemas and
 # against each other and the daemon's flags and metrics (npm kubernetes-models and yaml).
 if(SURLENS_NODE AND EXISTS ${PROJECT_SOURCE_DIR}/deploy/kubernetes)

@@ -403,7 +403,7 @@ class LoadedObject {
     std::string Load(const fs::path& path, const Sniff& sniff, const ReadLimits& limits) {
         fs::path source = path;
         if (sniff.deflated) {
-            const std::string error = Inflate(path, sniff, limits);
+            std::string error = Inflate(path, sniff, limits);
             if (!error.empty()) return error;
             source = temp_;
         }

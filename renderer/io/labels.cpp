@@ -190,7 +190,7 @@ void ParseNameLine(const std::string& line, const Context& c, LabelText* out) {
         std::int64_t v[4];
         colour = true;
         for (int k = 0; k < 4; ++k) {
-            colour = colour && ParseInt(t[static_cast<std::size_t>(2 + k)], &v[k]) && v[k] >= 0 &&
+            colour = colour && ParseInt(t[2 + static_cast<std::size_t>(k)], &v[k]) && v[k] >= 0 &&
                      v[k] <= 255;
         }
         if (colour) {

@@ -545,7 +545,7 @@ fs::path FindCompanion(const fs::path& path, std::initializer_list<const char*> 
                        [](unsigned char c) { return static_cast<char>(std::toupper(c)); });
         for (const std::string& candidate : {stem + e, stem + e + ".gz", stem + upper,
                                              stem + upper + ".GZ", stem + upper + ".gz"}) {
-            const fs::path p = path.parent_path() / candidate;
+            fs::path p = path.parent_path() / candidate;
             if (fs::is_regular_file(p, ec)) return p;
         }
     }

@@ -270,7 +270,7 @@ fs::path ResolveInside(const fs::path& base_dir, const std::string& relative,
     }
     std::error_code ec;
     const fs::path base = fs::weakly_canonical(base_dir, ec);
-    const fs::path full = fs::weakly_canonical(base / rel, ec);
+    fs::path full = fs::weakly_canonical(base / rel, ec);
     const auto [b_end, f_it] = std::mismatch(base.begin(), base.end(), full.begin(), full.end());
     if (b_end != base.end()) {
         Fail(ErrorCode::kInvalidArgument,
@@ -325,7 +325,7 @@ std::string LowerExtension(const fs::path& path) {
     std::string ext = name.substr(dot + 1);
     // Keep only the known compound suffix; "a.b.nii.gz" -> "nii.gz".
     for (const VolumeExtension& e : kVolumeExtensions) {
-        const std::string k(e.ext);
+        std::string k(e.ext);
         if (ext.size() >= k.size() && ext.compare(ext.size() - k.size(), k.size(), k) == 0 &&
             (ext.size() == k.size() || ext[ext.size() - k.size() - 1] == '.')) {
             return k;

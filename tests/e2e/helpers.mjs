@@ -233,9 +233,10 @@ export async function stillDigest(page, timeout = 30000) {
     const f = await waitFor(page, () => {
         const s = window.__surlens;
         const d = s.debug;
-        const f = d.frames['3d'];
-        return !s.pending() && f && d.lastUpdateId && f.updateId === d.lastUpdateId
-            && f.quality !== 'QUALITY_INTERACTIVE' && s.decodedSeq('3d') === f.sequence ? f : null;
+        const shown = d.frames['3d'];
+        return !s.pending() && shown && d.lastUpdateId && shown.updateId === d.lastUpdateId
+            && shown.quality !== 'QUALITY_INTERACTIVE' && s.decodedSeq('3d') === shown.sequence
+            ? shown : null;
     }, undefined, timeout, 'the still frame answering the last update, decoded');
     return { frame: f, digest: await digestOf(page, '3d') };
 }

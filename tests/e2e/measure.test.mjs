@@ -11,7 +11,7 @@ import path from 'node:path';
 import { after, before, describe, it } from 'node:test';
 
 import {
-    boundsCentre, loadVolume, openViewer, planePixel, screenshotDir, sleep, sliceDigest, stillDigest, vdot,
+    loadVolume, openViewer, planePixel, screenshotDir, sleep, sliceDigest, stillDigest, vdot,
     viewLinkFor, voxelLps, waitFor, writeMetaImage,
 } from './helpers.mjs';
 

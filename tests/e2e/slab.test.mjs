@@ -12,7 +12,7 @@ import path from 'node:path';
 import { after, before, describe, it } from 'node:test';
 
 import {
-    loadVolume, openViewer, planePixel, screenshotDir, seeded, sliceDigest, stillDigest, viewLinkFor, voxelLps,
+    loadVolume, openViewer, planePixel, screenshotDir, seeded, sliceDigest, stillDigest, voxelLps,
     waitFor, writeMetaImage,
 } from './helpers.mjs';
 

@@ -133,7 +133,6 @@ describe('What a reader can trust', { timeout: 300000 }, () => {
 
     it('never shows the previous volume under the new volume\'s labels', async (t) => {
         const names = await page.evaluate(() => {
-            const s = window.__surlens;
             return Object.fromEntries([...document.querySelectorAll('#volume-list [data-id]')]
                 .map((b) => [b.dataset.id, b.querySelector('.name').textContent]));
         });

@@ -84,7 +84,8 @@ function build(dir) {
 }
 
 async function schemaCheck(o, where) {
-    const { __file, ...obj } = o;
+    const obj = { ...o };
+    delete obj.__file;
     let mod;
     try {
         mod = await import(`kubernetes-models/${obj.apiVersion}`);

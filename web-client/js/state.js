@@ -139,11 +139,11 @@ const clamp01 = (x) => Math.min(1, Math.max(0, x));
 // Reads a hash written by encodeHash; anything missing or malformed keeps its default.
 export function decodeHash(hash) {
     const s = defaultState();
-    const m = /(?:^#?|&)s=([A-Za-z0-9_-]+)/.exec(hash || '');
-    if (!m) return s;
+    const found = /(?:^#?|&)s=([A-Za-z0-9_-]+)/.exec(hash || '');
+    if (!found) return s;
     let c;
     try {
-        c = JSON.parse(b64urlDecode(m[1]));
+        c = JSON.parse(b64urlDecode(found[1]));
     } catch {
         return s;
     }
