@@ -55,6 +55,37 @@ VTI
 </VTKFile>
 VTI
 fi
+# 2-D stacks: the first byte picks the format (0 PNG, 1 JPEG, 2 TIFF), small real encodings of a
+# Colin27 slice follow (Pillow writes them).
+if [ ! -d "$seeds_root/stack" ]; then
+  mkdir -p "$seeds_root/stack"
+  /usr/bin/python3 - "$seeds_root/stack" data/mricron/ch2.nii.gz <<'PY'
+import gzip, io, struct, sys
+from PIL import Image
+out, nii = sys.argv[1], sys.argv[2]
+raw = gzip.open(nii).read()
+off = int(struct.unpack('<f', raw[108:112])[0])
+nx, ny = struct.unpack('<hh', raw[42:46])
+z = 90
+plane = raw[off + z * nx * ny: off + (z + 1) * nx * ny]
+img = Image.frombytes('L', (nx, ny), plane).crop((60, 60, 92, 84))
+for code, fmt, opts in ((0, 'PNG', {}), (1, 'JPEG', {'quality': 80}), (2, 'TIFF', {}),
+                        (2, 'TIFF', {'compression': 'tiff_deflate'})):
+    b = io.BytesIO()
+    img.save(b, fmt, **opts)
+    name = f'{out}/{fmt.lower()}-{len(b.getvalue())}.bin'
+    open(name, 'wb').write(bytes([code]) + b.getvalue())
+rgb = Image.merge('RGB', (img, img, img))
+b = io.BytesIO(); rgb.save(b, 'PNG')
+open(f'{out}/png-rgb.bin', 'wb').write(bytes([0]) + b.getvalue())
+PY
+fi
+# Raw: 8 header bytes (dims - 1, type, byte order, offset u16 LE, spare), then the voxels.
+if [ ! -d "$seeds_root/raw" ]; then
+  mkdir -p "$seeds_root/raw"
+  printf '\001\001\001\000\000\000\000\000\001\002\003\004\005\006\007\010' > "$seeds_root/raw/u8.bin"
+  printf '\001\000\000\003\001\004\000\000HEAD\000\001\000\002' > "$seeds_root/raw/i16be.bin"
+fi
 for t in "${targets[@]}"; do
   corpus=build-fuzz/corpus/$t
   mkdir -p "$corpus"

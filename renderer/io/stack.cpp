@@ -112,6 +112,41 @@ T Luma(T r, T g, T b) {
     return static_cast<T>(y);
 }
 
+// A C library's handle, freed by `Free` when its owner is destroyed: also when the owner's
+// constructor throws after taking it (a bad header), which a destructor of the owner would not do.
+template <typename T, typename Free>
+class Owned {
+  public:
+    Owned() = default;
+    Owned(const Owned&) = delete;
+    Owned& operator=(const Owned&) = delete;
+    ~Owned() {
+        if (p_) Free{}(p_);
+    }
+    Owned& operator=(T* p) {
+        if (p_) Free{}(p_);
+        p_ = p;
+        return *this;
+    }
+    operator T*() const { return p_; }
+
+  private:
+    T* p_ = nullptr;
+};
+
+struct CloseFile {
+    void operator()(std::FILE* f) const { std::fclose(f); }
+};
+struct FreeSpng {
+    void operator()(spng_ctx* c) const { spng_ctx_free(c); }
+};
+struct DestroyTurboJpeg {
+    void operator()(void* h) const { tjDestroy(h); }
+};
+struct CloseTiff {
+    void operator()(TIFF* t) const { TIFFClose(t); }
+};
+
 // ---- PNG ---------------------------------------------------------------------------------------
 
 class Png {
@@ -130,10 +165,6 @@ class Png {
     }
     Png(const Png&) = delete;
     Png& operator=(const Png&) = delete;
-    ~Png() {
-        if (ctx_) spng_ctx_free(ctx_);
-        if (file_) std::fclose(file_);
-    }
 
     SliceInfo Info() const {
         SliceInfo s;
@@ -198,8 +229,8 @@ class Png {
             Bad(name_, std::string("the PNG image cannot be read (") + spng_strerror(rc) + ").");
     }
     std::string name_;
-    std::FILE* file_ = nullptr;
-    spng_ctx* ctx_ = nullptr;
+    Owned<std::FILE, CloseFile> file_;  // declared first: the context reads it until it is freed
+    Owned<spng_ctx, FreeSpng> ctx_;
     spng_ihdr ihdr_{};
 };
 
@@ -237,9 +268,6 @@ class Jpeg {
     }
     Jpeg(const Jpeg&) = delete;
     Jpeg& operator=(const Jpeg&) = delete;
-    ~Jpeg() {
-        if (tj_) tjDestroy(tj_);
-    }
     SliceInfo Info() const { return info_; }
     // Colour JPEGs decode straight to luminance: TJPF_GRAY keeps the Y channel (Rec. 601).
     void Decode(std::uint8_t* dst) {
@@ -257,7 +285,7 @@ class Jpeg {
     }
     std::string name_;
     std::vector<unsigned char> bytes_;
-    tjhandle tj_ = nullptr;
+    Owned<void, DestroyTurboJpeg> tj_;
     SliceInfo info_;
 };
 
@@ -347,9 +375,6 @@ class Tiff {
     }
     Tiff(const Tiff&) = delete;
     Tiff& operator=(const Tiff&) = delete;
-    ~Tiff() {
-        if (tif_) TIFFClose(tif_);
-    }
     SliceInfo Info() const { return info_; }
     bool inverted() const { return invert_; }
 
@@ -449,7 +474,7 @@ class Tiff {
     }
     std::string name_;
     std::string error_;
-    TIFF* tif_ = nullptr;
+    Owned<TIFF, CloseTiff> tif_;
     SliceInfo info_;
     std::size_t spp_ = 1;
     bool invert_ = false;
