@@ -194,6 +194,26 @@ void ToProto(const io::DicomSeriesInfo& s, pb::DicomSeriesInfo* out) {
     out->set_preferred(s.preferred);
 }
 
+void ToProto(const TransferFunction& tf, pb::TransferFunction* out) {
+    for (const ColourPoint& c : tf.colour) {
+        pb::ColourPoint* o = out->add_colour();
+        o->set_x(c.x);
+        o->set_r(c.r);
+        o->set_g(c.g);
+        o->set_b(c.b);
+    }
+    for (const OpacityPoint& a : tf.opacity) {
+        pb::OpacityPoint* o = out->add_opacity();
+        o->set_x(a.x);
+        o->set_a(a.a);
+    }
+    out->set_shade(tf.shade);
+    out->set_ambient(tf.ambient);
+    out->set_diffuse(tf.diffuse);
+    out->set_specular(tf.specular);
+    out->set_specular_power(tf.specular_power);
+}
+
 namespace {
 std::atomic<bool> patient_fields_shown{false};
 }  // namespace
@@ -239,26 +259,9 @@ void ToProto(const VolumeEntry& e, bool with_histogram, pb::VolumeInfo* out) {
         // Every built-in preset as fitted to this volume (what a scene naming it renders with), so
         // that a client's editor starts from the daemon's points instead of a copy of the table.
         for (const std::string& name : PresetNames()) {
-            const TransferFunction tf = MakePreset(name, e.histogram);
             pb::TransferFunction* p = out->add_presets();
+            ToProto(MakePreset(name, e.histogram), p);
             p->set_preset(name);
-            for (const ColourPoint& c : tf.colour) {
-                pb::ColourPoint* o = p->add_colour();
-                o->set_x(c.x);
-                o->set_r(c.r);
-                o->set_g(c.g);
-                o->set_b(c.b);
-            }
-            for (const OpacityPoint& a : tf.opacity) {
-                pb::OpacityPoint* o = p->add_opacity();
-                o->set_x(a.x);
-                o->set_a(a.a);
-            }
-            p->set_shade(tf.shade);
-            p->set_ambient(tf.ambient);
-            p->set_diffuse(tf.diffuse);
-            p->set_specular(tf.specular);
-            p->set_specular_power(tf.specular_power);
         }
     }
     if (const DicomIdentity& d = h.identity; !d.Empty()) {

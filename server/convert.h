@@ -27,6 +27,9 @@ struct FrameLimits {
 pb::ScalarType ToProto(ScalarType t);
 void ToProto(const Vec3d& v, pb::Vec3* out);  // LPS mm
 void ToProto(const Histogram& h, pb::Histogram* out);
+// A transfer function as explicit points and lighting (`preset` left empty): the inverse of what
+// SceneFromProto reads from a scene without a preset name.
+void ToProto(const TransferFunction& tf, pb::TransferFunction* out);
 // The histogram and the label table are filled only when `with_histogram` (GetVolume). `dicom`
 // (UIDs and identifying fields) is set for DICOM series; its patient fields only after
 // SetPatientFieldsShown(true).
