@@ -5,6 +5,7 @@
 #include <cmath>
 #include <sstream>
 
+#include "renderer/calibration.h"
 #include "renderer/camera.h"
 #include "renderer/error.h"
 #include "renderer/transfer_function.h"
@@ -480,6 +481,26 @@ void ToProto(const RenderStats& s, double encode_ms, double total_ms, pb::FrameS
     out->set_samples(s.samples);
     out->set_render_width(s.render_width);
     out->set_render_height(s.render_height);
+}
+
+void ToProto(const EncodedFrame& ef, const Encoding& enc, RenderStats stats, const Scene& scene,
+             const std::array<double, 2>* value_range, double total_ms, const std::string& backend,
+             pb::Frame* out) {
+    out->set_width(ef.width);
+    out->set_height(ef.height);
+    out->set_format(ToProto(enc));
+    out->set_image(ef.bytes.data(), ef.bytes.size());
+    out->set_pane("3d");
+    if (stats.backend.empty()) stats.backend = backend;
+    ToProto(stats, ef.encode_ms, total_ms, out->mutable_stats());
+    out->mutable_stats()->set_encoder(ef.encoder);
+    if (!enc.png) out->mutable_stats()->set_jpeg_quality(enc.jpeg_quality);
+    if (value_range) {
+        // 99 % of pixels within this many 8-bit levels of the converged image, from the catalogue's
+        // value range.
+        out->mutable_stats()->set_estimated_error(
+            EstimateError(stats.quality, scene.settings.mode, scene.tf, *value_range).p99_error);
+    }
 }
 
 void CheckSlice(const pb::SliceRequest& req, const VolumeStore& store, const FrameLimits& limits) {

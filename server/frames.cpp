@@ -3,7 +3,6 @@
 #include <algorithm>
 #include <cmath>
 
-#include "renderer/calibration.h"
 #include "renderer/image.h"
 #include "renderer/pick.h"
 #include "renderer/slice.h"
@@ -63,28 +62,16 @@ pb::Frame RenderSceneFrame(DaemonContext& core, const pb::Scene& scene, Quality 
     }
     RenderStats stats;
     const EncodedFrame ef = core.renderer->RenderEncoded(s, {enc.png, enc.jpeg_quality}, &stats);
+    stats.quality = quality;
     pb::Frame f;
     f.set_update_id(update_id);
-    f.set_width(ef.width);
-    f.set_height(ef.height);
-    f.set_format(ToProto(enc));
-    f.set_image(ef.bytes.data(), ef.bytes.size());
-    f.set_pane("3d");
-    stats.quality = quality;
-    if (stats.backend.empty()) stats.backend = core.renderer->Name();
-    ToProto(stats, ef.encode_ms, MsSince(since), f.mutable_stats());
-    f.mutable_stats()->set_encoder(ef.encoder);
-    if (!enc.png) f.mutable_stats()->set_jpeg_quality(enc.jpeg_quality);
+    const auto entry = core.store.Find(scene.volume_id());
+    ToProto(ef, enc, stats, s, entry ? &entry->value_range : nullptr, MsSince(since),
+            core.renderer->Name(), &f);
     if (fit) f.mutable_stats()->set_link_mbit(fit->link_mbit);
     if (preview) {
         f.mutable_stats()->set_preview(true);
         core.metrics.StillPreview();
-    }
-    // The error this quality level is expected to show (renderer/calibration.h: 99 % of pixels
-    // within this many 8-bit levels of the converged image), from the catalogue's value range.
-    if (const auto entry = core.store.Find(scene.volume_id())) {
-        f.mutable_stats()->set_estimated_error(
-            EstimateError(quality, s.settings.mode, s.tf, entry->value_range).p99_error);
     }
     core.metrics.FrameDone(quality, stats.render_ms);
     return f;

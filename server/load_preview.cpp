@@ -5,7 +5,6 @@
 #include <memory>
 #include <utility>
 
-#include "renderer/calibration.h"
 #include "renderer/camera.h"
 #include "renderer/error.h"
 #include "renderer/histogram.h"
@@ -136,21 +135,10 @@ void SeriesPreviewer::Make(std::int64_t received, double fraction) {
     p.set_stage("retrieving");
     p.set_images_received(received);
     p.set_images_expected(expected_);
-    pb::Frame* f = p.mutable_preview();
-    f->set_width(ef.width);
-    f->set_height(ef.height);
-    f->set_format(ToProto(enc));
-    f->set_image(ef.bytes.data(), ef.bytes.size());
-    f->set_pane("3d");
     stats.quality = Quality::kInteractive;
-    if (stats.backend.empty()) stats.backend = core_.renderer->Name();
-    ToProto(stats, ef.encode_ms,
+    ToProto(ef, enc, stats, s, &entry.value_range,
             std::chrono::duration<double, std::milli>(SteadyClock::now() - t0).count(),
-            f->mutable_stats());
-    f->mutable_stats()->set_encoder(ef.encoder);
-    if (!enc.png) f->mutable_stats()->set_jpeg_quality(enc.jpeg_quality);
-    f->mutable_stats()->set_estimated_error(
-        EstimateError(Quality::kInteractive, s.settings.mode, s.tf, entry.value_range).p99_error);
+            core_.renderer->Name(), p.mutable_preview());
     send_(std::move(p));
     ++sent_;
 }
