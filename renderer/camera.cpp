@@ -4,28 +4,13 @@
 #include <cmath>
 
 #include "renderer/error.h"
+#include "renderer/vec3.h"
 
 namespace surlens {
 
 namespace {
 
-Vec3d Sub(const Vec3d& a, const Vec3d& b) { return {a[0] - b[0], a[1] - b[1], a[2] - b[2]}; }
-Vec3d Add(const Vec3d& a, const Vec3d& b) { return {a[0] + b[0], a[1] + b[1], a[2] + b[2]}; }
-Vec3d Scale(const Vec3d& a, double s) { return {a[0] * s, a[1] * s, a[2] * s}; }
-double Dot(const Vec3d& a, const Vec3d& b) { return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]; }
-Vec3d Cross(const Vec3d& a, const Vec3d& b) {
-    return {a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]};
-}
-double Norm(const Vec3d& a) { return std::sqrt(Dot(a, a)); }
-Vec3d Unit(const Vec3d& a) {
-    const double n = Norm(a);
-    return n > 0 ? Scale(a, 1.0 / n) : Vec3d{0, 0, 0};
-}
-// Rodrigues rotation of v about unit axis k by angle (radians).
-Vec3d Rotate(const Vec3d& v, const Vec3d& k, double angle) {
-    const double c = std::cos(angle), s = std::sin(angle);
-    return Add(Add(Scale(v, c), Scale(Cross(k, v), s)), Scale(k, Dot(k, v) * (1 - c)));
-}
+using namespace vec3;  // this file is arithmetic on Vec3d
 constexpr double kDeg = 3.14159265358979323846 / 180.0;
 
 }  // namespace

@@ -6,19 +6,15 @@
 #include "renderer/core/sampler.h"
 #include "renderer/error.h"
 #include "renderer/histogram.h"
+#include "renderer/vec3.h"
 
 namespace surlens {
 
 namespace {
 
-Vec3d Cross(const Vec3d& a, const Vec3d& b) {
-    return {a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]};
-}
-double Dot(const Vec3d& a, const Vec3d& b) { return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]; }
-Vec3d Unit(const Vec3d& a) {
-    const double n = std::sqrt(Dot(a, a));
-    return n > 0 ? Vec3d{a[0] / n, a[1] / n, a[2] / n} : Vec3d{0, 0, 0};
-}
+using vec3::Cross;
+using vec3::Dot;
+using vec3::Unit;
 
 template <typename S>
 double SampleReal(const Volume& v, double i, double j, double k) {

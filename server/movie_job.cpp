@@ -3,6 +3,7 @@
 #include <chrono>
 #include <cmath>
 
+#include "renderer/vec3.h"
 #include "server/mesh_job.h"
 #include "server/mp4_writer.h"
 
@@ -16,17 +17,6 @@ constexpr int kMovieCrf = 16;
 Vec3d AxisOf(const pb::MovieRequest& req) {
     if (!req.has_axis()) return {0, 0, 1};
     return {req.axis().x(), req.axis().y(), req.axis().z()};
-}
-
-// `v` turned by `angle` radians about the unit axis `k` (Rodrigues' formula), right-handed.
-Vec3d Turn(const Vec3d& v, const Vec3d& k, double angle) {
-    const double c = std::cos(angle), s = std::sin(angle);
-    const double kv = k[0] * v[0] + k[1] * v[1] + k[2] * v[2];
-    const Vec3d kxv{k[1] * v[2] - k[2] * v[1], k[2] * v[0] - k[0] * v[2],
-                    k[0] * v[1] - k[1] * v[0]};
-    Vec3d out;
-    for (int a = 0; a < 3; ++a) out[a] = v[a] * c + kxv[a] * s + k[a] * kv * (1 - c);
-    return out;
 }
 
 int FramesOf(const pb::MovieRequest& req) {
@@ -92,10 +82,10 @@ MovieFile RunMovieJob(DaemonContext& core, const pb::MovieRequest& req,
         if (cancelled && cancelled())
             Refuse(grpc::StatusCode::CANCELLED, "exportMovie: cancelled.");
         const double angle = 2 * M_PI * i / frames;
-        const Vec3d r = Turn(arm, axis, angle);
+        const Vec3d r = vec3::Rotate(arm, axis, angle);
         scene.camera.position = {first.focal_point[0] + r[0], first.focal_point[1] + r[1],
                                  first.focal_point[2] + r[2]};
-        scene.camera.view_up = Turn(first.view_up, axis, angle);
+        scene.camera.view_up = vec3::Rotate(first.view_up, axis, angle);
         RenderStats stats;
         writer.Add(core.renderer->Render(scene, &stats));
         core.metrics.FrameDone(Quality::kStill, stats.render_ms);

@@ -76,6 +76,7 @@
 #include "renderer/error.h"
 #include "renderer/io/dicom_text.h"
 #include "renderer/io/reader.h"
+#include "renderer/vec3.h"
 #include "zlib.h"
 
 namespace surlens::io {
@@ -129,14 +130,12 @@ void InitDcmtk() {
 // ---------------------------------------------------------------------------------------------
 // Small helpers.
 
-Vec3d Cross(const Vec3d& a, const Vec3d& b) {
-    return {a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]};
-}
-double Dot(const Vec3d& a, const Vec3d& b) { return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]; }
-double Norm(const Vec3d& a) { return std::sqrt(Dot(a, a)); }
-Vec3d Sub(const Vec3d& a, const Vec3d& b) { return {a[0] - b[0], a[1] - b[1], a[2] - b[2]}; }
-Vec3d Scale(const Vec3d& a, double s) { return {a[0] * s, a[1] * s, a[2] * s}; }
-Vec3d Add(const Vec3d& a, const Vec3d& b) { return {a[0] + b[0], a[1] + b[1], a[2] + b[2]}; }
+using vec3::Add;
+using vec3::Cross;
+using vec3::Dot;
+using vec3::Norm;
+using vec3::Scale;
+using vec3::Sub;
 
 std::string Fmt(double v, int digits = 4) {
     char buf[64];
