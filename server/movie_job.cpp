@@ -27,6 +27,22 @@ int EvenDown(int n) { return n - n % 2; }
 
 }  // namespace
 
+pb::MovieChunk MovieHeader(const MovieFile& f, std::uint64_t request_id) {
+    pb::MovieChunk h;
+    h.set_request_id(request_id);
+    h.set_frames_done(f.frames);
+    h.set_frames(f.frames);
+    h.set_file_name(f.file_name);
+    h.set_bytes(f.bytes.size());
+    h.set_width(f.width);
+    h.set_height(f.height);
+    h.set_fps(f.fps);
+    h.set_format("mp4");
+    h.set_ms(f.ms);
+    h.set_encoder(f.encoder);
+    return h;
+}
+
 void CheckMovieRequest(const pb::MovieRequest& req, DaemonContext& core) {
     CheckEnums(req, "exportMovie");
     CheckScene(req.scene(), core.store, core.limits);

@@ -25,6 +25,10 @@ struct MovieFile {
     double ms = 0;  // render and encode
 };
 
+// What a client is told of a finished movie (file name, size, frames, width, height, fps, format,
+// time, encoder): the first gRPC chunk's fields and the WebSocket's SLM1 header; no data.
+pb::MovieChunk MovieHeader(const MovieFile& movie, std::uint64_t request_id);
+
 // Checks what needs no voxels (the scene, frames, fps, axis, the pixel budget); throws ApiError /
 // surlens::Error. Called before queueing, so that a bad request never takes a slot.
 void CheckMovieRequest(const pb::MovieRequest& req, DaemonContext& core);

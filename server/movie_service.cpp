@@ -14,20 +14,14 @@ constexpr std::size_t kMovieChunkBytes = 1u << 20;
 void PushFile(QueuedWriter<pb::MovieChunk>* w, std::uint64_t request_id, const MovieFile& f) {
     for (std::size_t at = 0; at == 0 || at < f.bytes.size(); at += kMovieChunkBytes) {
         pb::MovieChunk c;
-        c.set_request_id(request_id);
-        c.set_frames_done(f.frames);
-        c.set_frames(f.frames);
-        c.set_data(f.bytes.substr(at, kMovieChunkBytes));
         if (at == 0) {
-            c.set_file_name(f.file_name);
-            c.set_bytes(f.bytes.size());
-            c.set_width(f.width);
-            c.set_height(f.height);
-            c.set_fps(f.fps);
-            c.set_format("mp4");
-            c.set_ms(f.ms);
-            c.set_encoder(f.encoder);
+            c = MovieHeader(f, request_id);
+        } else {
+            c.set_request_id(request_id);
+            c.set_frames_done(f.frames);
+            c.set_frames(f.frames);
         }
+        c.set_data(f.bytes.substr(at, kMovieChunkBytes));
         w->Push(std::move(c));
     }
 }

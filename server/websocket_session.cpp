@@ -105,19 +105,7 @@ std::string EncodeFrameMessage(pb::Frame frame) {
 }
 
 std::string EncodeMovieMessage(const MovieFile& f, std::uint64_t request_id) {
-    pb::MovieChunk h;
-    h.set_request_id(request_id);
-    h.set_frames_done(f.frames);
-    h.set_frames(f.frames);
-    h.set_file_name(f.file_name);
-    h.set_bytes(f.bytes.size());
-    h.set_width(f.width);
-    h.set_height(f.height);
-    h.set_fps(f.fps);
-    h.set_format("mp4");
-    h.set_ms(f.ms);
-    h.set_encoder(f.encoder);
-    return BinaryMessage("SLM1", ToJson(h), f.bytes);
+    return BinaryMessage("SLM1", ToJson(MovieHeader(f, request_id)), f.bytes);
 }
 
 std::string ServerMessageJson(const pb::ServerMessage& m) { return ToJson(m); }
