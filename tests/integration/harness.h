@@ -149,6 +149,21 @@ class WsClient {
     bool closed_ = false;
 };
 
+// Reads messages until one satisfies `pred` (skipping others); nullopt after the timeout or once
+// the socket closed.
+template <class Pred>
+std::optional<WsClient::Message> ReadUntil(
+    WsClient& ws, Pred pred, std::chrono::milliseconds timeout = std::chrono::seconds(30)) {
+    const auto deadline = std::chrono::steady_clock::now() + timeout;
+    while (std::chrono::steady_clock::now() < deadline) {
+        auto m = ws.Read(std::chrono::duration_cast<std::chrono::milliseconds>(
+            deadline - std::chrono::steady_clock::now()));
+        if (!m) return std::nullopt;
+        if (pred(*m)) return m;
+    }
+    return std::nullopt;
+}
+
 // An "SLF1" binary frame message split into its Frame header and image bytes.
 struct WsFrame {
     pb::Frame header;

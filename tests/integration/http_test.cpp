@@ -20,20 +20,6 @@ std::string TestName() {
     return std::string("http_") + info->name();
 }
 
-// Reads messages until one satisfies `pred` (skipping others); nullopt after the timeout.
-template <class Pred>
-std::optional<WsClient::Message> ReadUntil(WsClient& ws, Pred pred,
-                                           std::chrono::milliseconds timeout = 30s) {
-    const auto deadline = std::chrono::steady_clock::now() + timeout;
-    while (std::chrono::steady_clock::now() < deadline) {
-        auto m = ws.Read(std::chrono::duration_cast<std::chrono::milliseconds>(
-            deadline - std::chrono::steady_clock::now()));
-        if (!m) return std::nullopt;
-        if (pred(*m)) return m;
-    }
-    return std::nullopt;
-}
-
 std::string UpdateJson(std::uint64_t id, const pb::Scene& scene) {
     pb::ClientMessage m;
     m.mutable_update()->set_update_id(id);

@@ -22,19 +22,6 @@ std::string TestName() {
     return std::string("labels_") + info->name();
 }
 
-template <class Pred>
-std::optional<WsClient::Message> ReadUntil(WsClient& ws, Pred pred,
-                                           std::chrono::milliseconds timeout = 30s) {
-    const auto deadline = std::chrono::steady_clock::now() + timeout;
-    while (std::chrono::steady_clock::now() < deadline) {
-        auto m = ws.Read(std::chrono::duration_cast<std::chrono::milliseconds>(
-            deadline - std::chrono::steady_clock::now()));
-        if (!m) return std::nullopt;
-        if (pred(*m)) return m;
-    }
-    return std::nullopt;
-}
-
 pb::Vec3 ToPb(const Vec3d& v) {
     pb::Vec3 p;
     p.set_x(v[0]);

@@ -84,19 +84,6 @@ void WriteFile(const fs::path& p, const std::string& bytes) {
     out.write(bytes.data(), static_cast<std::streamsize>(bytes.size()));
 }
 
-template <class Pred>
-std::optional<WsClient::Message> ReadUntil(WsClient& ws, Pred pred,
-                                           std::chrono::milliseconds timeout = 60s) {
-    const auto deadline = std::chrono::steady_clock::now() + timeout;
-    while (std::chrono::steady_clock::now() < deadline) {
-        auto m = ws.Read(std::chrono::duration_cast<std::chrono::milliseconds>(
-            deadline - std::chrono::steady_clock::now()));
-        if (!m) return std::nullopt;
-        if (pred(*m)) return m;
-    }
-    return std::nullopt;
-}
-
 std::optional<pb::ServerMessage> Text(const WsClient::Message& m) {
     if (m.binary) return std::nullopt;
     return ParseServerMessage(m.data);

@@ -27,20 +27,6 @@ std::string TestName() {
     return std::string("security_") + info->name();
 }
 
-// Reads messages until one satisfies `pred` (skipping others); nullopt after the timeout or close.
-template <class Pred>
-std::optional<WsClient::Message> ReadUntil(WsClient& ws, Pred pred,
-                                           std::chrono::milliseconds timeout = 30s) {
-    const auto deadline = Clock::now() + timeout;
-    while (Clock::now() < deadline) {
-        auto m =
-            ws.Read(std::chrono::duration_cast<std::chrono::milliseconds>(deadline - Clock::now()));
-        if (!m) return std::nullopt;
-        if (pred(*m)) return m;
-    }
-    return std::nullopt;
-}
-
 // The first text message, parsed (nullopt when none came).
 std::optional<pb::ServerMessage> FirstMessage(WsClient& ws, std::chrono::milliseconds t = 10s) {
     auto m = ReadUntil(
