@@ -416,265 +416,275 @@ SURLENS_HD SURLENS_INLINE T PreintSegment(const PreintView& pv, int size, T xa, 
     return out.w;
 }
 
-// Marches one ray. `vol` samples the intensity (or label) volume, `labels` the overlay labels.
-template <typename T, class S, class L>
-SURLENS_HD RayResult<T> MarchRay(const FrameParams<T>& P, const S& vol, const L& labels, V3<T> ro,
-                                 V3<T> rd, T jitter) {
-    RayResult<T> out{{T(0), T(0), T(0), T(0)}, 0u, 0u, T(-1)};
-    const V3<T> o = P.geom.world_to_index * (ro - P.geom.origin);
-    const V3<T> d = P.geom.world_to_index * rd;
-    T t0 = P.camera.near_mm, t1 = P.camera.far_mm;
-    if (!ClipRay(P, o, d, &t0, &t1)) return out;
-
-    const T step = P.step_mm;
-    const T span = (t1 - t0) / step - jitter;
-    if (span < T(0)) return out;
-    const int count = static_cast<int>(Floor(span)) + 1;
-    const bool skipping = P.skip.visible != nullptr;
-    const V3<T> to_eye = -rd;
-    const V3<T> to_light = -P.camera.forward;  // headlight
-    const auto invisible = [&P](int b) { return !P.skip.visible[b]; };
-
-    if (P.blend == kBlendComposite && P.preint.table) {
-        // Pre-integration: sample k closes the segment from sample k-1 (from the entry point for
-        // k = 0, at its own value) and the last sample opens the one to the exit point, so the
-        // segments tile [t0, t1] and a constant medium integrates exactly at any step. Gradient,
-        // labels and shading are taken at the sample closing the segment.
-        V3<T> acc{T(0), T(0), T(0)};
-        T alpha = T(0);
-        const int n = P.tf.size;
-        // Table coordinate; far beyond the table the TF is constant: bounded, no overflow.
-        const T lim = T(1e6);
-        const auto coord = [&P, n, lim](T s) {
-            return Clamp(s * static_cast<T>(P.tf.scale) + static_cast<T>(P.tf.offset), -lim,
-                         static_cast<T>(n - 1) + lim);
-        };
-        T xprev = T(0);
-        PreintPoint<T> pprev{};
-        // have_prev: sample k-1 was taken (not skipped); prev_nan: it was NaN (transparent);
-        // prev_invisible: its skip-grid block is invisible. A block is skipped only where the
-        // segment into it starts in an invisible block too: both ends of such a segment lie in
-        // neighbouring invisible blocks, whose value ranges overlap, so every value between them
-        // is invisible and the segment adds nothing. The segment out of a skipped run is
-        // integrated from the sample before it, taken again.
-        bool have_prev = false, prev_nan = false, prev_invisible = false, done = false;
-        for (int k = 0; k < count && !done; ++k) {
-            const T t = t0 + (static_cast<T>(k) + jitter) * step;
-            const V3<T> p = o + d * t;
-            if (skipping) {
-                bool here_invisible = false;
-                const auto skip_here = [&](int b) {
-                    here_invisible = !P.skip.visible[b];
-                    return here_invisible && (!have_prev || prev_invisible);
-                };
-                if (SkipBlockAhead(P.skip, o, d, p, t0, step, jitter, count, skip_here, &k,
-                                   &out.skipped)) {
-                    have_prev = false;
-                    continue;
-                }
-                prev_invisible = here_invisible;
-            }
-            const T s = vol.Sample(p);
-            ++out.samples;
-            if (k > 0 && !have_prev) {
-                const T sp = vol.Sample(o + d * (t0 + (static_cast<T>(k - 1) + jitter) * step));
-                ++out.samples;
-                prev_nan = !(sp == sp);
-                if (!prev_nan) {
-                    xprev = coord(sp);
-                    pprev = PreintPrefix(P.preint, n, xprev);
-                }
-            }
-            const bool front_ok = k == 0 || !prev_nan;
-            have_prev = true;
-            prev_nan = !(s == s);
-            if (prev_nan) continue;  // NaN voxels are transparent: both segments at this sample
-            const T xs = coord(s);
-            const PreintPoint<T> ps = PreintPrefix(P.preint, n, xs);
-            const T xf = k == 0 ? xs : xprev;
-            const PreintPoint<T> pf = k == 0 ? ps : pprev;
-            xprev = xs;
-            pprev = ps;
-            // Segment 0 ends here, segment 1 (the last sample's) runs on to the exit point.
-            const T len[2] = {front_ok ? (k == 0 ? t - t0 : step) : T(0),
-                              k == count - 1 ? t1 - t : T(0)};
-            V4<T> mean[2] = {{T(0), T(0), T(0), T(0)}, {T(0), T(0), T(0), T(0)}};
-            if (len[0] > T(0)) mean[0] = PreintMean(P.preint, n, xf, xs, pf, ps);
-            if (len[1] > T(0)) mean[1] = PreintIntegrand(P.preint, n, xs);
-            if (!(mean[0].x > T(0)) && !(mean[1].x > T(0))) continue;
-            // Gradient (shading, gradient opacity) and labels where the segment deposits its
-            // opacity: the constant first and last segments at this sample; a segment between two
-            // samples at its opacity-weighted centre (its middle with gradient opacity, which
-            // must be known before its opacity).
-            for (int part = 0; part < 2 && !done; ++part) {
-                if (!(len[part] > T(0)) || !(mean[part].x > T(0))) continue;
-                const bool between = part == 0 && k > 0;
-                const T ratio = P.step_ratio * len[part] / step;
-                const T stop = (P.early_termination - alpha) / (T(1) - alpha);
-                T where = T(0.5), gscale = T(1);
-                V3<T> g{T(0), T(0), T(0)};
-                V3<T> at = p;
-                if (P.grad_opacity.a) {
-                    if (between) at = o + d * (t - step * T(0.5));
-                    g = Gradient(vol, P.geom.world_to_index, at);
-                    const T gm = Length(g) * Abs(P.slope);
-                    gscale = IsFinite(gm) ? LookupGradOpacity(P.grad_opacity, gm) : T(0);
-                    if (!(gscale > T(0))) continue;
-                }
-                V3<T> rgb;  // the segment's mean colour
-                const T as =
-                    PreintSegment(P.preint, n, part == 0 ? xf : xs, xs, part == 0 ? pf : ps, ps,
-                                  mean[part], ratio, gscale, stop, &rgb, &where);
-                if (!(as > T(0))) continue;
-                if (between && !P.grad_opacity.a) at = o + d * (t - step * (T(1) - where));
-                if (P.label_mode == kLabelsOverlay) rgb = OverlayLabel(P, labels, at, rgb);
-                if (P.shade) {
-                    if (!P.grad_opacity.a) g = Gradient(vol, P.geom.world_to_index, at);
-                    rgb = Shade(rgb, g, to_light, to_eye, P.material, P.flat_gradient);
-                }
-                const T w = (T(1) - alpha) * as;
-                acc = acc + rgb * w;
-                if (alpha < T(kPickAlpha) && alpha + w >= T(kPickAlpha)) out.depth = t;
-                alpha += w;
-                done = alpha >= P.early_termination;
-            }
-        }
-        out.rgba = {acc.x, acc.y, acc.z, alpha};
-        return out;
+// One ray in index space, clipped to the volume, the crop box and the clip planes: samples k = 0..
+// count-1 lie at At(k) (t in mm along the world ray), between the entry t0 and the exit t1.
+template <typename T>
+struct RaySpan {
+    V3<T> o, d;  // origin and direction in index space
+    T t0, t1, step, jitter;
+    int count;
+    bool skipping;  // the empty-space grid is on
+    V3<T> to_eye, to_light;
+    SURLENS_HD SURLENS_INLINE T At(int k) const { return t0 + (static_cast<T>(k) + jitter) * step; }
+    // Skips ahead past blocks for which `pred` holds (see SkipBlockAhead).
+    template <class Pred>
+    SURLENS_HD SURLENS_INLINE bool SkipAhead(const SkipGridView& g, V3<T> p, Pred pred, int* k,
+                                             std::uint32_t* skipped) const {
+        return SkipBlockAhead(g, o, d, p, t0, step, jitter, count, pred, k, skipped);
     }
+};
 
-    if (P.blend == kBlendComposite) {
-        V3<T> acc{T(0), T(0), T(0)};
-        T alpha = T(0);
-        for (int k = 0; k < count; ++k) {
-            const T t = t0 + (static_cast<T>(k) + jitter) * step;
-            const V3<T> p = o + d * t;
-            if (skipping && SkipBlockAhead(P.skip, o, d, p, t0, step, jitter, count, invisible, &k,
-                                           &out.skipped)) {
+// Emission-absorption with pre-integrated segments. Sample k closes the segment from sample k-1
+// (from the entry point for k = 0, at its own value) and the last sample opens the one to the
+// exit point, so the segments tile [t0, t1] and a constant medium integrates exactly at any
+// step. Gradient, labels and shading are taken at the sample closing the segment.
+template <typename T, class S, class L>
+SURLENS_HD SURLENS_INLINE void MarchPreintegrated(const FrameParams<T>& P, const S& vol,
+                                                  const L& labels, const RaySpan<T>& r,
+                                                  RayResult<T>* out) {
+    const V3<T> o = r.o, d = r.d;
+    const T t0 = r.t0, t1 = r.t1, step = r.step;
+    const int count = r.count;
+    V3<T> acc{T(0), T(0), T(0)};
+    T alpha = T(0);
+    const int n = P.tf.size;
+    // Table coordinate; far beyond the table the TF is constant: bounded, no overflow.
+    const T lim = T(1e6);
+    const auto coord = [&P, n, lim](T s) {
+        return Clamp(s * static_cast<T>(P.tf.scale) + static_cast<T>(P.tf.offset), -lim,
+                     static_cast<T>(n - 1) + lim);
+    };
+    T xprev = T(0);
+    PreintPoint<T> pprev{};
+    // have_prev: sample k-1 was taken (not skipped); prev_nan: it was NaN (transparent);
+    // prev_invisible: its skip-grid block is invisible. A block is skipped only where the
+    // segment into it starts in an invisible block too: both ends of such a segment lie in
+    // neighbouring invisible blocks, whose value ranges overlap, so every value between them
+    // is invisible and the segment adds nothing. The segment out of a skipped run is
+    // integrated from the sample before it, taken again.
+    bool have_prev = false, prev_nan = false, prev_invisible = false, done = false;
+    for (int k = 0; k < count && !done; ++k) {
+        const T t = r.At(k);
+        const V3<T> p = o + d * t;
+        if (r.skipping) {
+            bool here_invisible = false;
+            const auto skip_here = [&](int b) {
+                here_invisible = !P.skip.visible[b];
+                return here_invisible && (!have_prev || prev_invisible);
+            };
+            if (r.SkipAhead(P.skip, p, skip_here, &k, &out->skipped)) {
+                have_prev = false;
                 continue;
             }
-            const T s = vol.Sample(p);
-            ++out.samples;
-            if (!(s == s)) continue;  // NaN voxels are transparent
-            const V4<T> c = LookupTf(P.tf, s);
-            T a = c.w;
-            if (!(a > T(0))) continue;
-            V3<T> rgb{c.x, c.y, c.z};
-            if (P.label_mode == kLabelsOverlay) rgb = OverlayLabel(P, labels, p, rgb);
-            if (P.shade || P.grad_opacity.a) {
-                const V3<T> g = Gradient(vol, P.geom.world_to_index, p);
-                if (P.grad_opacity.a) {
-                    const T gm = Length(g) * Abs(P.slope);
-                    a *= IsFinite(gm) ? LookupGradOpacity(P.grad_opacity, gm) : T(0);
-                    if (!(a > T(0))) continue;
-                }
-                if (P.shade) rgb = Shade(rgb, g, to_light, to_eye, P.material, P.flat_gradient);
+            prev_invisible = here_invisible;
+        }
+        const T s = vol.Sample(p);
+        ++out->samples;
+        if (k > 0 && !have_prev) {
+            const T sp = vol.Sample(o + d * r.At(k - 1));
+            ++out->samples;
+            prev_nan = !(sp == sp);
+            if (!prev_nan) {
+                xprev = coord(sp);
+                pprev = PreintPrefix(P.preint, n, xprev);
             }
-            // Each sample stands for the segment around it; the first and last segments reach
-            // the entry and exit points, so a constant medium integrates exactly at any step.
-            T as;
-            if (k == 0 || k == count - 1) {
-                const T lo = k == 0 ? t0 : Max(t0, t - step * T(0.5));
-                const T hi = k == count - 1 ? t1 : Min(t1, t + step * T(0.5));
-                as = CorrectOpacity(a, P.step_ratio * (hi - lo) / step);
-            } else if (P.tf.alpha_step && !P.grad_opacity.a) {
-                // Interior sample, opacity from the TF alone: the table already holds
-                // 1 - (1 - a)^step_ratio per entry.
-                as = LookupScalar<T>(P.tf.alpha_step, P.tf.size,
-                                     s * static_cast<T>(P.tf.scale) + static_cast<T>(P.tf.offset));
-            } else {
-                as = CorrectOpacity(a, P.step_ratio);
+        }
+        const bool front_ok = k == 0 || !prev_nan;
+        have_prev = true;
+        prev_nan = !(s == s);
+        if (prev_nan) continue;  // NaN voxels are transparent: both segments at this sample
+        const T xs = coord(s);
+        const PreintPoint<T> ps = PreintPrefix(P.preint, n, xs);
+        const T xf = k == 0 ? xs : xprev;
+        const PreintPoint<T> pf = k == 0 ? ps : pprev;
+        xprev = xs;
+        pprev = ps;
+        // Segment 0 ends here, segment 1 (the last sample's) runs on to the exit point.
+        const T len[2] = {front_ok ? (k == 0 ? t - t0 : step) : T(0),
+                          k == count - 1 ? t1 - t : T(0)};
+        V4<T> mean[2] = {{T(0), T(0), T(0), T(0)}, {T(0), T(0), T(0), T(0)}};
+        if (len[0] > T(0)) mean[0] = PreintMean(P.preint, n, xf, xs, pf, ps);
+        if (len[1] > T(0)) mean[1] = PreintIntegrand(P.preint, n, xs);
+        if (!(mean[0].x > T(0)) && !(mean[1].x > T(0))) continue;
+        // Gradient (shading, gradient opacity) and labels where the segment deposits its
+        // opacity: the constant first and last segments at this sample; a segment between two
+        // samples at its opacity-weighted centre (its middle with gradient opacity, which
+        // must be known before its opacity).
+        for (int part = 0; part < 2 && !done; ++part) {
+            if (!(len[part] > T(0)) || !(mean[part].x > T(0))) continue;
+            const bool between = part == 0 && k > 0;
+            const T ratio = P.step_ratio * len[part] / step;
+            const T stop = (P.early_termination - alpha) / (T(1) - alpha);
+            T where = T(0.5), gscale = T(1);
+            V3<T> g{T(0), T(0), T(0)};
+            V3<T> at = p;
+            if (P.grad_opacity.a) {
+                if (between) at = o + d * (t - step * T(0.5));
+                g = Gradient(vol, P.geom.world_to_index, at);
+                const T gm = Length(g) * Abs(P.slope);
+                gscale = IsFinite(gm) ? LookupGradOpacity(P.grad_opacity, gm) : T(0);
+                if (!(gscale > T(0))) continue;
+            }
+            V3<T> rgb;  // the segment's mean colour
+            const T as = PreintSegment(P.preint, n, part == 0 ? xf : xs, xs, part == 0 ? pf : ps,
+                                       ps, mean[part], ratio, gscale, stop, &rgb, &where);
+            if (!(as > T(0))) continue;
+            if (between && !P.grad_opacity.a) at = o + d * (t - step * (T(1) - where));
+            if (P.label_mode == kLabelsOverlay) rgb = OverlayLabel(P, labels, at, rgb);
+            if (P.shade) {
+                if (!P.grad_opacity.a) g = Gradient(vol, P.geom.world_to_index, at);
+                rgb = Shade(rgb, g, r.to_light, r.to_eye, P.material, P.flat_gradient);
             }
             const T w = (T(1) - alpha) * as;
             acc = acc + rgb * w;
-            if (alpha < T(kPickAlpha) && alpha + w >= T(kPickAlpha)) out.depth = t;
+            if (alpha < T(kPickAlpha) && alpha + w >= T(kPickAlpha)) out->depth = t;
             alpha += w;
-            if (alpha >= P.early_termination) break;
+            done = alpha >= P.early_termination;
         }
-        out.rgba = {acc.x, acc.y, acc.z, alpha};
-        return out;
     }
+    out->rgba = {acc.x, acc.y, acc.z, alpha};
+}
 
-    if (P.blend == kBlendIso) {
-        T prev = T(0);
-        bool have_prev = false;
-        for (int k = 0; k < count; ++k) {
-            const T t = t0 + (static_cast<T>(k) + jitter) * step;
-            const V3<T> p = o + d * t;
-            if (skipping && SkipBlockAhead(P.skip, o, d, p, t0, step, jitter, count, invisible, &k,
-                                           &out.skipped)) {
-                have_prev = false;
-                continue;
+// Emission-absorption, one classified sample per step (post-classification).
+template <typename T, class S, class L>
+SURLENS_HD SURLENS_INLINE void MarchComposite(const FrameParams<T>& P, const S& vol,
+                                              const L& labels, const RaySpan<T>& r,
+                                              RayResult<T>* out) {
+    const auto invisible = [&P](int b) { return !P.skip.visible[b]; };
+    V3<T> acc{T(0), T(0), T(0)};
+    T alpha = T(0);
+    for (int k = 0; k < r.count; ++k) {
+        const T t = r.At(k);
+        const V3<T> p = r.o + r.d * t;
+        if (r.skipping && r.SkipAhead(P.skip, p, invisible, &k, &out->skipped)) continue;
+        const T s = vol.Sample(p);
+        ++out->samples;
+        if (!(s == s)) continue;  // NaN voxels are transparent
+        const V4<T> c = LookupTf(P.tf, s);
+        T a = c.w;
+        if (!(a > T(0))) continue;
+        V3<T> rgb{c.x, c.y, c.z};
+        if (P.label_mode == kLabelsOverlay) rgb = OverlayLabel(P, labels, p, rgb);
+        if (P.shade || P.grad_opacity.a) {
+            const V3<T> g = Gradient(vol, P.geom.world_to_index, p);
+            if (P.grad_opacity.a) {
+                const T gm = Length(g) * Abs(P.slope);
+                a *= IsFinite(gm) ? LookupGradOpacity(P.grad_opacity, gm) : T(0);
+                if (!(a > T(0))) continue;
             }
-            T s = vol.Sample(p);
-            ++out.samples;
-            if (!(s == s)) {
-                have_prev = false;
-                continue;
-            }
-            if (!have_prev && k > 0) {
-                // Resuming after a skip or a NaN: the crossing may lie just behind this sample.
-                prev = vol.Sample(o + d * (t - step));
-                have_prev = prev == prev;
-            }
-            const bool inside = s >= P.iso_value;
-            if (have_prev && inside != (prev >= P.iso_value)) {
-                // Bisection between the previous sample and this one.
-                T ta = t - step, tb = t;
-                const bool a_inside = prev >= P.iso_value;
-                for (int it = 0; it < 12; ++it) {
-                    const T tm = (ta + tb) * T(0.5);
-                    const T sm = vol.Sample(o + d * tm);
-                    if ((sm >= P.iso_value) == a_inside) {
-                        ta = tm;
-                    } else {
-                        tb = tm;
-                    }
+            if (P.shade) rgb = Shade(rgb, g, r.to_light, r.to_eye, P.material, P.flat_gradient);
+        }
+        // Each sample stands for the segment around it; the first and last segments reach
+        // the entry and exit points, so a constant medium integrates exactly at any step.
+        T as;
+        if (k == 0 || k == r.count - 1) {
+            const T lo = k == 0 ? r.t0 : Max(r.t0, t - r.step * T(0.5));
+            const T hi = k == r.count - 1 ? r.t1 : Min(r.t1, t + r.step * T(0.5));
+            as = CorrectOpacity(a, P.step_ratio * (hi - lo) / r.step);
+        } else if (P.tf.alpha_step && !P.grad_opacity.a) {
+            // Interior sample, opacity from the TF alone: the table already holds
+            // 1 - (1 - a)^step_ratio per entry.
+            as = LookupScalar<T>(P.tf.alpha_step, P.tf.size,
+                                 s * static_cast<T>(P.tf.scale) + static_cast<T>(P.tf.offset));
+        } else {
+            as = CorrectOpacity(a, P.step_ratio);
+        }
+        const T w = (T(1) - alpha) * as;
+        acc = acc + rgb * w;
+        if (alpha < T(kPickAlpha) && alpha + w >= T(kPickAlpha)) out->depth = t;
+        alpha += w;
+        if (alpha >= P.early_termination) break;
+    }
+    out->rgba = {acc.x, acc.y, acc.z, alpha};
+}
+
+// First crossing of the iso-value, refined by bisection; a ray that starts inside shows the cut.
+template <typename T, class S>
+SURLENS_HD SURLENS_INLINE void MarchIso(const FrameParams<T>& P, const S& vol, const RaySpan<T>& r,
+                                        RayResult<T>* out) {
+    const auto invisible = [&P](int b) { return !P.skip.visible[b]; };
+    const V3<T> o = r.o, d = r.d;
+    const T step = r.step;
+    T prev = T(0);
+    bool have_prev = false;
+    for (int k = 0; k < r.count; ++k) {
+        const T t = r.At(k);
+        const V3<T> p = o + d * t;
+        if (r.skipping && r.SkipAhead(P.skip, p, invisible, &k, &out->skipped)) {
+            have_prev = false;
+            continue;
+        }
+        T s = vol.Sample(p);
+        ++out->samples;
+        if (!(s == s)) {
+            have_prev = false;
+            continue;
+        }
+        if (!have_prev && k > 0) {
+            // Resuming after a skip or a NaN: the crossing may lie just behind this sample.
+            prev = vol.Sample(o + d * (t - step));
+            have_prev = prev == prev;
+        }
+        const bool inside = s >= P.iso_value;
+        if (have_prev && inside != (prev >= P.iso_value)) {
+            // Bisection between the previous sample and this one.
+            T ta = t - step, tb = t;
+            const bool a_inside = prev >= P.iso_value;
+            for (int it = 0; it < 12; ++it) {
+                const T tm = (ta + tb) * T(0.5);
+                const T sm = vol.Sample(o + d * tm);
+                if ((sm >= P.iso_value) == a_inside) {
+                    ta = tm;
+                } else {
+                    tb = tm;
                 }
-                const V3<T> ph = o + d * ((ta + tb) * T(0.5));
-                const V4<T> c = LookupTf(P.tf, P.iso_value);
-                V3<T> rgb{c.x, c.y, c.z};
-                if (P.shade)
-                    rgb = Shade(rgb, Gradient(vol, P.geom.world_to_index, ph), to_light, to_eye,
-                                P.material, P.flat_gradient);
-                out.rgba = {rgb.x, rgb.y, rgb.z, T(1)};
-                out.depth = (ta + tb) * T(0.5);
-                return out;
             }
-            if (k == 0 && inside) {
-                // The ray starts inside the surface (camera or clip plane cuts it): show the cut.
-                const V4<T> c = LookupTf(P.tf, P.iso_value);
-                out.rgba = {c.x, c.y, c.z, T(1)};
-                out.depth = t0;
-                return out;
-            }
-            prev = s;
-            have_prev = true;
+            const V3<T> ph = o + d * ((ta + tb) * T(0.5));
+            const V4<T> c = LookupTf(P.tf, P.iso_value);
+            V3<T> rgb{c.x, c.y, c.z};
+            if (P.shade)
+                rgb = Shade(rgb, Gradient(vol, P.geom.world_to_index, ph), r.to_light, r.to_eye,
+                            P.material, P.flat_gradient);
+            out->rgba = {rgb.x, rgb.y, rgb.z, T(1)};
+            out->depth = (ta + tb) * T(0.5);
+            return;
         }
-        return out;
+        if (k == 0 && inside) {
+            // The ray starts inside the surface (camera or clip plane cuts it): show the cut.
+            const V4<T> c = LookupTf(P.tf, P.iso_value);
+            out->rgba = {c.x, c.y, c.z, T(1)};
+            out->depth = r.t0;
+            return;
+        }
+        prev = s;
+        have_prev = true;
     }
+}
 
-    // MIP, MinIP and average intensity.
+// MIP, MinIP and average intensity.
+template <typename T, class S>
+SURLENS_HD SURLENS_INLINE void MarchProjection(const FrameParams<T>& P, const S& vol,
+                                               const RaySpan<T>& r, RayResult<T>* out) {
     const bool is_max = P.blend == kBlendMip;
     const bool is_min = P.blend == kBlendMinip;
     T best = is_max ? T(-1e38) : T(1e38);
     T best_t = T(-1);
     T sum = T(0);
     int n = 0;
-    for (int k = 0; k < count; ++k) {
-        const T t = t0 + (static_cast<T>(k) + jitter) * step;
-        const V3<T> p = o + d * t;
+    for (int k = 0; k < r.count; ++k) {
+        const T t = r.At(k);
+        const V3<T> p = r.o + r.d * t;
         // A block that cannot beat the current extreme is skipped.
         const auto no_better = [&](int b) {
             return (is_max && static_cast<T>(P.skip.minmax[2 * b + 1]) <= best) ||
                    (is_min && static_cast<T>(P.skip.minmax[2 * b]) >= best);
         };
         if (P.skip.minmax && (is_max || is_min) && n > 0 &&
-            SkipBlockAhead(P.skip, o, d, p, t0, step, jitter, count, no_better, &k, &out.skipped)) {
+            r.SkipAhead(P.skip, p, no_better, &k, &out->skipped)) {
             continue;
         }
         const T s = vol.Sample(p);
-        ++out.samples;
+        ++out->samples;
         if (!(s == s)) continue;
         ++n;
         if (is_max) {
@@ -687,12 +697,51 @@ SURLENS_HD RayResult<T> MarchRay(const FrameParams<T>& P, const S& vol, const L&
             sum += s;
         }
     }
-    if (n == 0) return out;
-    out.depth = (is_max || is_min) ? best_t : (t0 + t1) * T(0.5);
+    if (n == 0) return;
+    out->depth = (is_max || is_min) ? best_t : (r.t0 + r.t1) * T(0.5);
     const T v = (is_max || is_min) ? best : sum / static_cast<T>(n);
     const V4<T> c = LookupTf(P.tf, v);
     const T a = Clamp(c.w, T(0), T(1));
-    out.rgba = {c.x * a, c.y * a, c.z * a, a};
+    out->rgba = {c.x * a, c.y * a, c.z * a, a};
+}
+
+// Marches one ray: clips it, then hands it to its blend family. `vol` samples the intensity (or
+// label) volume, `labels` the overlay labels. To add a blend mode: a March* function above and a
+// case here (the rest of the checklist is in docs/ARCHITECTURE.md, "Where do I add…").
+template <typename T, class S, class L>
+SURLENS_HD RayResult<T> MarchRay(const FrameParams<T>& P, const S& vol, const L& labels, V3<T> ro,
+                                 V3<T> rd, T jitter) {
+    RayResult<T> out{{T(0), T(0), T(0), T(0)}, 0u, 0u, T(-1)};
+    RaySpan<T> r;
+    r.o = P.geom.world_to_index * (ro - P.geom.origin);
+    r.d = P.geom.world_to_index * rd;
+    r.t0 = P.camera.near_mm;
+    r.t1 = P.camera.far_mm;
+    if (!ClipRay(P, r.o, r.d, &r.t0, &r.t1)) return out;
+    r.step = P.step_mm;
+    r.jitter = jitter;
+    const T span = (r.t1 - r.t0) / r.step - jitter;
+    if (span < T(0)) return out;
+    r.count = static_cast<int>(Floor(span)) + 1;
+    r.skipping = P.skip.visible != nullptr;
+    r.to_eye = -rd;
+    r.to_light = -P.camera.forward;  // headlight
+
+    switch (P.blend) {
+        case kBlendComposite:
+            if (P.preint.table) {
+                MarchPreintegrated(P, vol, labels, r, &out);
+            } else {
+                MarchComposite(P, vol, labels, r, &out);
+            }
+            break;
+        case kBlendIso:
+            MarchIso(P, vol, r, &out);
+            break;
+        default:
+            MarchProjection(P, vol, r, &out);
+            break;
+    }
     return out;
 }
 
