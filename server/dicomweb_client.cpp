@@ -17,6 +17,7 @@
 #include <sstream>
 
 #include "renderer/error.h"
+#include "renderer/io/base64.h"
 #include "server/errors.h"
 #include "server/multipart.h"
 
@@ -36,35 +37,6 @@ std::string Trim(const std::string& s) {
     while (a < b && std::isspace(static_cast<unsigned char>(s[a]))) ++a;
     while (b > a && std::isspace(static_cast<unsigned char>(s[b - 1]))) --b;
     return s.substr(a, b - a);
-}
-
-std::string Base64(const std::string& in) {
-    static const char* k = "ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
-    std::string out;
-    std::size_t i = 0;
-    for (; i + 2 < in.size(); i += 3) {
-        const unsigned v = (static_cast<unsigned char>(in[i]) << 16) |
-                           (static_cast<unsigned char>(in[i + 1]) << 8) |
-                           static_cast<unsigned char>(in[i + 2]);
-        out += k[(v >> 18) & 63];
-        out += k[(v >> 12) & 63];
-        out += k[(v >> 6) & 63];
-        out += k[v & 63];
-    }
-    if (i + 1 == in.size()) {
-        const unsigned v = static_cast<unsigned char>(in[i]) << 16;
-        out += k[(v >> 18) & 63];
-        out += k[(v >> 12) & 63];
-        out += "==";
-    } else if (i + 2 == in.size()) {
-        const unsigned v = (static_cast<unsigned char>(in[i]) << 16) |
-                           (static_cast<unsigned char>(in[i + 1]) << 8);
-        out += k[(v >> 18) & 63];
-        out += k[(v >> 12) & 63];
-        out += k[(v >> 6) & 63];
-        out += '=';
-    }
-    return out;
 }
 
 double MsSince(std::chrono::steady_clock::time_point t0) {
@@ -188,7 +160,7 @@ std::string ReadPacsCredentials(const fs::path& file) {
         }
     }
     if (scheme == "basic" && value.find(':') != std::string::npos && value.front() != ':') {
-        return "Basic " + Base64(value);
+        return "Basic " + io::Base64Encode(value);
     }
     if (scheme == "bearer" && !value.empty() && value.find_first_of(" \t") == std::string::npos) {
         return "Bearer " + value;

@@ -1,4 +1,5 @@
-// VTK XML ImageData (.vti) reader, with its own small XML tokenizer (no XML library).
+// VTK XML ImageData (.vti) reader. The XML tokenizer is renderer/io/xml.h, the base64 decoder
+// renderer/io/base64.h.
 //
 // Layouts read, as vtkXMLImageDataWriter writes them:
 //   format="ascii"     numbers in the DataArray's text;
@@ -19,7 +20,6 @@
 // from medical data produce. Only the first Piece is read, and it must cover the WholeExtent.
 #include <algorithm>
 #include <array>
-#include <cctype>
 #include <charconv>
 #include <cmath>
 #include <cstdio>
@@ -28,11 +28,14 @@
 #include <memory>
 #include <string>
 #include <string_view>
+#include <utility>
 #include <vector>
 
 #include "renderer/error.h"
+#include "renderer/io/base64.h"
 #include "renderer/io/reader.h"
 #include "renderer/io/source.h"
+#include "renderer/io/xml.h"
 
 namespace surlens::io {
 
@@ -41,256 +44,16 @@ namespace fs = std::filesystem;
 namespace {
 
 constexpr std::size_t kReadChunk = 1u << 20;
-constexpr int kMaxDepth = 64;
-constexpr std::size_t kMaxElements = 1u << 16;
-constexpr std::size_t kMaxAttributes = 256;
 constexpr std::int64_t kMaxExtent = std::int64_t{1} << 40;
+
+// The tokenizer stops at the '_' that starts <AppendedData>: raw or base64 bytes follow.
+constexpr XmlOptions kXmlOptions{"AppendedData", '_', "is it a .vti file?"};
 
 [[noreturn]] void Bad(const std::string& name, const std::string& what) {
     Fail(ErrorCode::kInvalidArgument, name + ": " + what);
 }
 
-// ---- XML ---------------------------------------------------------------------------------------
-
-struct Element {
-    std::string name;
-    std::vector<std::pair<std::string, std::string>> attrs;
-    std::vector<std::size_t> children;
-    std::size_t content_begin = 0;  // text between the start tag and the end tag
-    std::size_t content_end = 0;
-
-    const std::string* Attr(std::string_view key) const {
-        for (const auto& [k, v] : attrs) {
-            if (k == key) return &v;
-        }
-        return nullptr;
-    }
-};
-
-struct Document {
-    std::vector<Element> elements;  // elements[0] is the root
-    bool has_appended = false;
-    std::size_t appended_element = 0;
-    std::size_t appended_data = 0;  // offset in the file of the byte after '_'
-};
-
-bool IsNameChar(char c) {
-    return std::isalnum(static_cast<unsigned char>(c)) || c == '_' || c == ':' || c == '-' ||
-           c == '.';
-}
-
-bool IsSpace(char c) { return c == ' ' || c == '\t' || c == '\r' || c == '\n'; }
-
-class XmlParser {
-  public:
-    XmlParser(std::string_view text, const std::string& name) : s_(text), name_(name) {}
-
-    Document Parse() {
-        Document doc;
-        std::vector<std::size_t> stack;
-        bool root_closed = false;
-        if (s_.substr(0, 3) == "\xEF\xBB\xBF") pos_ = 3;  // UTF-8 byte order mark
-        while (pos_ < s_.size()) {
-            const std::size_t lt = s_.find('<', pos_);
-            if (lt == std::string_view::npos) {
-                CheckSpace(pos_, s_.size(), stack);
-                pos_ = s_.size();
-                break;
-            }
-            CheckSpace(pos_, lt, stack);
-            pos_ = lt;
-            if (Starts("<?")) {
-                SkipPast("?>", "processing instruction");
-            } else if (Starts("<!--")) {
-                SkipPast("-->", "comment");
-            } else if (Starts("<![CDATA[")) {
-                if (stack.empty()) Bad(name_, "the XML has character data outside the root.");
-                SkipPast("]]>", "CDATA section");
-            } else if (Starts("<!")) {
-                SkipPast(">", "declaration");
-            } else if (Starts("</")) {
-                pos_ += 2;
-                const std::string tag = ReadName();
-                SkipSpace();
-                Expect('>');
-                if (stack.empty() || doc.elements[stack.back()].name != tag) {
-                    Bad(name_, "the XML end tag </" + tag.substr(0, 64) +
-                                   "> does not match the open element.");
-                }
-                doc.elements[stack.back()].content_end = lt;
-                stack.pop_back();
-                if (stack.empty()) root_closed = true;
-            } else {
-                if (root_closed) Bad(name_, "the XML has more than one root element.");
-                if (doc.elements.size() >= kMaxElements) {
-                    Bad(name_,
-                        "the XML has more than " + std::to_string(kMaxElements) + " elements.");
-                }
-                ++pos_;
-                Element el;
-                el.name = ReadName();
-                bool self_closing = false;
-                for (;;) {
-                    const bool spaced = SkipSpace();
-                    if (pos_ >= s_.size()) Bad(name_, "the XML ends inside a tag.");
-                    if (s_[pos_] == '>') {
-                        ++pos_;
-                        break;
-                    }
-                    if (Starts("/>")) {
-                        pos_ += 2;
-                        self_closing = true;
-                        break;
-                    }
-                    if (!spaced) Bad(name_, "the XML tag <" + el.name + "> is malformed.");
-                    if (el.attrs.size() >= kMaxAttributes) {
-                        Bad(name_, "the XML tag <" + el.name + "> has too many attributes.");
-                    }
-                    std::string key = ReadName();
-                    SkipSpace();
-                    Expect('=');
-                    SkipSpace();
-                    el.attrs.emplace_back(std::move(key), ReadValue());
-                }
-                const std::size_t index = doc.elements.size();
-                if (!stack.empty()) doc.elements[stack.back()].children.push_back(index);
-                el.content_begin = el.content_end = pos_;
-                const bool appended = el.name == "AppendedData" && !self_closing;
-                doc.elements.push_back(std::move(el));
-                if (appended) {
-                    // Raw bytes follow: stop tokenizing at the '_' marker.
-                    SkipSpace();
-                    if (pos_ >= s_.size() || s_[pos_] != '_') {
-                        Bad(name_, "<AppendedData> does not start with the '_' marker.");
-                    }
-                    doc.has_appended = true;
-                    doc.appended_element = index;
-                    doc.appended_data = pos_ + 1;
-                    return doc;
-                }
-                if (!self_closing) {
-                    if (static_cast<int>(stack.size()) >= kMaxDepth) {
-                        Bad(name_, "the XML nests deeper than " + std::to_string(kMaxDepth) +
-                                       " elements.");
-                    }
-                    stack.push_back(index);
-                } else if (stack.empty()) {
-                    root_closed = true;
-                }
-            }
-        }
-        if (doc.elements.empty()) Bad(name_, "the file holds no XML element; is it a .vti file?");
-        if (!stack.empty()) {
-            Bad(name_, "the XML ends before <" + doc.elements[stack.back()].name +
-                           "> is closed (the file is truncated).");
-        }
-        return doc;
-    }
-
-  private:
-    bool Starts(std::string_view p) const { return s_.substr(pos_, p.size()) == p; }
-
-    void SkipPast(std::string_view end, const char* what) {
-        const std::size_t at = s_.find(end, pos_);
-        if (at == std::string_view::npos)
-            Bad(name_, std::string("the XML ends inside a ") + what + ".");
-        pos_ = at + end.size();
-    }
-
-    bool SkipSpace() {
-        const std::size_t start = pos_;
-        while (pos_ < s_.size() && IsSpace(s_[pos_])) ++pos_;
-        return pos_ > start;
-    }
-
-    // Text outside the root must be blank (catches binary files and stray text).
-    void CheckSpace(std::size_t from, std::size_t to, const std::vector<std::size_t>& stack) const {
-        if (!stack.empty()) return;
-        for (std::size_t i = from; i < to; ++i) {
-            if (!IsSpace(s_[i])) {
-                Bad(name_,
-                    "the file is not XML (text outside the root element); is it a .vti "
-                    "file?");
-            }
-        }
-    }
-
-    void Expect(char c) {
-        if (pos_ >= s_.size() || s_[pos_] != c) {
-            Bad(name_, std::string("the XML is malformed near byte ") + std::to_string(pos_) +
-                           " (expected '" + c + "').");
-        }
-        ++pos_;
-    }
-
-    std::string ReadName() {
-        const std::size_t start = pos_;
-        while (pos_ < s_.size() && IsNameChar(s_[pos_]) && pos_ - start < 256) ++pos_;
-        if (pos_ == start) {
-            Bad(name_,
-                "the XML is malformed near byte " + std::to_string(pos_) + " (expected a name).");
-        }
-        return std::string(s_.substr(start, pos_ - start));
-    }
-
-    std::string ReadValue() {
-        if (pos_ >= s_.size() || (s_[pos_] != '"' && s_[pos_] != '\'')) {
-            Bad(name_, "the XML attribute near byte " + std::to_string(pos_) + " is not quoted.");
-        }
-        const char quote = s_[pos_++];
-        const std::size_t end = s_.find(quote, pos_);
-        if (end == std::string_view::npos) Bad(name_, "the XML ends inside an attribute value.");
-        const std::string_view raw = s_.substr(pos_, end - pos_);
-        pos_ = end + 1;
-        std::string out;
-        out.reserve(raw.size());
-        for (std::size_t i = 0; i < raw.size(); ++i) {
-            if (raw[i] != '&') {
-                out.push_back(raw[i]);
-                continue;
-            }
-            const std::size_t semi = raw.find(';', i);
-            if (semi == std::string_view::npos || semi - i > 10) {
-                out.push_back('&');
-                continue;
-            }
-            const std::string_view ent = raw.substr(i + 1, semi - i - 1);
-            char c = 0;
-            if (ent == "amp")
-                c = '&';
-            else if (ent == "lt")
-                c = '<';
-            else if (ent == "gt")
-                c = '>';
-            else if (ent == "quot")
-                c = '"';
-            else if (ent == "apos")
-                c = '\'';
-            else if (ent.size() > 1 && ent[0] == '#') {
-                unsigned code = 0;
-                const bool hex = ent[1] == 'x' || ent[1] == 'X';
-                const std::string_view digits = ent.substr(hex ? 2 : 1);
-                const auto [p, ec] = std::from_chars(digits.data(), digits.data() + digits.size(),
-                                                     code, hex ? 16 : 10);
-                if (ec == std::errc() && p == digits.data() + digits.size() && code > 0 &&
-                    code < 128) {
-                    c = static_cast<char>(code);
-                }
-            }
-            if (c == 0) {
-                out.push_back('&');
-                continue;
-            }
-            out.push_back(c);
-            i = semi;
-        }
-        return out;
-    }
-
-    std::string_view s_;
-    const std::string& name_;
-    std::size_t pos_ = 0;
-};
+// ---- The XML part of the file ------------------------------------------------------------------
 
 // Reads the XML part of the file: all of it, or up to the '_' that starts <AppendedData>.
 std::string ReadXmlPart(PlainFile& file, const std::string& name, const ReadLimits& limits) {
@@ -315,7 +78,7 @@ std::string ReadXmlPart(PlainFile& file, const std::string& name, const ReadLimi
         if (old == 0) {
             // Refuse a binary file early instead of reading all of it as XML.
             std::size_t first = text.compare(0, 3, "\xEF\xBB\xBF") == 0 ? 3 : 0;
-            while (first < text.size() && IsSpace(text[first])) ++first;
+            while (first < text.size() && IsXmlSpace(text[first])) ++first;
             if (first < text.size() && text[first] != '<') {
                 Bad(name, "the file is not XML (it does not start with '<'); is it a .vti file?");
             }
@@ -330,7 +93,7 @@ std::string ReadXmlPart(PlainFile& file, const std::string& name, const ReadLimi
         const std::size_t gt = text.find('>', at);
         if (gt == std::string::npos) continue;
         std::size_t u = gt + 1;
-        while (u < text.size() && IsSpace(text[u])) ++u;
+        while (u < text.size() && IsXmlSpace(text[u])) ++u;
         if (u < text.size()) {
             text.resize(u + 1);
             return text;
@@ -342,7 +105,7 @@ std::string ReadXmlPart(PlainFile& file, const std::string& name, const ReadLimi
 // ---- Numbers in attributes ---------------------------------------------------------------------
 
 template <typename T>
-std::vector<T> AttrNumbers(const Element& el, const char* key, std::size_t count,
+std::vector<T> AttrNumbers(const XmlElement& el, const char* key, std::size_t count,
                            const std::string& name, bool required, std::vector<T> fallback) {
     const std::string* v = el.Attr(key);
     if (!v) {
@@ -352,10 +115,10 @@ std::vector<T> AttrNumbers(const Element& el, const char* key, std::size_t count
     std::vector<T> out;
     std::size_t i = 0;
     while (i < v->size()) {
-        while (i < v->size() && IsSpace((*v)[i])) ++i;
+        while (i < v->size() && IsXmlSpace((*v)[i])) ++i;
         if (i >= v->size()) break;
         std::size_t j = i;
-        while (j < v->size() && !IsSpace((*v)[j])) ++j;
+        while (j < v->size() && !IsXmlSpace((*v)[j])) ++j;
         if (out.size() >= count) {
             Bad(name, "<" + el.name + "> " + key + " has more than " + std::to_string(count) +
                           " values.");
@@ -378,13 +141,6 @@ std::vector<T> AttrNumbers(const Element& el, const char* key, std::size_t count
                       " values where " + std::to_string(count) + " are needed.");
     }
     return out;
-}
-
-const Element* Child(const Document& doc, const Element& el, std::string_view tag) {
-    for (std::size_t c : el.children) {
-        if (doc.elements[c].name == tag) return &doc.elements[c];
-    }
-    return nullptr;
 }
 
 // ---- Byte streams: raw file bytes, base64 from memory or from the file --------------------------
@@ -418,28 +174,7 @@ class RawFileStream final : public ByteStream {
     const std::string& name_;
 };
 
-// Characters for the base64 decoder, in chunks.
-class CharSource {
-  public:
-    virtual ~CharSource() = default;
-    virtual std::string_view Next() = 0;  // empty at the end
-    virtual std::uint64_t Remaining() const = 0;
-};
-
-class MemoryChars final : public CharSource {
-  public:
-    explicit MemoryChars(std::string_view s) : s_(s) {}
-    std::string_view Next() override {
-        const std::string_view out = s_;
-        s_ = {};
-        return out;
-    }
-    std::uint64_t Remaining() const override { return s_.size(); }
-
-  private:
-    std::string_view s_;
-};
-
+// The file's characters from `offset` on, in chunks (appended base64 data).
 class FileChars final : public CharSource {
   public:
     FileChars(PlainFile& file, std::uint64_t offset) : file_(file), pos_(offset), buf_(1u << 16) {}
@@ -458,85 +193,16 @@ class FileChars final : public CharSource {
     std::vector<char> buf_;
 };
 
-int Base64Value(unsigned char c) {
-    if (c >= 'A' && c <= 'Z') return c - 'A';
-    if (c >= 'a' && c <= 'z') return c - 'a' + 26;
-    if (c >= '0' && c <= '9') return c - '0' + 52;
-    if (c == '+') return 62;
-    if (c == '/') return 63;
-    if (c == '=') return 64;
-    return -1;
-}
-
-// Decodes base64 quads, skipping white space; a padded quad may be followed by another run (VTK
-// writes the compression header and the blocks as separate runs).
+// Base64 from memory or from the file, as a byte stream.
 class Base64Stream final : public ByteStream {
   public:
     Base64Stream(std::unique_ptr<CharSource> chars, const std::string& name)
-        : chars_(std::move(chars)), name_(name) {}
-
-    void Read(void* dst, std::size_t n) override {
-        auto* out = static_cast<std::uint8_t*>(dst);
-        std::size_t done = 0;
-        while (done < n) {
-            if (have_ == used_) DecodeQuad();
-            const std::size_t take = std::min<std::size_t>(n - done, have_ - used_);
-            std::memcpy(out + done, bytes_ + used_, take);
-            used_ += take;
-            done += take;
-        }
-    }
-    std::uint64_t MaxRemaining() const override {
-        return (chunk_.size() + chars_->Remaining()) / 4 * 3 + (have_ - used_) + 3;
-    }
+        : reader_(std::move(chars), name) {}
+    void Read(void* dst, std::size_t n) override { reader_.Read(dst, n); }
+    std::uint64_t MaxRemaining() const override { return reader_.MaxRemaining(); }
 
   private:
-    int NextChar() {
-        for (;;) {
-            if (chunk_.empty()) {
-                chunk_ = chars_->Next();
-                if (chunk_.empty()) return -1;
-            }
-            const unsigned char c = static_cast<unsigned char>(chunk_.front());
-            chunk_.remove_prefix(1);
-            ++offset_;
-            if (!IsSpace(static_cast<char>(c))) return c;
-        }
-    }
-
-    void DecodeQuad() {
-        int v[4];
-        for (int q = 0; q < 4; ++q) {
-            const int c = NextChar();
-            if (c < 0) Bad(name_, "the base64 data is truncated.");
-            v[q] = Base64Value(static_cast<unsigned char>(c));
-            if (v[q] < 0) {
-                Bad(name_, "the base64 data holds an invalid character (code " + std::to_string(c) +
-                               ") near character " + std::to_string(offset_) +
-                               ", or it is truncated.");
-            }
-        }
-        if (v[0] == 64 || v[1] == 64 || (v[2] == 64 && v[3] != 64)) {
-            Bad(name_, "the base64 data is invalid (misplaced '=' padding near character " +
-                           std::to_string(offset_) + ").");
-        }
-        const std::uint32_t bits =
-            static_cast<std::uint32_t>(v[0]) << 18 | static_cast<std::uint32_t>(v[1]) << 12 |
-            static_cast<std::uint32_t>(v[2] & 63) << 6 | static_cast<std::uint32_t>(v[3] & 63);
-        bytes_[0] = static_cast<std::uint8_t>(bits >> 16);
-        bytes_[1] = static_cast<std::uint8_t>(bits >> 8);
-        bytes_[2] = static_cast<std::uint8_t>(bits);
-        have_ = v[2] == 64 ? 1 : v[3] == 64 ? 2 : 3;
-        used_ = 0;
-    }
-
-    std::unique_ptr<CharSource> chars_;
-    const std::string& name_;
-    std::string_view chunk_;
-    std::uint64_t offset_ = 0;
-    std::uint8_t bytes_[3] = {0, 0, 0};
-    std::size_t have_ = 0;
-    std::size_t used_ = 0;
+    Base64Reader reader_;
 };
 
 // ---- VTK data blocks ---------------------------------------------------------------------------
@@ -641,13 +307,13 @@ void ParseAscii(std::string_view text, std::uint64_t count, std::uint8_t* dst,
     std::size_t i = 0;
     std::uint64_t n = 0;
     for (; n < count; ++n) {
-        while (i < text.size() && IsSpace(text[i])) ++i;
+        while (i < text.size() && IsXmlSpace(text[i])) ++i;
         if (i >= text.size()) {
             Bad(name, "the ascii data array has " + std::to_string(n) +
                           " values where the extent needs " + std::to_string(count) + ".");
         }
         std::size_t j = i;
-        while (j < text.size() && !IsSpace(text[j])) ++j;
+        while (j < text.size() && !IsXmlSpace(text[j])) ++j;
         std::string_view word = text.substr(i, j - i);
         if (!word.empty() && word.front() == '+') word.remove_prefix(1);
         T value{};
@@ -690,9 +356,9 @@ Volume ReadVti(const fs::path& path, const ReadOptions& options) {
     const std::string name = path.filename().string();
     PlainFile file(path, name);
     const std::string xml = ReadXmlPart(file, name, options.limits);
-    const Document doc = XmlParser(xml, name).Parse();
+    const XmlDocument doc = ParseXml(xml, name, kXmlOptions);
 
-    const Element& root = doc.elements[0];
+    const XmlElement& root = doc.elements[0];
     if (root.name != "VTKFile")
         Bad(name, "the root element is <" + root.name.substr(0, 64) + ">, not <VTKFile>.");
     const std::string* type = root.Attr("type");
@@ -725,14 +391,14 @@ Volume ReadVti(const fs::path& path, const ReadOptions& options) {
         }
     }
 
-    const Element* image = Child(doc, root, "ImageData");
+    const XmlElement* image = doc.Child(root, "ImageData");
     if (!image) Bad(name, "the file has no <ImageData> element.");
     const auto whole = AttrNumbers<std::int64_t>(*image, "WholeExtent", 6, name, true, {});
     const auto origin = AttrNumbers<double>(*image, "Origin", 3, name, false, {0, 0, 0});
     const auto spacing = AttrNumbers<double>(*image, "Spacing", 3, name, false, {1, 1, 1});
     const auto dir =
         AttrNumbers<double>(*image, "Direction", 9, name, false, {1, 0, 0, 0, 1, 0, 0, 0, 1});
-    const Element* piece = Child(doc, *image, "Piece");
+    const XmlElement* piece = doc.Child(*image, "Piece");
     if (!piece) Bad(name, "<ImageData> has no <Piece>.");
     const auto extent = AttrNumbers<std::int64_t>(*piece, "Extent", 6, name, false, whole);
     for (int n = 0; n < 6; ++n) {
@@ -750,16 +416,16 @@ Volume ReadVti(const fs::path& path, const ReadOptions& options) {
     Volume vol;
     for (std::size_t a = 0; a < 3; ++a) vol.dims[a] = whole[2 * a + 1] - whole[2 * a] + 1;
 
-    const Element* point_data = Child(doc, *piece, "PointData");
+    const XmlElement* point_data = doc.Child(*piece, "PointData");
     if (!point_data) {
-        Bad(name, Child(doc, *piece, "CellData") ? "the piece holds only cell data; point data "
-                                                   "(one value per voxel) is needed."
-                                                 : "the piece has no <PointData>.");
+        Bad(name, doc.Child(*piece, "CellData") ? "the piece holds only cell data; point data "
+                                                  "(one value per voxel) is needed."
+                                                : "the piece has no <PointData>.");
     }
-    const Element* array = nullptr;
+    const XmlElement* array = nullptr;
     const std::string* scalars = point_data->Attr("Scalars");
     for (std::size_t c : point_data->children) {
-        const Element& el = doc.elements[c];
+        const XmlElement& el = doc.elements[c];
         if (el.name != "DataArray") continue;
         if (!array) array = &el;
         if (scalars) {
@@ -839,27 +505,26 @@ Volume ReadVti(const fs::path& path, const ReadOptions& options) {
         Base64Stream in(std::make_unique<MemoryChars>(content), name);
         vol.data = ReadBlocks(in, fmt, bytes, name);
     } else if (*format == "appended") {
-        if (!doc.has_appended)
-            Bad(name, "the data array is appended but there is no <AppendedData>.");
+        if (!doc.has_raw) Bad(name, "the data array is appended but there is no <AppendedData>.");
         const std::string* off_s = array->Attr("offset");
         std::uint64_t offset = 0;
         if (!off_s) Bad(name, "the appended data array has no offset.");
         {
             std::string_view o(*off_s);
-            while (!o.empty() && IsSpace(o.front())) o.remove_prefix(1);
-            while (!o.empty() && IsSpace(o.back())) o.remove_suffix(1);
+            while (!o.empty() && IsXmlSpace(o.front())) o.remove_prefix(1);
+            while (!o.empty() && IsXmlSpace(o.back())) o.remove_suffix(1);
             const auto [p, ec] = std::from_chars(o.data(), o.data() + o.size(), offset);
             if (ec != std::errc() || p != o.data() + o.size() || o.empty()) {
                 Bad(name,
                     "the appended data offset '" + off_s->substr(0, 32) + "' is not a byte count.");
             }
         }
-        const std::uint64_t base = doc.appended_data;
+        const std::uint64_t base = doc.raw_data;
         if (offset >= file.size() || base > file.size() - offset) {
             Bad(name, "the appended data offset " + std::to_string(offset) +
                           " is past the end of the file.");
         }
-        const Element& appended = doc.elements[doc.appended_element];
+        const XmlElement& appended = doc.elements[doc.raw_element];
         const std::string* enc = appended.Attr("encoding");
         if (enc && *enc == "raw") {
             RawFileStream in(file, base + offset, name);

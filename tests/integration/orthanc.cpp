@@ -1,7 +1,6 @@
 #include "tests/integration/orthanc.h"
 
 #include <gtest/gtest.h>
-#include <openssl/evp.h>
 #include <signal.h>
 #include <sys/wait.h>
 #include <unistd.h>
@@ -15,6 +14,7 @@
 #include <sstream>
 #include <thread>
 
+#include "renderer/io/base64.h"
 #include "tests/integration/harness.h"
 #include "tests/prerequisites.h"
 
@@ -29,15 +29,6 @@ constexpr const char* kDicomWebPlugin = "/usr/share/orthanc/plugins/libOrthancDi
 constexpr const char* kNetnsVariable = "SURLENS_ITEST_NETNS";
 
 std::string Quote(const std::string& s) { return "'" + s + "'"; }
-
-std::string Base64(const std::string& s) {
-    std::string out(4 * ((s.size() + 2) / 3) + 1, '\0');
-    const int n = EVP_EncodeBlock(reinterpret_cast<unsigned char*>(out.data()),
-                                  reinterpret_cast<const unsigned char*>(s.data()),
-                                  static_cast<int>(s.size()));
-    out.resize(static_cast<std::size_t>(n));
-    return out;
-}
 
 }  // namespace
 
@@ -125,7 +116,7 @@ void Orthanc::Kill() {
 }
 
 std::string Orthanc::Authorization() const {
-    return "Basic " + Base64(options_.user + ":" + options_.password);
+    return "Basic " + io::Base64Encode(options_.user + ":" + options_.password);
 }
 
 std::string Orthanc::DicomWebUrl() const {
