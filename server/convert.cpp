@@ -49,38 +49,6 @@ void CheckSize(const char* what, std::int32_t width, std::int32_t height, const 
     }
 }
 
-void CheckVolumeId(const char* field, const std::string& id, const VolumeStore& store) {
-    if (id.empty()) {
-        Fail(ErrorCode::kInvalidArgument,
-             std::string(field) + ": empty; give the id of a loaded volume (ListVolumes).");
-    }
-    if (!store.Find(id)) {
-        Fail(ErrorCode::kNotFound, std::string(field) + ": volume '" + Excerpt(id) +
-                                       "' is not loaded; ListVolumes shows the ids, LoadVolume "
-                                       "adds one.");
-    }
-}
-
-std::shared_ptr<const Volume> Labels(const char* field, const std::string& id, const Volume& v,
-                                     VolumeStore& store, LabelColours* colours) {
-    CheckVolumeId(field, id, store);
-    auto labels = store.Get(id);
-    if (labels->dims != v.dims) {
-        auto d = [](const Dims3& x) {
-            return std::to_string(x[0]) + "x" + std::to_string(x[1]) + "x" + std::to_string(x[2]);
-        };
-        Fail(ErrorCode::kInvalidArgument, std::string(field) + ": the label volume's grid (" +
-                                              d(labels->dims) + ") differs from the volume's (" +
-                                              d(v.dims) + "); labels must share its grid.");
-    }
-    if (IsFloatType(labels->type)) {
-        Fail(ErrorCode::kInvalidArgument,
-             std::string(field) + ": a label volume must hold integers.");
-    }
-    *colours = LabelColours::For(*labels, store.Info(id)->value_range[1]);
-    return labels;
-}
-
 // `projection`: the scene is a MIP, MinIP or average, whose default preset differs.
 TransferFunction TfFromProto(const pb::TransferFunction& p, const VolumeEntry& e, bool projection) {
     if (p.colour_size() > kMaxTfPoints || p.opacity_size() > kMaxTfPoints ||
@@ -377,24 +345,10 @@ void CheckEnums(const google::protobuf::Message& m, const std::string& prefix) {
     }
 }
 
-void CheckScene(const pb::Scene& scene, const VolumeStore& store, const FrameLimits& limits) {
+void CheckScene(const pb::Scene& scene, const FrameLimits& limits) {
     CheckEnums(scene, "scene");
     CheckSize("scene", scene.width(), scene.height(), limits);
-    CheckVolumeId("scene.volume_id", scene.volume_id(), store);
-    if (!scene.labels_id().empty()) CheckVolumeId("scene.labels_id", scene.labels_id(), store);
     EncodingFor(scene.settings(), Quality::kStill);
-}
-
-Scene SceneFromProto(const pb::Scene& p, VolumeStore& store, const FrameLimits& limits,
-                     Quality quality) {
-    CheckScene(p, store, limits);
-    const auto entry = store.Info(p.volume_id());
-    Scene s = SceneFromProto(p, store.Get(p.volume_id()), *entry, limits, quality);
-    if (!p.labels_id().empty()) {
-        s.labels = Labels("scene.labels_id", p.labels_id(), *s.volume, store, &s.label_colours);
-        ValidateScene(s, RenderLimits{limits.max_width, limits.max_height});
-    }
-    return s;
 }
 
 Scene SceneFromProto(const pb::Scene& p, std::shared_ptr<const Volume> volume,
@@ -503,11 +457,9 @@ void ToProto(const EncodedFrame& ef, const Encoding& enc, RenderStats stats, con
     }
 }
 
-void CheckSlice(const pb::SliceRequest& req, const VolumeStore& store, const FrameLimits& limits) {
+void CheckSlice(const pb::SliceRequest& req, const FrameLimits& limits) {
     CheckEnums(req, "slice");
     CheckSize("slice", req.width(), req.height(), limits);
-    CheckVolumeId("slice.volume_id", req.volume_id(), store);
-    if (!req.labels_id().empty()) CheckVolumeId("slice.labels_id", req.labels_id(), store);
     if (req.pane().size() > 64) {
         Fail(ErrorCode::kInvalidArgument, "slice.pane: a pane name has at most 64 characters.");
     }
@@ -528,11 +480,11 @@ void CheckSlice(const pb::SliceRequest& req, const VolumeStore& store, const Fra
     }
 }
 
-SliceJob SliceFromProto(const pb::SliceRequest& req, VolumeStore& store,
-                        const FrameLimits& limits) {
-    CheckSlice(req, store, limits);
+SliceJob SliceFromProto(const pb::SliceRequest& req, std::shared_ptr<const Volume> volume,
+                        const VolumeEntry& entry, const FrameLimits& limits) {
+    CheckSlice(req, limits);
     SliceJob j;
-    j.volume = store.Get(req.volume_id());
+    j.volume = std::move(volume);
     j.width = req.width() == 0 ? kDefaultSliceSize : req.width();
     j.height = req.height() == 0 ? kDefaultSliceSize : req.height();
     const Vec3d centre = FromProto(req.centre());
@@ -576,19 +528,14 @@ SliceJob SliceFromProto(const pb::SliceRequest& req, VolumeStore& store,
     j.plane.slab_mm = req.slab_thickness_mm();
     j.plane.slab_mode = req.slab_mode() == pb::BLEND_MODE_UNSPECIFIED ? BlendMode::kMip
                                                                       : FromProto(req.slab_mode());
-    const auto entry = store.Info(req.volume_id());
-    if (entry->header.is_label_map && !IsFloatType(entry->header.type)) {
+    if (entry.header.is_label_map && !IsFloatType(entry.header.type)) {
         j.by_label = true;
-        j.own_colours = LabelColours::For(*j.volume, entry->value_range[1]);
-    }
-    if (!req.labels_id().empty()) {
-        j.labels = Labels("slice.labels_id", req.labels_id(), *j.volume, store, &j.colours);
+        j.own_colours = LabelColours::For(*j.volume, entry.value_range[1]);
     }
     return j;
 }
 
-void CheckProbe(const pb::ProbeRequest& req, const VolumeStore& store) {
-    CheckVolumeId("probe.volume_id", req.volume_id(), store);
+void CheckProbe(const pb::ProbeRequest& req) {
     if (!Finite(FromProto(req.point()))) {
         Fail(ErrorCode::kInvalidArgument, "probe.point: must be finite (LPS millimetres).");
     }
@@ -613,8 +560,7 @@ pb::ProbeReply ProbeReplyFor(const pb::ProbeRequest& req, const Volume& volume) 
     return r;
 }
 
-void CheckRoiStats(const pb::RoiStatsRequest& req, const VolumeStore& store) {
-    CheckVolumeId("roiStats.volume_id", req.volume_id(), store);
+void CheckRoiStats(const pb::RoiStatsRequest& req) {
     if (!req.has_centre() || !req.has_right() || !req.has_up()) {
         Fail(ErrorCode::kInvalidArgument,
              "roiStats: give centre, right and up (the pane's plane, LPS millimetres).");
@@ -650,18 +596,13 @@ std::string Num(double v) {
 
 }  // namespace
 
-void CheckMeshRequest(const pb::ExtractMeshRequest& req, const VolumeStore& store) {
-    const auto entry = store.Find(req.volume_id());
-    if (!entry) {
-        CheckVolumeId("volume_id", req.volume_id(), store);  // throws: empty or not loaded
-        Fail(ErrorCode::kNotFound, "volume_id: the volume was removed; load it again.");
-    }
+void CheckMeshRequest(const pb::ExtractMeshRequest& req, const VolumeEntry& entry) {
     if (!std::isfinite(req.iso_value())) {
         Fail(ErrorCode::kInvalidArgument, "iso_value: must be finite.");
     }
     // The catalogue's range is the voxels' ValueRange(), so ExtractIsosurface would refuse the
     // same values; checked here so that the refusal needs no voxels and no worker.
-    const auto& range = entry->value_range;
+    const auto& range = entry.value_range;
     if (req.iso_value() < range[0] || req.iso_value() > range[1]) {
         Fail(ErrorCode::kInvalidArgument,
              "iso_value: " + Num(req.iso_value()) + " is outside the volume's data range [" +
@@ -675,7 +616,7 @@ void CheckMeshRequest(const pb::ExtractMeshRequest& req, const VolumeStore& stor
         const char axis[3] = {'i', 'j', 'k'};
         for (int a = 0; a < 3; ++a) {
             const std::int64_t lo = req.crop(a), hi = req.crop(a + 3);
-            const std::int64_t last = entry->header.dims[static_cast<std::size_t>(a)] - 1;
+            const std::int64_t last = entry.header.dims[static_cast<std::size_t>(a)] - 1;
             if (lo < 0 || hi < lo || hi > last) {
                 Fail(ErrorCode::kInvalidArgument,
                      std::string("crop: ") + axis[a] + " " + std::to_string(lo) + ".." +
@@ -700,11 +641,11 @@ void CheckMeshRequest(const pb::ExtractMeshRequest& req, const VolumeStore& stor
     CheckEnums(req, "");
 }
 
-MeshJob MeshFromProto(const pb::ExtractMeshRequest& req, VolumeStore& store,
-                      std::uint64_t max_triangles) {
-    CheckMeshRequest(req, store);
+MeshJob MeshFromProto(const pb::ExtractMeshRequest& req, std::shared_ptr<const Volume> volume,
+                      const VolumeEntry& entry, std::uint64_t max_triangles) {
+    CheckMeshRequest(req, entry);
     MeshJob j;
-    j.volume = store.Get(req.volume_id());
+    j.volume = std::move(volume);
     j.extract.iso_value = req.iso_value();
     j.extract.threads = 2;
     j.extract.max_triangles = max_triangles;

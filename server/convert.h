@@ -1,5 +1,7 @@
 // Proto <-> domain translation, in one place. Proto types stop here: the renderer never sees them,
-// and every default a proto3 zero stands for is decided here (and documented next to it).
+// and every default a proto3 zero stands for is decided here (and documented next to it). Pure:
+// nothing here looks a volume up; server/resolve.h finds the volumes a request names and calls
+// these.
 #pragma once
 
 #include <array>
@@ -10,7 +12,7 @@
 #include "renderer/mesh/mesh.h"
 #include "renderer/renderer.h"
 #include "renderer/slice.h"
-#include "server/volume_store.h"
+#include "server/volume_entry.h"
 #include "surlens/v1/surlens.pb.h"
 
 namespace surlens::server {
@@ -59,21 +61,18 @@ void CheckEnums(const google::protobuf::Message& m, const std::string& prefix);
 // The valid names of an enum, ", "-separated.
 std::string EnumNames(const google::protobuf::EnumDescriptor& e);
 
-// Checks what can be checked without touching voxels (viewport size against the limits, a volume
-// id that the catalogue knows); throws surlens::Error naming the field. Cheap enough for network
-// threads.
-void CheckScene(const pb::Scene& scene, const VolumeStore& store, const FrameLimits& limits);
+// Checks what can be checked without the volume (enums, viewport size against the limits, the
+// encoding); throws surlens::Error naming the field. Cheap enough for network threads.
+void CheckScene(const pb::Scene& scene, const FrameLimits& limits);
 
 // The domain scene for a proto scene at `quality`. Defaults: width/height 0 -> 512; camera unset
 // (or its position and focal point unset) -> DefaultCamera of the volume, view_angle_deg 0 -> 30,
 // parallel_scale 0 -> the default camera's; transfer function: the named preset (none: MR-Default,
 // or CT-Bone for CT data) with any given colour/opacity/gradient points replacing the preset's,
 // shading weights 0 -> the preset's; a label-map volume without a transfer function renders as
-// labels. Throws surlens::Error naming the field (NOT_FOUND for unknown volume ids).
-Scene SceneFromProto(const pb::Scene& scene, VolumeStore& store, const FrameLimits& limits,
-                     Quality quality);
-// The same for a volume that is not (or not yet) in the store, described by `entry` (header,
-// histogram, value range): `scene.volume_id` and `scene.labels_id` are not looked at.
+// labels. Throws surlens::Error naming the field. `entry` describes `volume` (header, histogram,
+// value range); `scene.volume_id` and `scene.labels_id` are not looked at (the overlay is the
+// resolver's, server/resolve.h).
 Scene SceneFromProto(const pb::Scene& scene, std::shared_ptr<const Volume> volume,
                      const VolumeEntry& entry, const FrameLimits& limits, Quality quality);
 
@@ -99,18 +98,21 @@ struct SliceJob {
     WindowLevel wl;
     int width = 256, height = 256;
 };
-void CheckSlice(const pb::SliceRequest& req, const VolumeStore& store, const FrameLimits& limits);
-SliceJob SliceFromProto(const pb::SliceRequest& req, VolumeStore& store, const FrameLimits& limits);
+// Without the volume: enums, size, pane name, slab.
+void CheckSlice(const pb::SliceRequest& req, const FrameLimits& limits);
+// The job for `volume` (described by `entry`); the label overlay is left to the resolver.
+SliceJob SliceFromProto(const pb::SliceRequest& req, std::shared_ptr<const Volume> volume,
+                        const VolumeEntry& entry, const FrameLimits& limits);
 
-// Probes (the voxel under the viewer's cursor). CheckProbe needs no voxels: the id in the
-// catalogue, a finite point. ProbeReplyFor answers from the voxels: the nearest voxel (VoxelAt),
-// its value, and for a label map the value's name from the table.
-void CheckProbe(const pb::ProbeRequest& req, const VolumeStore& store);
+// Probes (the voxel under the viewer's cursor). CheckProbe needs no voxels: a finite point.
+// ProbeReplyFor answers from the voxels: the nearest voxel (VoxelAt), its value, and for a label
+// map the value's name from the table.
+void CheckProbe(const pb::ProbeRequest& req);
 pb::ProbeReply ProbeReplyFor(const pb::ProbeRequest& req, const Volume& volume);
 
 // ROI statistics (an ellipse in a slice pane's plane, renderer/slice.h EllipseStats). CheckRoiStats
-// needs no voxels: the id in the catalogue, the plane given.
-void CheckRoiStats(const pb::RoiStatsRequest& req, const VolumeStore& store);
+// needs no voxels: the plane given.
+void CheckRoiStats(const pb::RoiStatsRequest& req);
 pb::RoiStatsReply RoiStatsReplyFor(const pb::RoiStatsRequest& req, const Volume& volume);
 
 // Meshes. crop is an inclusive voxel-index box {i0, j0, k0, i1, j1, k1}.
@@ -123,15 +125,15 @@ struct MeshJob {
     mesh::MeshFormat format = mesh::MeshFormat::kStl;
     const char* extension = ".stl";
 };
-// Checks everything that needs no voxels (the id in the catalogue, the iso-value against the
-// catalogue's value range, the crop box against the dims, smoothing, decimation, the format);
-// throws surlens::Error naming the field. Cheap enough for network threads.
-void CheckMeshRequest(const pb::ExtractMeshRequest& req, const VolumeStore& store);
+// Checks everything that needs no voxels (the iso-value against the entry's value range, the crop
+// box against its dims, smoothing, decimation, the format); throws surlens::Error naming the
+// field. Cheap enough for network threads.
+void CheckMeshRequest(const pb::ExtractMeshRequest& req, const VolumeEntry& entry);
 // ".stl" (also for UNSPECIFIED), ".ply", ".obj".
 const char* MeshExtension(pb::MeshFormat format);
-// CheckMeshRequest, then the voxels. Defaults: format UNSPECIFIED -> STL, smooth_passes 0 and
-// decimate_to 0 -> none, crop empty -> the whole volume.
-MeshJob MeshFromProto(const pb::ExtractMeshRequest& req, VolumeStore& store,
-                      std::uint64_t max_triangles);
+// CheckMeshRequest, then the job for `volume` (described by `entry`). Defaults: format
+// UNSPECIFIED -> STL, smooth_passes 0 and decimate_to 0 -> none, crop empty -> the whole volume.
+MeshJob MeshFromProto(const pb::ExtractMeshRequest& req, std::shared_ptr<const Volume> volume,
+                      const VolumeEntry& entry, std::uint64_t max_triangles);
 
 }  // namespace surlens::server

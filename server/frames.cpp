@@ -1,4 +1,5 @@
 #include "server/frames.h"
+#include "server/resolve.h"
 
 #include <algorithm>
 #include <cmath>

@@ -8,6 +8,7 @@
 
 #include "server/http_api.h"
 #include "server/paths.h"
+#include "server/resolve.h"
 #include "server/websocket_session.h"
 
 namespace surlens::server {

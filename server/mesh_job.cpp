@@ -7,6 +7,7 @@
 
 #include "renderer/io/formats.h"
 #include "server/random_name.h"
+#include "server/resolve.h"
 
 namespace surlens::server {
 

@@ -6,6 +6,7 @@
 
 #include "server/grpc_util.h"
 #include "server/mesh_job.h"
+#include "server/resolve.h"
 #include "server/services.h"
 
 namespace surlens::server {

@@ -6,6 +6,7 @@
 #include "renderer/vec3.h"
 #include "server/mesh_job.h"
 #include "server/mp4_writer.h"
+#include "server/resolve.h"
 
 namespace surlens::server {
 

@@ -3,6 +3,7 @@
 
 #include "server/frames.h"
 #include "server/grpc_util.h"
+#include "server/resolve.h"
 #include "server/services.h"
 #include "server/view_scheduler.h"
 

@@ -27,22 +27,9 @@
 
 #include "renderer/histogram.h"
 #include "renderer/volume.h"
+#include "server/volume_entry.h"
 
 namespace surlens::server {
-
-// What the catalogue knows about a volume without its voxels.
-struct VolumeEntry {
-    std::string id;
-    std::string name;     // file or folder name
-    Volume header;        // every field of the volume but `data`
-    Histogram histogram;  // 256 bins over value_range
-    std::array<double, 2> value_range{0, 0};
-    std::uint64_t native_bytes = 0;
-    std::int64_t created_unix = 0;
-    // 4-D frames loaded together (LoadVolumeRequest.all_frames): the content id of their frame 0;
-    // empty for a volume loaded alone. Kept in meta.json.
-    std::string frame_group;
-};
 
 // SHA-256 over a versioned tag, dims, spacing, origin, axes, type, slope, intercept, label-map
 // flag, the label table (label maps with one), the DICOM identity (DICOM series: UIDs, patient and

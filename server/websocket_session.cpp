@@ -14,6 +14,7 @@
 #include "server/mesh_job.h"
 #include "server/movie_job.h"
 #include "server/pacs_service.h"
+#include "server/resolve.h"
 #include "server/thumbnail.h"
 #include "server/volume_ops.h"
 
