@@ -5,7 +5,7 @@ endif()
 enable_language(CUDA)
 
 
-add_library(surlens_cuda STATIC cuda_renderer.cu cuda_mesh.cu nvjpeg.cpp)
+add_library(surlens_cuda STATIC cuda_renderer.cu cuda_mesh.cu nvjpeg.cpp volume_cache.cpp)
 # The mesh kernels repeat the CPU extractor's double arithmetic operation for operation.
 set_source_files_properties(cuda_mesh.cu PROPERTIES COMPILE_OPTIONS "--fmad=false")
 add_library(SurLens::cuda ALIAS surlens_cuda)

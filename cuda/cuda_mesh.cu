@@ -21,6 +21,8 @@
 
 #include "cuda/cuda_check.h"
 #include "cuda/cuda_mesh.h"
+#include "cuda/device_memory.h"
+#include "cuda/launch.cuh"
 #include "renderer/error.h"
 #include "renderer/mesh/marching_tables.h"
 
@@ -46,7 +48,9 @@ struct Lattice {
     int flip;        // the map's determinant is negative: reverse the winding
 };
 
-void Check(cudaError_t e, const char* what) { CheckCuda(e, "CUDA mesh extraction", what); }
+constexpr const char* kContext = "CUDA mesh extraction";
+
+void Check(cudaError_t e, const char* what) { CheckCuda(e, kContext, what); }
 
 // Real value of lattice sample (gx, gy, gz); NaN for padding and non-finite data.
 template <typename Texel>
@@ -246,15 +250,16 @@ __global__ void NormalKernel(Lattice L, std::uint64_t samples, const std::uint8_
 class Staging {
   public:
     static Staging& Get() {
-        static Staging s;
-        return s;
+        static Staging* s =
+            new Staging;  // never destroyed: no CUDA calls after the runtime unloads
+        return *s;
     }
     void Download(void* dst, const void* src, std::size_t bytes, cudaStream_t stream) {
         std::lock_guard<std::mutex> lock(mutex_);
-        if (!buf_[0]) {
+        if (!buf_[0].get()) {
             for (int b = 0; b < 2; ++b) {
-                Check(cudaMallocHost(&buf_[b], kChunk), "allocate pinned staging");
-                Check(cudaEventCreateWithFlags(&done_[b], cudaEventDisableTiming), "create event");
+                buf_[b].Reserve(kChunk, "allocate pinned staging", kContext);
+                done_[b] = MakeEvent(kContext, cudaEventDisableTiming);
             }
         }
         auto* out = static_cast<std::uint8_t*>(dst);
@@ -265,19 +270,19 @@ class Staging {
         for (std::size_t at = 0; at < bytes; at += kChunk, b ^= 1) {
             const std::size_t n = std::min(kChunk, bytes - at);
             if (pending[b]) {  // this buffer's previous chunk: wait, copy out
-                Check(cudaEventSynchronize(done_[b]), "download mesh");
-                std::memcpy(out + pending_at[b], buf_[b], pending[b]);
+                Check(cudaEventSynchronize(done_[b].get()), "download mesh");
+                std::memcpy(out + pending_at[b], buf_[b].get(), pending[b]);
             }
-            Check(cudaMemcpyAsync(buf_[b], in + at, n, cudaMemcpyDeviceToHost, stream),
+            Check(cudaMemcpyAsync(buf_[b].get(), in + at, n, cudaMemcpyDeviceToHost, stream),
                   "download mesh");
-            Check(cudaEventRecord(done_[b], stream), "download mesh");
+            Check(cudaEventRecord(done_[b].get(), stream), "download mesh");
             pending[b] = n;
             pending_at[b] = at;
         }
         for (int k = 0; k < 2; ++k, b ^= 1) {
             if (!pending[b]) continue;
-            Check(cudaEventSynchronize(done_[b]), "download mesh");
-            std::memcpy(out + pending_at[b], buf_[b], pending[b]);
+            Check(cudaEventSynchronize(done_[b].get()), "download mesh");
+            std::memcpy(out + pending_at[b], buf_[b].get(), pending[b]);
             pending[b] = 0;
         }
     }
@@ -285,8 +290,8 @@ class Staging {
   private:
     static constexpr std::size_t kChunk = 16u << 20;
     std::mutex mutex_;
-    void* buf_[2] = {nullptr, nullptr};
-    cudaEvent_t done_[2] = {nullptr, nullptr};
+    PinnedBuffer<std::uint8_t> buf_[2];
+    EventHandle done_[2];
 };
 
 void UploadTables() {
@@ -307,38 +312,28 @@ void UploadTables() {
     (void)done;
 }
 
-// Device buffers of one extraction, freed on every path out.
+// Device buffers of one extraction, freed on every path out (after its stream is idle).
 struct Scratch {
-    std::uint8_t* masks = nullptr;
-    std::uint32_t* voff = nullptr;
-    std::uint32_t* toff = nullptr;
-    void* temp = nullptr;
-    float3* positions = nullptr;
-    uint3* triangles = nullptr;
-    float3* normals = nullptr;
-    cudaTextureObject_t tex = 0;
-    cudaStream_t stream = nullptr;
-    cudaEvent_t ev[5] = {};
-    ~Scratch() {
-        if (stream) cudaStreamSynchronize(stream);
-        cudaFree(masks);
-        cudaFree(voff);
-        cudaFree(toff);
-        cudaFree(temp);
-        cudaFree(positions);
-        cudaFree(triangles);
-        cudaFree(normals);
-        if (tex) cudaDestroyTextureObject(tex);
-        for (cudaEvent_t e : ev) {
-            if (e) cudaEventDestroy(e);
-        }
-        if (stream) cudaStreamDestroy(stream);
-    }
+    StreamHandle stream = MakeStream(kContext);
+    EventHandle ev[5] = {MakeEvent(kContext), MakeEvent(kContext), MakeEvent(kContext),
+                         MakeEvent(kContext), MakeEvent(kContext)};
+    TextureHandle tex;
+    DeviceBuffer<std::uint8_t> masks;
+    DeviceBuffer<std::uint32_t> voff;
+    DeviceBuffer<std::uint32_t> toff;
+    DeviceBuffer<std::uint8_t> temp;
+    DeviceBuffer<float3> positions;
+    DeviceBuffer<uint3> triangles;
+    DeviceBuffer<float3> normals;
+    Scratch() = default;
+    Scratch(const Scratch&) = delete;
+    Scratch& operator=(const Scratch&) = delete;
+    ~Scratch() { cudaStreamSynchronize(stream.get()); }
 };
 
 template <typename T>
-void Alloc(T** p, std::uint64_t count, std::uint64_t* bytes, const char* what) {
-    Check(cudaMalloc(reinterpret_cast<void**>(p), count * sizeof(T)), what);
+void Alloc(DeviceBuffer<T>* b, std::uint64_t count, std::uint64_t* bytes, const char* what) {
+    b->Reserve(count, what, kContext);
     *bytes += count * sizeof(T);
 }
 
@@ -397,18 +392,7 @@ mesh::Mesh ExtractOnDevice(cudaArray_t array, const Volume& v, const mesh::Extra
     const std::uint64_t samples = static_cast<std::uint64_t>(L.p0) * L.p1 * L.p2;
 
     Scratch s;
-    Check(cudaStreamCreateWithFlags(&s.stream, cudaStreamNonBlocking), "create stream");
-    for (cudaEvent_t& e : s.ev) Check(cudaEventCreate(&e), "create event");
-    {
-        cudaResourceDesc res{};
-        res.resType = cudaResourceTypeArray;
-        res.res.array.array = array;
-        cudaTextureDesc td{};
-        td.addressMode[0] = td.addressMode[1] = td.addressMode[2] = cudaAddressModeClamp;
-        td.filterMode = cudaFilterModePoint;
-        td.readMode = cudaReadModeElementType;
-        Check(cudaCreateTextureObject(&s.tex, &res, &td, nullptr), "create texture");
-    }
+    s.tex = MakeTexture(array, /*linear=*/false, /*normalized=*/false, kContext);
     // Scratch: a mask byte and two 32-bit counts per sample, then the mesh itself.
     std::size_t free = 0, total = 0;
     Check(cudaMemGetInfo(&free, &total), "memory info");
@@ -423,41 +407,49 @@ mesh::Mesh ExtractOnDevice(cudaArray_t array, const Volume& v, const mesh::Extra
     Alloc(&s.masks, samples, &bytes, "allocate masks");
     Alloc(&s.voff, samples + 1, &bytes, "allocate vertex offsets");
     Alloc(&s.toff, samples + 1, &bytes, "allocate triangle offsets");
-    Check(cudaMemsetAsync(s.voff + samples, 0, sizeof(std::uint32_t), s.stream), "clear");
-    Check(cudaMemsetAsync(s.toff + samples, 0, sizeof(std::uint32_t), s.stream), "clear");
+    Check(cudaMemsetAsync(s.voff.get() + samples, 0, sizeof(std::uint32_t), s.stream.get()),
+          "clear");
+    Check(cudaMemsetAsync(s.toff.get() + samples, 0, sizeof(std::uint32_t), s.stream.get()),
+          "clear");
 
-    const unsigned threads = 256;
-    const auto blocks = static_cast<unsigned>((samples + threads - 1) / threads);
-    cudaEventRecord(s.ev[0], s.stream);
+    const LaunchShape shape = Linear(samples);
+    cudaEventRecord(s.ev[0].get(), s.stream.get());
     VisitTexel(v.type, [&](auto texel) {
         using Texel = decltype(texel);
-        ClassifyKernel<Texel>
-            <<<blocks, threads, 0, s.stream>>>(s.tex, L, samples, s.masks, s.voff, s.toff);
+        Launch(ClassifyKernel<Texel>, shape, s.stream.get(), kContext, "classification",
+               s.tex.get(), L, samples, s.masks.get(), s.voff.get(), s.toff.get());
     });
-    Check(cudaGetLastError(), "launch classification");
-    cudaEventRecord(s.ev[1], s.stream);
+    cudaEventRecord(s.ev[1].get(), s.stream.get());
 
     // In-place exclusive sums over samples + 1 entries: entry `samples` becomes the total.
     const int items = static_cast<int>(samples + 1);
     std::size_t temp_v = 0, temp_t = 0;
-    Check(cub::DeviceScan::ExclusiveSum(nullptr, temp_v, s.voff, s.voff, items, s.stream),
+    Check(cub::DeviceScan::ExclusiveSum(nullptr, temp_v, s.voff.get(), s.voff.get(), items,
+                                        s.stream.get()),
           "size scan");
-    Check(cub::DeviceScan::ExclusiveSum(nullptr, temp_t, s.toff, s.toff, items, s.stream),
+    Check(cub::DeviceScan::ExclusiveSum(nullptr, temp_t, s.toff.get(), s.toff.get(), items,
+                                        s.stream.get()),
           "size scan");
     const std::size_t temp_bytes = std::max(temp_v, temp_t);
-    Check(cudaMalloc(&s.temp, temp_bytes), "allocate scan scratch");
+    s.temp.Reserve(temp_bytes, "allocate scan scratch", kContext);
     bytes += temp_bytes;
     std::size_t tb = temp_bytes;
-    Check(cub::DeviceScan::ExclusiveSum(s.temp, tb, s.voff, s.voff, items, s.stream), "scan");
+    Check(cub::DeviceScan::ExclusiveSum(s.temp.get(), tb, s.voff.get(), s.voff.get(), items,
+                                        s.stream.get()),
+          "scan");
     tb = temp_bytes;
-    Check(cub::DeviceScan::ExclusiveSum(s.temp, tb, s.toff, s.toff, items, s.stream), "scan");
+    Check(cub::DeviceScan::ExclusiveSum(s.temp.get(), tb, s.toff.get(), s.toff.get(), items,
+                                        s.stream.get()),
+          "scan");
     std::uint32_t totals[2] = {0, 0};
-    Check(cudaMemcpyAsync(&totals[0], s.voff + samples, 4, cudaMemcpyDeviceToHost, s.stream),
+    Check(cudaMemcpyAsync(&totals[0], s.voff.get() + samples, 4, cudaMemcpyDeviceToHost,
+                          s.stream.get()),
           "read vertex count");
-    Check(cudaMemcpyAsync(&totals[1], s.toff + samples, 4, cudaMemcpyDeviceToHost, s.stream),
+    Check(cudaMemcpyAsync(&totals[1], s.toff.get() + samples, 4, cudaMemcpyDeviceToHost,
+                          s.stream.get()),
           "read triangle count");
-    cudaEventRecord(s.ev[2], s.stream);
-    Check(cudaStreamSynchronize(s.stream), "classification");
+    cudaEventRecord(s.ev[2].get(), s.stream.get());
+    Check(cudaStreamSynchronize(s.stream.get()), "classification");
     const std::uint64_t nv = totals[0], nt = totals[1];
     if (nt > o.max_triangles) {
         Fail(ErrorCode::kResourceExhausted,
@@ -471,39 +463,36 @@ mesh::Mesh ExtractOnDevice(cudaArray_t array, const Volume& v, const mesh::Extra
         Alloc(&s.triangles, nt, &bytes, "allocate triangles");
         VisitTexel(v.type, [&](auto texel) {
             using Texel = decltype(texel);
-            VertexKernel<Texel>
-                <<<blocks, threads, 0, s.stream>>>(s.tex, L, samples, s.masks, s.voff, s.positions);
+            Launch(VertexKernel<Texel>, shape, s.stream.get(), kContext, "vertices", s.tex.get(), L,
+                   samples, s.masks.get(), s.voff.get(), s.positions.get());
         });
-        Check(cudaGetLastError(), "launch vertices");
-        TriangleKernel<<<blocks, threads, 0, s.stream>>>(L, samples, s.masks, s.voff, s.toff,
-                                                         s.positions, s.triangles);
-        Check(cudaGetLastError(), "launch triangles");
+        Launch(TriangleKernel, shape, s.stream.get(), kContext, "triangles", L, samples,
+               s.masks.get(), s.voff.get(), s.toff.get(), s.positions.get(), s.triangles.get());
         Alloc(&s.normals, nv, &bytes, "allocate normals");
-        NormalKernel<<<blocks, threads, 0, s.stream>>>(L, samples, s.masks, s.voff, s.toff,
-                                                       s.positions, s.triangles, s.normals);
-        Check(cudaGetLastError(), "launch normals");
-        cudaEventRecord(s.ev[3], s.stream);
+        Launch(NormalKernel, shape, s.stream.get(), kContext, "normals", L, samples, s.masks.get(),
+               s.voff.get(), s.toff.get(), s.positions.get(), s.triangles.get(), s.normals.get());
+        cudaEventRecord(s.ev[3].get(), s.stream.get());
         static_assert(sizeof(mesh::Vec3f) == sizeof(float3) &&
                       sizeof(mesh::Triangle) == sizeof(uint3));
         m.positions.resize(nv);
         m.normals.resize(nv);
         m.triangles.resize(nt);
         Staging& st = Staging::Get();
-        st.Download(m.positions.data(), s.positions, nv * sizeof(float3), s.stream);
-        st.Download(m.normals.data(), s.normals, nv * sizeof(float3), s.stream);
-        st.Download(m.triangles.data(), s.triangles, nt * sizeof(uint3), s.stream);
-        cudaEventRecord(s.ev[4], s.stream);
-        Check(cudaStreamSynchronize(s.stream), "extraction");
+        st.Download(m.positions.data(), s.positions.get(), nv * sizeof(float3), s.stream.get());
+        st.Download(m.normals.data(), s.normals.get(), nv * sizeof(float3), s.stream.get());
+        st.Download(m.triangles.data(), s.triangles.get(), nt * sizeof(uint3), s.stream.get());
+        cudaEventRecord(s.ev[4].get(), s.stream.get());
+        Check(cudaStreamSynchronize(s.stream.get()), "extraction");
     }
     const auto before_normals = std::chrono::steady_clock::now();
     if (m.triangles.empty()) mesh::FinishExtraction(o, &m);  // the empty surface's error
     if (timings) {
         timings->on_gpu = true;
-        timings->classify_ms = Ms(s.ev[0], s.ev[1]);
-        timings->scan_ms = Ms(s.ev[1], s.ev[2]);
+        timings->classify_ms = Ms(s.ev[0].get(), s.ev[1].get());
+        timings->scan_ms = Ms(s.ev[1].get(), s.ev[2].get());
         if (nt > 0) {
-            timings->emit_ms = Ms(s.ev[2], s.ev[3]);
-            timings->download_ms = Ms(s.ev[3], s.ev[4]);
+            timings->emit_ms = Ms(s.ev[2].get(), s.ev[3].get());
+            timings->download_ms = Ms(s.ev[3].get(), s.ev[4].get());
         }
         const auto end = std::chrono::steady_clock::now();
         timings->normals_ms =

@@ -1,0 +1,212 @@
+#include "cuda/volume_cache.h"
+
+#include <algorithm>
+#include <string>
+#include <vector>
+
+#include "renderer/error.h"
+
+namespace surlens::cuda {
+
+namespace {
+
+void Check(cudaError_t e, const char* what) { CheckCuda(e, "CUDA", what); }
+
+struct ChannelInfo {
+    cudaChannelFormatDesc desc;
+    bool normalized;
+    bool filterable;
+    float scale;
+    std::size_t texel_bytes;
+};
+
+ChannelInfo ChannelFor(ScalarType t) {
+    switch (t) {
+        case ScalarType::kU8:
+            return {cudaCreateChannelDesc<unsigned char>(), true, true, 255.f, 1};
+        case ScalarType::kI8:
+            return {cudaCreateChannelDesc<signed char>(), true, true, 127.f, 1};
+        case ScalarType::kU16:
+            return {cudaCreateChannelDesc<unsigned short>(), true, true, 65535.f, 2};
+        case ScalarType::kI16:
+            return {cudaCreateChannelDesc<short>(), true, true, 32767.f, 2};
+        case ScalarType::kU32:
+            return {cudaCreateChannelDesc<unsigned int>(), false, false, 1.f, 4};
+        case ScalarType::kI32:
+            return {cudaCreateChannelDesc<int>(), false, false, 1.f, 4};
+        case ScalarType::kF32:
+        case ScalarType::kF64:
+            return {cudaCreateChannelDesc<float>(), false, true, 1.f, 4};
+    }
+    return {cudaCreateChannelDesc<unsigned char>(), true, true, 255.f, 1};
+}
+
+}  // namespace
+
+DeviceVolumeCache::DeviceVolumeCache(std::uint64_t budget, const int max_3d[3]) : budget_(budget) {
+    std::copy(max_3d, max_3d + 3, max_3d_);
+}
+
+DeviceMemoryStats DeviceVolumeCache::Stats() {
+    std::lock_guard<std::mutex> lock(mutex_);
+    DeviceMemoryStats s;
+    s.budget = budget_;
+    s.used = used_;
+    s.volumes = static_cast<int>(cache_.size());
+    std::size_t free = 0, total = 0;
+    cudaMemGetInfo(&free, &total);
+    s.device_free = free;
+    s.device_total = total;
+    return s;
+}
+
+void DeviceVolumeCache::Release(DeviceVolume* dv) {
+    std::lock_guard<std::mutex> lock(mutex_);
+    --dv->in_use;
+}
+
+std::uint64_t DeviceVolumeCache::SkipGridBytes(const Volume& v) {
+    auto blocks = [](std::int64_t n, int block) {
+        return static_cast<std::uint64_t>(std::max<std::int64_t>(1, (n - 1 + block - 1) / block));
+    };
+    const int b = BlockGrid{}.block;
+    return blocks(v.dims[0], b) * blocks(v.dims[1], b) * blocks(v.dims[2], b) * 2 * sizeof(float);
+}
+
+// The lock is held only to look up, reserve and publish: the skip grid's build and the upload run
+// outside it, so renders of other volumes never wait behind an upload. A second caller for a
+// volume being uploaded waits for that upload instead of starting its own.
+DeviceVolume* DeviceVolumeCache::Acquire(const std::shared_ptr<const Volume>& v) {
+    std::unique_lock<std::mutex> lock(mutex_);
+    ++clock_;
+    for (auto it = cache_.begin(); it != cache_.end();) {
+        if (it->source.expired() && it->in_use == 0) {
+            used_ -= it->bytes;
+            it = cache_.erase(it);
+        } else {
+            ++it;
+        }
+    }
+    for (;;) {
+        DeviceVolume* pending = nullptr;
+        for (auto& dv : cache_) {
+            if (dv.key == v.get() && dv.source.lock() == v) {
+                if (!dv.ready) {
+                    pending = &dv;
+                    break;
+                }
+                dv.last_use = clock_;
+                ++dv.in_use;
+                return &dv;
+            }
+        }
+        if (!pending) break;
+        // Another thread uploads this volume: wait until it is published or dropped.
+        uploaded_.wait(lock);
+    }
+    for (int a = 0; a < 3; ++a) {
+        if (v->dims[a] > max_3d_[a]) {
+            Fail(ErrorCode::kResourceExhausted,
+                 "the volume's axis " + std::to_string(a) + " has " + std::to_string(v->dims[a]) +
+                     " voxels, over this GPU's 3-D texture limit of " + std::to_string(max_3d_[a]) +
+                     ".");
+        }
+    }
+    const std::uint64_t need =
+        v->VoxelCount() * ChannelFor(v->type).texel_bytes + SkipGridBytes(*v);
+    // Evict idle volumes, least recently used first, until it fits.
+    while (used_ + need > budget_) {
+        auto victim = cache_.end();
+        for (auto it = cache_.begin(); it != cache_.end(); ++it) {
+            if (it->in_use == 0 && (victim == cache_.end() || it->last_use < victim->last_use))
+                victim = it;
+        }
+        if (victim == cache_.end()) break;
+        used_ -= victim->bytes;
+        cache_.erase(victim);
+    }
+    if (used_ + need > budget_) {
+        Fail(ErrorCode::kResourceExhausted,
+             "the volume needs " + std::to_string(need >> 20) +
+                 " MiB of GPU memory; the budget is " + std::to_string(budget_ >> 20) +
+                 " MiB with " + std::to_string(used_ >> 20) + " MiB held by volumes in use.");
+    }
+    // Reserve: the entry holds its bytes and is in use, but nobody renders from it yet.
+    cache_.emplace_back();
+    const auto entry = std::prev(cache_.end());
+    entry->source = v;
+    entry->key = v.get();
+    entry->type = v->type;
+    entry->bytes = need;
+    entry->last_use = clock_;
+    entry->in_use = 1;
+    used_ += need;
+    lock.unlock();
+
+    DeviceVolume dv;  // its resources are freed if the upload fails
+    try {
+        UploadInto(*v, &dv);
+    } catch (...) {
+        lock.lock();
+        used_ -= entry->bytes;
+        cache_.erase(entry);
+        lock.unlock();
+        uploaded_.notify_all();
+        throw;
+    }
+    // Publish.
+    lock.lock();
+    entry->array = std::move(dv.array);
+    entry->linear_tex = std::move(dv.linear_tex);
+    entry->point_tex = std::move(dv.point_tex);
+    entry->scale = dv.scale;
+    entry->grid = std::move(dv.grid);
+    entry->minmax = std::move(dv.minmax);
+    entry->ready = true;
+    lock.unlock();
+    uploaded_.notify_all();
+    return &*entry;
+}
+
+void DeviceVolumeCache::UploadInto(const Volume& v, DeviceVolume* dv) {
+    const ChannelInfo ch = ChannelFor(v.type);
+    const std::uint64_t texels = v.VoxelCount();
+    dv->scale = ch.normalized ? ch.scale : 1.f;
+    dv->grid = BlockGrid::Build(v);
+    const cudaExtent extent =
+        make_cudaExtent(static_cast<size_t>(v.dims[0]), static_cast<size_t>(v.dims[1]),
+                        static_cast<size_t>(v.dims[2]));
+    const cudaError_t e = cudaMalloc3DArray(dv->array.out(), &ch.desc, extent);
+    if (e != cudaSuccess) {
+        cudaGetLastError();
+        Fail(ErrorCode::kResourceExhausted,
+             std::string("the GPU could not hold the volume: ") + cudaGetErrorString(e));
+    }
+    std::vector<float> converted;
+    const void* src = v.data.data();
+    if (v.type == ScalarType::kF64) {
+        converted.resize(texels);
+        const double* d = v.As<double>();
+        for (std::uint64_t i = 0; i < texels; ++i) converted[i] = static_cast<float>(d[i]);
+        src = converted.data();
+    }
+    // The render streams are non-blocking, so this copy on the default stream does not
+    // serialise with their kernels.
+    cudaMemcpy3DParms cp{};
+    cp.srcPtr =
+        make_cudaPitchedPtr(const_cast<void*>(src), static_cast<size_t>(v.dims[0]) * ch.texel_bytes,
+                            static_cast<size_t>(v.dims[0]), static_cast<size_t>(v.dims[1]));
+    cp.dstArray = dv->array.get();
+    cp.extent = extent;
+    cp.kind = cudaMemcpyHostToDevice;
+    Check(cudaMemcpy3D(&cp), "upload volume");
+    if (ch.filterable) dv->linear_tex = MakeTexture(dv->array.get(), true, ch.normalized, "CUDA");
+    dv->point_tex = MakeTexture(dv->array.get(), false, ch.normalized, "CUDA");
+    const std::size_t n = dv->grid.minmax.size();
+    dv->minmax.Reserve(n, "allocate skip grid");
+    Check(cudaMemcpy(dv->minmax.get(), dv->grid.minmax.data(), n * sizeof(float),
+                     cudaMemcpyHostToDevice),
+          "upload skip grid");
+}
+
+}  // namespace surlens::cuda
