@@ -12,13 +12,14 @@ endif()
 add_executable(surlens-bench surlens_bench.cpp)
 target_link_libraries(surlens-bench PRIVATE SurLens::backends SurLens::test_support SurLens::warnings
                                             SurLens::fast)
+surlens_include_root(surlens-bench bench PRIVATE)
 
 # surlens-loadgen: a load generator for the daemon's /ws (docs/PROTOCOL.md). It speaks the wire
 # protocol with Beast and Boost.JSON (header-only) and links neither the server nor the protos.
 find_package(Boost 1.81 QUIET)
 if(Boost_FOUND)
   add_executable(surlens-loadgen loadgen.cpp)
-  target_include_directories(surlens-loadgen PRIVATE ${PROJECT_SOURCE_DIR})
+  surlens_include_root(surlens-loadgen bench PRIVATE)
   # Boost headers as SYSTEM: Beast/Asio/JSON are not warning-clean under -Wconversion -Wshadow.
   target_include_directories(surlens-loadgen SYSTEM PRIVATE ${Boost_INCLUDE_DIRS})
   target_compile_definitions(surlens-loadgen PRIVATE BOOST_ASIO_NO_DEPRECATED

@@ -9,6 +9,7 @@ add_library(surlens_cuda STATIC cuda_renderer.cu cuda_mesh.cu nvjpeg.cpp volume_
 # The mesh kernels repeat the CPU extractor's double arithmetic operation for operation.
 set_source_files_properties(cuda_mesh.cu PROPERTIES COMPILE_OPTIONS "--fmad=false")
 add_library(SurLens::cuda ALIAS surlens_cuda)
+surlens_include_root(surlens_cuda cuda)
 find_package(CUDAToolkit REQUIRED)
 # The static runtime: the binaries carry no libcudart to the device machine.
 target_link_libraries(surlens_cuda PUBLIC SurLens::renderer CUDA::cudart_static ${CMAKE_DL_LIBS})

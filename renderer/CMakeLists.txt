@@ -6,7 +6,7 @@ file(GLOB SURLENS_RENDERER_SOURCES CONFIGURE_DEPENDS
   ${CMAKE_CURRENT_SOURCE_DIR}/mesh/*.cpp)
 add_library(surlens_renderer STATIC ${SURLENS_RENDERER_SOURCES})
 add_library(SurLens::renderer ALIAS surlens_renderer)
-target_include_directories(surlens_renderer PUBLIC $<BUILD_INTERFACE:${PROJECT_SOURCE_DIR}>)
+surlens_include_root(surlens_renderer renderer)
 # C++20 comes from CMAKE_CXX_STANDARD (a PUBLIC cxx_std_20 would ask nvcc for CUDA20, which CMake 3.25 cannot).
 target_link_libraries(surlens_renderer
   PUBLIC Threads::Threads

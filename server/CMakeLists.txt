@@ -8,7 +8,7 @@ list(REMOVE_ITEM SURLENS_SERVER_SOURCES ${CMAKE_CURRENT_SOURCE_DIR}/main.cpp)
 
 add_library(surlens_server_lib STATIC ${SURLENS_SERVER_SOURCES})
 add_library(SurLens::server ALIAS surlens_server_lib)
-target_include_directories(surlens_server_lib PUBLIC $<BUILD_INTERFACE:${PROJECT_SOURCE_DIR}>)
+surlens_include_root(surlens_server_lib server)
 # Boost headers as SYSTEM: Beast/Asio/JSON are not warning-clean under -Wconversion -Wshadow.
 target_include_directories(surlens_server_lib SYSTEM PUBLIC ${Boost_INCLUDE_DIRS})
 target_compile_definitions(surlens_server_lib

@@ -8,6 +8,7 @@ function(surlens_add_test name)
   add_executable(${name} ${ARGN})
   target_link_libraries(${name} PRIVATE SurLens::backends SurLens::test_support SurLens::warnings
                                         GTest::gtest_main)
+  target_include_directories(${name} PRIVATE ${PROJECT_SOURCE_DIR})  # tests see the whole tree
   target_compile_definitions(${name} PRIVATE
     SURLENS_DATA_DIR="${SURLENS_DATA_DIR}"
     SURLENS_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
@@ -55,6 +56,7 @@ if(TARGET surlens_cuda)
     get_filename_component(name ${src} NAME_WE)
     add_executable(${name} ${src})
     target_link_libraries(${name} PRIVATE SurLens::backends SurLens::warnings GTest::gtest_main)
+    target_include_directories(${name} PRIVATE ${PROJECT_SOURCE_DIR})
     target_compile_definitions(${name} PRIVATE SURLENS_DATA_DIR="${SURLENS_DATA_DIR}"
       SURLENS_SOURCE_DIR="${PROJECT_SOURCE_DIR}" SURLENS_BINARY_DIR="${PROJECT_BINARY_DIR}")
     gtest_discover_tests(${name} DISCOVERY_MODE PRE_TEST
