@@ -90,8 +90,8 @@ function statsFrom(res) {
     };
 }
 
-// The panel's form: fields, button, status; `deps` gives the shown volume, the token, the view's
-// threshold and how to show a line in the status bar.
+// The panel's form: fields, button, status; `deps` gives the token, the view's threshold, how to
+// show a line in the status bar and how to save the file (download(blob, name)).
 export class MeshDownload {
     constructor(els, deps) {
         Object.assign(this, { els, deps });
@@ -219,7 +219,7 @@ export class MeshDownload {
             const filename = dispositionName(res.headers.get('Content-Disposition'))
                 || `surlens-iso${body.isoValue}.${fmt.ext}`;
             const type = res.headers.get('Content-Type') || 'application/octet-stream';
-            save(new Blob(chunks, { type }), filename);
+            this.deps.download(new Blob(chunks, { type }), filename);
             const secs = ((performance.now() - started) / 1000).toFixed(1);
             this.show(`Saved ${filename} (${formatBytes(got)}, ${secs} s): ${formatStats(stats)}.`, 'ok');
             this.deps.status(`${group(stats.triangles)} triangles`);
@@ -248,14 +248,4 @@ export class MeshDownload {
         this.deps.status('failed');
         this.last = { ok: false, status: e.status, code: e.code, error: e.message };
     }
-}
-
-function save(blob, filename) {
-    const a = document.createElement('a');
-    a.href = URL.createObjectURL(blob);
-    a.download = filename;
-    document.body.append(a);
-    a.click();
-    a.remove();
-    setTimeout(() => URL.revokeObjectURL(a.href), 30000);
 }

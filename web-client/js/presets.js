@@ -35,6 +35,24 @@ export function histogramPercentile(hist, fraction) {
     return hi;
 }
 
+// The projections (MIP, MinIP, average) have their own transfer function and default preset
+// (MR-MIP or CT-MIP); DVR and the isosurface share the other one.
+const PROJECTION = new Set(['BLEND_MODE_MIP', 'BLEND_MODE_MINIP', 'BLEND_MODE_AVERAGE']);
+export const family = (mode) => (PROJECTION.has(mode) ? 'projection' : 'dvr');
+
+// A CT as the daemon judges it (renderer DefaultPreset: by modality, or without one by values
+// down to Hounsfield air): its default preset is a CT preset.
+export function isCt(v) {
+    return /^CT-/.test(v?.defaultPreset ?? '');
+}
+
+// The daemon's own choice for volume `v` in `mode` (VolumeInfo.defaultPreset;
+// defaultProjectionPreset for MIP, MinIP and average), where `list` (the hello's presets) has it.
+export function defaultPreset(v, mode, list) {
+    const want = PROJECTION.has(mode) ? v?.defaultProjectionPreset : v?.defaultPreset;
+    return want && list.includes(want) ? want : (list[0] ?? want ?? '');
+}
+
 // name -> { opacity: [{x, a}], colour: [{x, r, g, b}], shade, lighting } of the shown volume.
 let fitted = new Map();
 

@@ -12,7 +12,7 @@ import {
 import {
     BACKING, FAMILY, WEIGHT, drawBox, drawCornerLabels, drawLabel, drawNotice, labelFont, measureLabel,
 } from './overlay.js';
-import { toVec3 } from './state.js';
+import { SLAB_MODES, toVec3 } from './state.js';
 
 const ENUM = {
     axial: 'SLICE_ORIENTATION_AXIAL',
@@ -22,8 +22,8 @@ const ENUM = {
 };
 export const TITLES = { axial: 'Axial', coronal: 'Coronal', sagittal: 'Sagittal', oblique: 'Oblique' };
 
-// Screen-edge letters of a patient direction (LPS: +x left, +y posterior, +z superior).
-function letter(v) {
+// The letter of a patient direction (LPS: +x left, +y posterior, +z superior), as on a screen edge.
+export function patientLetter(v) {
     const a = [Math.abs(v[0]), Math.abs(v[1]), Math.abs(v[2])];
     const i = a.indexOf(Math.max(...a));
     return [['R', 'L'], ['A', 'P'], ['I', 'S']][i][v[i] > 0 ? 1 : 0];
@@ -172,6 +172,12 @@ export function scrollDirection(plane) {
 
 export function clampToBounds(p, b) {
     return p.map((x, a) => Math.min(b.hi[a], Math.max(b.lo[a], x)));
+}
+
+// "MIP slab 10 mm"
+export function slabLabel(sl) {
+    const name = SLAB_MODES.find((m) => m.value === sl.mode)?.label ?? 'Slab';
+    return `${name} slab ${Number(sl.thickness.toFixed(1))} mm`;
 }
 
 // `slab`: {mode, thickness} of a thick slab ('' mode: a thin slice): each pixel then projects the
@@ -389,8 +395,8 @@ export class SlicePane {
             const m = Math.round(4 * dpr);
             const blue = 'rgb(140, 210, 255)';
             const opts = (ax, ay) => ({ ax, ay, font, dpr });
-            const top = drawLabel(ctx, letter(p.up), c.width / 2, m, opts(0.5, 0), blue);
-            const bottom = drawLabel(ctx, letter(scale(p.up, -1)), c.width / 2, c.height - m, opts(0.5, 1), blue);
+            const top = drawLabel(ctx, patientLetter(p.up), c.width / 2, m, opts(0.5, 0), blue);
+            const bottom = drawLabel(ctx, patientLetter(scale(p.up, -1)), c.width / 2, c.height - m, opts(0.5, 1), blue);
             this.boxes.push(top, bottom);
             let low = c.height;
             if (shown) {
@@ -409,7 +415,7 @@ export class SlicePane {
                 b.y = hi >= lo ? Math.max(lo, Math.min(b.y, hi)) : top.y;
                 return drawBox(ctx, b, blue);
             };
-            this.boxes.push(side(letter(scale(p.right, -1)), m, 0), side(letter(p.right), c.width - m, 1));
+            this.boxes.push(side(patientLetter(scale(p.right, -1)), m, 0), side(patientLetter(p.right), c.width - m, 1));
             if (shown) {
                 // The top corners, where they are free (a tiny pane keeps its letters instead).
                 const white = 'rgb(238, 238, 238)';

@@ -1,5 +1,6 @@
-// The view state (what the user sees and can restore), its URL-hash codec, and its translation to
-// the daemon's messages (proto3 JSON of Scene and SliceRequest). One place maps state to proto.
+// The view state (what the user sees and can restore), its URL-hash codec, its translation to the
+// daemon's messages (proto3 JSON of Scene and SliceRequest), and the page's one store that holds
+// it (ViewStore). One place maps state to proto.
 
 import { add, scale, validCamera, viewBasis, volumeBounds } from './camera.js';
 import { defaultGradientOpacity, presetLighting, presetShade } from './presets.js';
@@ -304,3 +305,69 @@ export function sceneMessage(s, info, hist, width, height, quality, fixedPreset 
     };
 }
 
+// ---- The store ------------------------------------------------------------------------------
+
+// The page's one store: the view state (`state`, what a link restores), the daemon's answers the
+// view is seen through (its hello, the volume list, the shown volume's details), and the
+// announcements of a change: to the 3-D scene or to the slices (render.js sends the requests), and
+// to the address bar, which follows the view so that a reload restores it.
+export class ViewStore {
+    constructor(state) {
+        this.state = state;
+        this.hello = null;
+        this.volumes = [];        // the listed volumes' VolumeInfo
+        this.info = null;         // VolumeInfo of the shown volume, with its histogram
+        this.groupBase = null;    // {group, info}: the shown group's frame 0 (see viewBase)
+        this.listeners = { scene: [], slices: [] };
+        this.hashTimer = null;
+    }
+
+    // The presets the daemon offers (its hello), by name.
+    get presets() {
+        return this.hello?.presets ?? [];
+    }
+
+    // The volume whose histogram and fitted presets the view uses: the group's frame 0 for a frame
+    // of a 4-D study (every frame then has the same transfer function and defaults), else the
+    // shown volume.
+    viewBase() {
+        return this.groupBase && this.info?.frameGroup === this.groupBase.group ? this.groupBase.info : this.info;
+    }
+
+    viewHist() {
+        return this.viewBase()?.histogram;
+    }
+
+    // Whether pane `name` ('3d' or an orientation) is on screen in the layout.
+    visible(name) {
+        return this.state.layout === '2x2' || this.state.maximized === name;
+    }
+
+    // fn() after each change of the 3-D scene; fn(force) after each change of the slices.
+    onSceneChanged(fn) {
+        this.listeners.scene.push(fn);
+    }
+
+    onSlicesChanged(fn) {
+        this.listeners.slices.push(fn);
+    }
+
+    sceneChanged() {
+        this.hashChanged();
+        for (const fn of this.listeners.scene) fn();
+    }
+
+    // `force`: every slice pane's request goes out again, changed or not.
+    slicesChanged(force = false) {
+        this.hashChanged();
+        for (const fn of this.listeners.slices) fn(force);
+    }
+
+    // The address bar's hash, 400 ms after the last change.
+    hashChanged() {
+        clearTimeout(this.hashTimer);
+        this.hashTimer = setTimeout(() => {
+            if (this.state.volumeId) history.replaceState(null, '', `#${encodeHash(this.state)}`);
+        }, 400);
+    }
+}

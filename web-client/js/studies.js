@@ -1,7 +1,7 @@
 // The studies panel (docs/PACS.md): search the PACS and the daemon's archive, expand a study into
 // its series with a thumbnail the daemon renders (a MIP), load a series with a click; studies
 // pushed to the daemon appear while the page is open. Also the launch link
-// (?StudyInstanceUID=…&SeriesInstanceUID=…) and the patient header's text.
+// (?StudyInstanceUID=…&SeriesInstanceUID=…) and the patient header.
 //
 // Patient fields come only to authenticated sessions (the daemon strips them otherwise); this page
 // shows what it gets and keeps none of it beyond the page (nothing in storage or the URL).
@@ -63,6 +63,42 @@ export function patientHeader(dicom) {
     return { name, id, sex, age, date, text: parts.join(' · ') };
 }
 
+// The patient header in the top bar: name, ID, sex and age, study date of a DICOM volume, as
+// clinical viewers show them; hidden on request (screenshots, teaching), the choice remembered in
+// this browser (localStorage). Hidden, they are left out of the layout PNG too.
+export class PatientHeader {
+    // span: where the text goes; toggle: the Hide/Show patient button; volume() -> the shown
+    // VolumeInfo.
+    constructor(span, toggle, volume) {
+        Object.assign(this, { span, toggle });
+        this.hidden = localStorage.getItem('surlens-hide-patient') === '1';
+        this.shown = null;   // patientHeader() of the shown volume, or null
+        toggle.addEventListener('click', () => {
+            this.hidden = !this.hidden;
+            try {
+                localStorage.setItem('surlens-hide-patient', this.hidden ? '1' : '0');
+            } catch { /* storage off: the choice holds for this page */ }
+            this.show(volume());
+        });
+    }
+
+    show(v) {
+        const { span, toggle } = this;
+        this.shown = patientHeader(v?.dicom);
+        toggle.hidden = !this.shown;
+        toggle.setAttribute('aria-pressed', String(this.hidden));
+        toggle.textContent = this.hidden ? 'Show patient' : 'Hide patient';
+        span.hidden = !this.shown || this.hidden;
+        span.textContent = this.text;
+        span.title = span.textContent;
+    }
+
+    // The header's text while it is shown, else ''.
+    get text() {
+        return this.shown && !this.hidden ? this.shown.text : '';
+    }
+}
+
 // The series a study opens with when the launch link names none: the largest image series (most
 // images), as the folder chooser prefers; non-image series (SR, KO, PR, SEG, RT objects, ...) only
 // when nothing else.
@@ -93,9 +129,11 @@ function el(tag, props = {}, ...children) {
 }
 
 export class StudiesPanel {
-    // conn: the Connection; load(request): starts a load (loadVolume with studyUid, seriesUid).
-    constructor(root, { conn, load, onError }) {
+    // conn: the Connection; load(request): starts a load (loadVolume with studyUid, seriesUid);
+    // onError(title, message); button: the top bar's button that opens and closes the panel.
+    constructor(root, { conn, load, onError, button }) {
         this.root = root;
+        this.button = button;
         this.conn = conn;
         this.load = load;
         this.onError = onError;
@@ -121,12 +159,15 @@ export class StudiesPanel {
             e.preventDefault();
             this.search();
         });
+        button.addEventListener('click', () => this.show(!this.open));
+        root.querySelector('#studies-close').addEventListener('click', () => this.show(false));
     }
 
     get open() { return !this.root.hidden; }
 
     show(open) {
         this.root.hidden = !open;
+        this.button.setAttribute('aria-pressed', String(open));
         if (open && !this.searched) this.search();
         if (open) this.form.querySelector('input')?.focus();
     }
