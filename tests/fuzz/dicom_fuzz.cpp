@@ -2,11 +2,7 @@
 // per-process file in /dev/shm and read as a single DICOM object (header pass, geometry, decoding
 // through DCMTK's JPEG / JPEG-LS / RLE codecs). Only surlens::Error may leave the reader.
 //
-// Build by hand (DCMTK has no pkg-config file):
-//   clang++ -std=c++20 -g -O1 -fsanitize=fuzzer,address -I. tests/fuzz/dicom_fuzz.cpp \
-//     renderer/io/dicom.cpp renderer/volume.cpp renderer/error.cpp -o dicom_fuzz \
-//     -ldcmjpls -ldcmjpeg -ldcmimage -ldcmimgle -ldcmdata -loflog -lofstd -lz
-//   ./dicom_fuzz -max_len=65536 -max_total_time=60 corpus/ data/pydicom/
+//   scripts/fuzz.sh --seconds 60 dicom_fuzz   (builds every reader into build-fuzz, then runs)
 #include <unistd.h>
 
 #include <cstdint>

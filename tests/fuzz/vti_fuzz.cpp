@@ -3,10 +3,7 @@
 // sanitizer report or allocation over libFuzzer's malloc limit is a bug; surlens::Error is the
 // expected way to refuse an input.
 //
-//   clang++ -std=c++20 -g -O1 -fsanitize=fuzzer,address,undefined -I/work/main \
-//       tests/fuzz/vti_fuzz.cpp renderer/io/vti.cpp renderer/io/source.cpp \
-//       renderer/volume.cpp renderer/error.cpp -lz -lspng -lturbojpeg -ltiff -o vti_fuzz
-//   ./vti_fuzz -max_total_time=60 CORPUS_DIR
+//   scripts/fuzz.sh --seconds 60 vti_fuzz
 #include <unistd.h>
 
 #include <cstdint>
