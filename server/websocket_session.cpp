@@ -219,40 +219,55 @@ void WebSocketSession<Stream>::OnRead(beast::error_code ec, std::size_t) {
     if (!closing_ && !ended_) DoRead();
 }
 
+namespace {
+
+// The update id an error about `m` answers (0 for messages that carry none).
+std::uint64_t UpdateIdOf(const pb::ClientMessage& m) {
+    return m.kind_case() == pb::ClientMessage::kUpdate  ? m.update().update_id()
+           : m.kind_case() == pb::ClientMessage::kSlice ? m.slice().update_id()
+                                                        : 0;
+}
+
+}  // namespace
+
 template <class Stream>
 void WebSocketSession<Stream>::Handle(const std::string& text) {
     pb::ClientMessage m;
+    if (!Parse(text, &m) || !Admitted(m)) return;
+    Dispatch(m);
+}
+
+template <class Stream>
+bool WebSocketSession<Stream>::Parse(const std::string& text, pb::ClientMessage* m) {
     google::protobuf::util::JsonParseOptions opts;
     opts.ignore_unknown_fields = true;  // newer clients may send fields this daemon ignores
-    auto st = google::protobuf::util::JsonStringToMessage(text, &m, opts);
-    if (st.ok()) {
-        boost::system::error_code jec;
-        const boost::json::value v = boost::json::parse(text, jec);
-        try {
-            if (!jec) CheckJsonEnums(v, pb::ClientMessage::descriptor(), "");
-        } catch (...) {
-            const ApiStatus s = core_.Count(StatusOf(std::current_exception()));
-            const std::uint64_t id =
-                m.kind_case() == pb::ClientMessage::kUpdate  ? m.update().update_id()
-                : m.kind_case() == pb::ClientMessage::kSlice ? m.slice().update_id()
-                                                             : 0;
-            SendError(s, id);
-            return;
-        }
-    }
+    auto st = google::protobuf::util::JsonStringToMessage(text, m, opts);
     if (!st.ok()) {
         const std::string why = Excerpt(std::string(st.message()), 200);
         SendError(core_.Count({grpc::StatusCode::INVALID_ARGUMENT,
                                "message: not a ClientMessage in proto3 JSON (" + why + ")."}));
-        return;
+        return false;
     }
+    boost::system::error_code jec;
+    const boost::json::value v = boost::json::parse(text, jec);
+    try {
+        if (!jec) CheckJsonEnums(v, pb::ClientMessage::descriptor(), "");
+    } catch (...) {
+        SendError(core_.Count(StatusOf(std::current_exception())), UpdateIdOf(*m));
+        return false;
+    }
+    return true;
+}
+
+template <class Stream>
+bool WebSocketSession<Stream>::Admitted(const pb::ClientMessage& m) {
     if (m.kind_case() == pb::ClientMessage::kHello) {
         if (core_.BareTokenOk(m.hello().token())) {
             if (!authed_) {
                 authed_ = true;
                 hello_deadline_.cancel();
                 hello_wait_.Release();
-                if (!TakeSlot()) return;
+                if (!TakeSlot()) return false;
             }
             SendHello();
         } else {
@@ -261,97 +276,35 @@ void WebSocketSession<Stream>::Handle(const std::string& text) {
                                    "were given."}));
             CloseWith(websocket::close_code::policy_error, "bad token");
         }
-        return;
+        return false;
     }
     if (!authed_) {
-        const std::uint64_t id =
-            m.kind_case() == pb::ClientMessage::kUpdate  ? m.update().update_id()
-            : m.kind_case() == pb::ClientMessage::kSlice ? m.slice().update_id()
-                                                         : 0;
         SendError(core_.Count({grpc::StatusCode::UNAUTHENTICATED,
                                "this daemon requires a token: send {\"hello\": {\"token\": "
                                "\"...\"}} first."}),
-                  id);
-        return;
+                  UpdateIdOf(m));
+        return false;
     }
+    return true;
+}
+
+template <class Stream>
+void WebSocketSession<Stream>::Dispatch(pb::ClientMessage& m) {
     switch (m.kind_case()) {
-        case pb::ClientMessage::kUpdate: {
-            const std::uint64_t id = m.update().update_id();
-            try {
-                CheckScene(m.update().scene(), core_.store, core_.limits);
-            } catch (...) {
-                SendError(core_.Count(StatusOf(std::current_exception())), id);
-                return;
-            }
-            ViewRequest r;
-            r.update_id = id;
-            r.scene =
-                std::make_shared<const pb::Scene>(std::move(*m.mutable_update()->mutable_scene()));
-            SchedulerFor("3d", true)->Update(std::move(r));
+        case pb::ClientMessage::kUpdate:
+            Update(m.mutable_update());
             return;
-        }
-        case pb::ClientMessage::kSlice: {
-            const std::uint64_t id = m.slice().update_id();
-            std::shared_ptr<ViewScheduler> view;
-            try {
-                CheckSlice(m.slice(), core_.store, core_.limits);
-                view = SchedulerFor(SlicePaneName(m.slice()), true);
-            } catch (...) {
-                SendError(core_.Count(StatusOf(std::current_exception())), id);
-                return;
-            }
-            ViewRequest r;
-            r.update_id = id;
-            r.slice = std::make_shared<const pb::SliceRequest>(std::move(*m.mutable_slice()));
-            view->Update(std::move(r));
+        case pb::ClientMessage::kSlice:
+            Slice(m.mutable_slice());
             return;
-        }
-        case pb::ClientMessage::kListVolumes: {
-            pb::ServerMessage out;
-            out.mutable_volumes();  // set even when the store is empty: {"volumes": {}}
-            for (const auto& e : core_.store.List()) {
-                ToProto(*e, false, out.mutable_volumes()->add_volumes());
-            }
-            for (auto& w : core_.store.Notices()) out.mutable_volumes()->add_warnings(std::move(w));
-            SendMessage(out);
+        case pb::ClientMessage::kListVolumes:
+            ListVolumes();
             return;
-        }
-        case pb::ClientMessage::kGetVolume: {
-            try {
-                pb::ServerMessage out;
-                ToProto(*core_.store.Info(m.get_volume().id()), true, out.mutable_volume());
-                SendMessage(out);
-            } catch (...) {
-                SendError(core_.Count(StatusOf(std::current_exception())));
-            }
+        case pb::ClientMessage::kGetVolume:
+            GetVolume(m.get_volume().id());
             return;
-        }
         case pb::ClientMessage::kLoadVolume:
-            StartJob("loadVolume",
-                     [req = m.load_volume()](DaemonContext& core, const JobPost& post) {
-                         auto entry = LoadRequested(
-                             core, req,
-                             [&post](double f, const char* stage) {
-                                 if (std::string(stage) == "done") return;
-                                 pb::ServerMessage p;
-                                 p.mutable_progress()->set_fraction(f);
-                                 p.mutable_progress()->set_stage(stage);
-                                 post(std::move(p), false);
-                             },
-                             [&post](pb::LoadProgress&& preview) {
-                                 pb::ServerMessage p;
-                                 *p.mutable_progress() = std::move(preview);
-                                 post(std::move(p), false);
-                             });
-                         pb::ServerMessage done;
-                         done.mutable_progress()->set_fraction(1.0);
-                         done.mutable_progress()->set_stage("done");
-                         ToProto(*entry, false, done.mutable_progress()->mutable_volume());
-                         post(std::move(done), false);
-                         pb::ServerMessage info;
-                         ToProto(*entry, true, info.mutable_volume());
-                         post(std::move(info), true);
-                     });
+            LoadVolume(m.load_volume());
             return;
         case pb::ClientMessage::kListSeries:
             StartJob("listSeries",
@@ -414,6 +367,88 @@ void WebSocketSession<Stream>::Handle(const std::string& text) {
                                    "roiStats, exportMovie, cancelMovie."}));
             return;
     }
+}
+
+template <class Stream>
+void WebSocketSession<Stream>::Update(pb::SceneUpdate* update) {
+    const std::uint64_t id = update->update_id();
+    try {
+        CheckScene(update->scene(), core_.store, core_.limits);
+    } catch (...) {
+        SendError(core_.Count(StatusOf(std::current_exception())), id);
+        return;
+    }
+    ViewRequest r;
+    r.update_id = id;
+    r.scene = std::make_shared<const pb::Scene>(std::move(*update->mutable_scene()));
+    SchedulerFor("3d", true)->Update(std::move(r));
+}
+
+template <class Stream>
+void WebSocketSession<Stream>::Slice(pb::SliceRequest* slice) {
+    const std::uint64_t id = slice->update_id();
+    std::shared_ptr<ViewScheduler> view;
+    try {
+        CheckSlice(*slice, core_.store, core_.limits);
+        view = SchedulerFor(SlicePaneName(*slice), true);
+    } catch (...) {
+        SendError(core_.Count(StatusOf(std::current_exception())), id);
+        return;
+    }
+    ViewRequest r;
+    r.update_id = id;
+    r.slice = std::make_shared<const pb::SliceRequest>(std::move(*slice));
+    view->Update(std::move(r));
+}
+
+template <class Stream>
+void WebSocketSession<Stream>::ListVolumes() {
+    pb::ServerMessage out;
+    out.mutable_volumes();  // set even when the store is empty: {"volumes": {}}
+    for (const auto& e : core_.store.List()) {
+        ToProto(*e, false, out.mutable_volumes()->add_volumes());
+    }
+    for (auto& w : core_.store.Notices()) out.mutable_volumes()->add_warnings(std::move(w));
+    SendMessage(out);
+}
+
+template <class Stream>
+void WebSocketSession<Stream>::GetVolume(const std::string& id) {
+    try {
+        pb::ServerMessage out;
+        ToProto(*core_.store.Info(id), true, out.mutable_volume());
+        SendMessage(out);
+    } catch (...) {
+        SendError(core_.Count(StatusOf(std::current_exception())));
+    }
+}
+
+template <class Stream>
+void WebSocketSession<Stream>::LoadVolume(const pb::LoadVolumeRequest& req) {
+    StartJob("loadVolume", [req](DaemonContext& core, const JobPost& post) {
+        auto entry = LoadRequested(
+            core, req,
+            [&post](double f, const char* stage) {
+                if (std::string(stage) == "done") return;
+                pb::ServerMessage p;
+                p.mutable_progress()->set_fraction(f);
+                p.mutable_progress()->set_stage(stage);
+                post(std::move(p), false);
+            },
+            [&post](pb::LoadProgress&& preview) {
+                pb::ServerMessage p;
+                *p.mutable_progress() = std::move(preview);
+                post(std::move(p), false);
+            });
+        pb::ServerMessage done;
+        done.mutable_progress()->set_fraction(1.0);
+        done.mutable_progress()->set_stage("done");
+        ToProto(*entry, false, done.mutable_progress()->mutable_volume());
+        post(std::move(done), false);
+        pb::ServerMessage info;
+        ToProto(*entry, true, info.mutable_volume());
+        post(std::move(info), true);
+    });
 }
 
 template <class Stream>

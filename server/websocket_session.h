@@ -55,7 +55,17 @@ class WebSocketSession final : public WsSessionBase {
     void OnAccept(beast::error_code ec);
     void DoRead();
     void OnRead(beast::error_code ec, std::size_t bytes);
+    // One client message: parsed (Parse), admitted (Admitted: hello and the token), dispatched by
+    // kind (Dispatch) to the handlers below. A refusal is sent as an error message.
     void Handle(const std::string& text);
+    bool Parse(const std::string& text, pb::ClientMessage* m);
+    bool Admitted(const pb::ClientMessage& m);
+    void Dispatch(pb::ClientMessage& m);
+    void Update(pb::SceneUpdate* update);
+    void Slice(pb::SliceRequest* slice);
+    void ListVolumes();
+    void GetVolume(const std::string& id);
+    void LoadVolume(const pb::LoadVolumeRequest& req);
     void Enqueue(Out out);
     void DoWrite();
     void OnWrite(beast::error_code ec, std::size_t bytes);
