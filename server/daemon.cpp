@@ -89,6 +89,23 @@ void Daemon::Start(std::ostream& out) {
     } catch (const Error& e) {
         throw std::runtime_error(std::string("renderer: ") + e.what());
     }
+    const std::size_t volumes = OpenState();
+    std::string cert, key;
+    if (config_.Tls()) {
+        cert = ReadText(config_.tls_cert, "--tls-cert");
+        key = ReadText(config_.tls_key, "--tls-key");
+    }
+    const std::string pacs_line = StartGrpc(cert, key);
+    StartHttp(cert, key);
+    const std::string dicom_line = StartDicom();
+    if (!config_.ports_file.empty()) {
+        WritePortsFile(config_.ports_file, grpc_port_, http_port_, dicom_port_);
+    }
+    PrintStartup(out, volumes, pacs_line, dicom_line);
+    if (config_.demo) LoadDemo();
+}
+
+std::size_t Daemon::OpenState() {
     DaemonContext& core = *core_;
     for (const auto& p : core.root_problems) std::cerr << "surlens-server: warning: " << p << "\n";
     if (core.roots.roots().empty()) {
@@ -108,14 +125,11 @@ void Daemon::Start(std::ostream& out) {
     } catch (const Error& e) {
         throw std::runtime_error(e.what());
     }
+    return volumes;
+}
 
-    std::string cert, key;
-    if (config_.Tls()) {
-        cert = ReadText(config_.tls_cert, "--tls-cert");
-        key = ReadText(config_.tls_key, "--tls-key");
-    }
-
-    // gRPC.
+std::string Daemon::StartGrpc(const std::string& cert, const std::string& key) {
+    DaemonContext& core = *core_;
     volume_service_ = std::make_unique<VolumeServiceImpl>(core);
     render_service_ = std::make_unique<RenderServiceImpl>(core);
     mesh_service_ = std::make_unique<MeshServiceImpl>(core);
@@ -160,8 +174,11 @@ void Daemon::Start(std::ostream& out) {
     }
     grpc_port_ = selected;
     grpc_->GetHealthCheckService()->SetServingStatus(true);
+    return pacs_line;
+}
 
-    // HTTP and WebSocket.
+void Daemon::StartHttp(const std::string& cert, const std::string& key) {
+    DaemonContext& core = *core_;
     if (config_.Tls()) {
         tls_ = std::make_unique<net::ssl::context>(net::ssl::context::tls_server);
         tls_->set_options(net::ssl::context::default_workarounds | net::ssl::context::no_sslv2 |
@@ -186,7 +203,9 @@ void Daemon::Start(std::ostream& out) {
     for (int i = 0; i < config_.http_threads; ++i) {
         io_threads_.emplace_back([&core] { core.io.run(); });
     }
-    // The DICOM storage node.
+}
+
+std::string Daemon::StartDicom() {
     std::string dicom_line;
     if (config_.Dicom()) {
         DicomScpOptions o;
@@ -209,7 +228,7 @@ void Daemon::Start(std::ostream& out) {
             ToProto(e, false, m.mutable_series_arrived()->mutable_volume());
             state->NotifyAuthenticated(ServerMessageJson(m));
         };
-        dicom_ = std::make_unique<DicomScp>(std::move(o), core.dicom_archive, core.metrics,
+        dicom_ = std::make_unique<DicomScp>(std::move(o), core_->dicom_archive, core_->metrics,
                                             std::move(on_volume));
         dicom_->Start();
         dicom_port_ = dicom_->Port();
@@ -222,10 +241,12 @@ void Daemon::Start(std::ostream& out) {
                          "--dicom-accept-any in a lab).\n";
         }
     }
-    if (!config_.ports_file.empty()) {
-        WritePortsFile(config_.ports_file, grpc_port_, http_port_, dicom_port_);
-    }
+    return dicom_line;
+}
 
+void Daemon::PrintStartup(std::ostream& out, std::size_t volumes, const std::string& pacs_line,
+                          const std::string& dicom_line) {
+    const DaemonContext& core = *core_;
     const char* scheme = config_.Tls() ? "https" : "http";
     const std::string url_host =
         config_.host == "0.0.0.0" || config_.host == "::" ? "127.0.0.1" : config_.host;
@@ -238,26 +259,27 @@ void Daemon::Start(std::ostream& out) {
         << pacs_line << "open " << scheme << "://" << HostPort(url_host, http_port_) << "/\n";
     if (!dicom_line.empty()) out << dicom_line << "\n";
     out.flush();
+}
 
-    if (config_.demo) {
-        std::error_code ec;
-        if (config_.demo_path.empty() || !fs::exists(config_.demo_path, ec)) {
-            std::cerr << "surlens-server: warning: demo volume not found"
-                      << (config_.demo_path.empty() ? "" : " at " + config_.demo_path.string())
-                      << "; run scripts/setup.sh, pass --demo PATH, or --no-demo.\n";
-        } else {
-            const fs::path demo = config_.demo_path;
-            core.job_pool.Submit([&core, demo] {
-                try {
-                    auto e = LoadLocalFile(core, demo);
-                    std::cout << "demo volume: " << e->id << "\n" << std::flush;
-                } catch (const std::exception& x) {
-                    std::cerr << "surlens-server: warning: the demo volume did not load: "
-                              << x.what() << "\n";
-                }
-            });
-        }
+void Daemon::LoadDemo() {
+    std::error_code ec;
+    if (config_.demo_path.empty() || !fs::exists(config_.demo_path, ec)) {
+        std::cerr << "surlens-server: warning: demo volume not found"
+                  << (config_.demo_path.empty() ? "" : " at " + config_.demo_path.string())
+                  << "; run scripts/setup.sh, pass --demo PATH, or --no-demo.\n";
+        return;
     }
+    DaemonContext& core = *core_;
+    const fs::path demo = config_.demo_path;
+    core.job_pool.Submit([&core, demo] {
+        try {
+            auto e = LoadLocalFile(core, demo);
+            std::cout << "demo volume: " << e->id << "\n" << std::flush;
+        } catch (const std::exception& x) {
+            std::cerr << "surlens-server: warning: the demo volume did not load: " << x.what()
+                      << "\n";
+        }
+    });
 }
 
 bool Daemon::Drain(std::ostream& log) {

@@ -4,8 +4,10 @@
 #include <grpcpp/grpcpp.h>
 
 #include <boost/asio/ssl/context.hpp>
+#include <cstddef>
 #include <memory>
 #include <ostream>
+#include <string>
 #include <thread>
 #include <vector>
 
@@ -44,6 +46,17 @@ class Daemon {
     bool Drain(std::ostream& log);
 
   private:
+    // Start's steps, in order: the store and the DICOM archive (returns the volumes found), gRPC
+    // (returns the PACS line of the start-up message), HTTP and WebSocket, the DICOM node
+    // (returns its line; empty when off), the start-up lines, the demo volume on the job pool.
+    std::size_t OpenState();
+    std::string StartGrpc(const std::string& cert, const std::string& key);
+    void StartHttp(const std::string& cert, const std::string& key);
+    std::string StartDicom();
+    void PrintStartup(std::ostream& out, std::size_t volumes, const std::string& pacs_line,
+                      const std::string& dicom_line);
+    void LoadDemo();
+
     Config config_;
     std::unique_ptr<DaemonContext> core_;
     std::unique_ptr<DicomScp> dicom_;
