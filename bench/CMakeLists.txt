@@ -9,7 +9,8 @@ if(TARGET surlens_cuda)
 endif()
 
 # The speed/accuracy grid: results.csv + speed_accuracy.svg (docs/ACCURACY.md).
-add_executable(surlens-bench surlens_bench.cpp)
+add_executable(surlens-bench surlens_bench.cpp bench_options.cpp bench_settings.cpp bench_run.cpp
+                             bench_metrics.cpp bench_output.cpp bench_summary.cpp)
 target_link_libraries(surlens-bench PRIVATE SurLens::backends SurLens::test_support SurLens::warnings
                                             SurLens::fast)
 surlens_include_root(surlens-bench bench PRIVATE)

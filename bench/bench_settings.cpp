@@ -1,0 +1,168 @@
+#include "bench/bench_settings.h"
+
+#include "bench/bench_common.h"
+
+namespace surlens::gridbench {
+namespace {
+
+std::string StepLabel(double v) {
+    if (v == 0.5) return "1/2";
+    if (v == 0.25) return "1/4";
+    if (v == 0.125) return "1/8";
+    return Fmt("%g", v);
+}
+
+// One knob at a time away from the base setting.
+void AddSweeps(const bench::Case& c, bool quick, std::vector<Setting>* out) {
+    const Setting base;
+    const std::vector<double> steps = quick ? std::vector<double>{2, 1, 0.5, 0.25, 0.125}
+                                            : std::vector<double>{4, 2, 1, 0.5, 0.25, 0.125};
+    for (double v : steps) {
+        Setting s = base;
+        s.knob = "step";
+        s.step_vox = v;
+        s.label = StepLabel(v);
+        out->push_back(s);
+    }
+    if (c.composite) {
+        const std::vector<double> ets = quick
+                                            ? std::vector<double>{0.9, 0.95, 0.99, 0.999, 1.0}
+                                            : std::vector<double>{0.8, 0.9, 0.95, 0.99, 0.999, 1.0};
+        for (double v : ets) {
+            Setting s = base;
+            s.knob = "early-termination";
+            s.et = v;
+            s.label = Fmt("%g", v);
+            out->push_back(s);
+        }
+    }
+    const std::vector<double> scales =
+        quick ? std::vector<double>{0.5, 0.75, 1.0} : std::vector<double>{0.25, 0.5, 0.75, 1.0};
+    for (double v : scales) {
+        Setting s = base;
+        s.knob = "resolution";
+        s.res = v;
+        s.label = Fmt("x%g", v);
+        out->push_back(s);
+    }
+    {
+        Setting s = base;
+        s.knob = "skipping";
+        s.skipping = false;
+        s.label = "off";
+        out->push_back(s);
+    }
+    {
+        Setting s = base;
+        s.knob = "trilinear";
+        s.hw_trilinear = true;
+        s.label = "8-bit";
+        out->push_back(s);
+    }
+    const std::vector<int> qs =
+        quick ? std::vector<int>{50, 75, 85, 95} : std::vector<int>{50, 75, 85, 90, 95, 100};
+    for (int q : qs) {
+        Setting s = base;
+        s.knob = "encoder";
+        s.jpeg_quality = q;
+        s.label = Fmt("q%g", q);
+        out->push_back(s);
+    }
+}
+
+// The quality levels as the daemon uses them: interactive frames go out as JPEG 85.
+void AddLevels(const bench::Case& c, bool cuda, std::vector<Setting>* out) {
+    Setting s;
+    s.knob = "level";
+    s.quality = Quality::kInteractive;
+    s.step_vox = s.et = s.res = 0;
+    s.jpeg_quality = 85;
+    s.hw_trilinear = cuda;
+    s.label = "interactive";
+    out->push_back(s);
+    Setting t;
+    t.knob = "level";
+    t.quality = Quality::kStill;
+    t.step_vox = t.et = t.res = 0;
+    t.hw_trilinear = cuda;
+    t.label = "still";
+    out->push_back(t);
+    // DVR: both levels with pre-integration forced off and on (auto picks it for sharp
+    // TFs): the remedy against plain post-classification.
+    if (c.composite) {
+        for (const Setting& level : {s, t}) {
+            for (Preintegration p : {Preintegration::kOff, Preintegration::kOn}) {
+                Setting u = level;
+                u.knob = "pre-integration";
+                u.preint = p;
+                u.label = std::string(level.quality == Quality::kStill ? "S " : "I ") +
+                          (p == Preintegration::kOn ? "pre" : "post");
+                out->push_back(u);
+            }
+        }
+    }
+}
+
+// Candidates for the quality levels: the still level with a finer step and/or a later early
+// termination, the interactive level with a coarser step, a finer resolution or ET 0.99.
+void AddCandidates(const bench::Case& c, std::vector<Setting>* out) {
+    struct C {
+        const char* label;
+        double step, et, res;
+        int jpeg;
+    };
+    const C cands[] = {{"S 1/4 .99", 0.25, 0.99, 1, 0},      {"S 1/4 .999", 0.25, 0.999, 1, 0},
+                       {"S 1/2 .999", 0.5, 0.999, 1, 0},     {"I 1 x.5 .99", 1, 0.99, 0.5, 85},
+                       {"I 2 x.5 .95", 2, 0.95, 0.5, 85},    {"I 1 x.75 .95", 1, 0.95, 0.75, 85},
+                       {"I 1/2 x.5 .95", 0.5, 0.95, 0.5, 85}};
+    for (const C& k : cands) {
+        if (!c.composite && k.et != 0.99 && k.et != 0.95) continue;  // ET only matters for DVR
+        Setting s;
+        s.knob = "candidate";
+        s.step_vox = k.step;
+        s.et = k.et;
+        s.res = k.res;
+        s.jpeg_quality = k.jpeg;
+        s.label = k.label;
+        out->push_back(s);
+    }
+}
+
+// Combinations of the three main knobs (the quality levels move them together).
+void AddGrid(const bench::Case& c, bool quick, std::vector<Setting>* out) {
+    const std::vector<double> gsteps =
+        quick ? std::vector<double>{2, 1} : std::vector<double>{2, 1, 0.5, 0.25};
+    const std::vector<double> gres =
+        quick ? std::vector<double>{0.5, 0.75} : std::vector<double>{0.25, 0.5, 0.75};
+    const std::vector<double> gets =
+        c.composite && !quick ? std::vector<double>{0.95, 0.99} : std::vector<double>{0.95};
+    for (double st : gsteps)
+        for (double r : gres)
+            for (double e : gets) {
+                Setting s;
+                s.knob = "grid";
+                s.step_vox = st;
+                s.res = r;
+                s.et = e;
+                s.label = StepLabel(st) + "/x" + Fmt("%g", r);
+                out->push_back(s);
+                if (!quick) {
+                    s.jpeg_quality = 85;
+                    s.label += "/q85";
+                    out->push_back(s);
+                }
+            }
+}
+
+}  // namespace
+
+std::vector<Setting> SettingsFor(const bench::Case& c, bool quick, bool cuda) {
+    std::vector<Setting> out;
+    AddSweeps(c, quick, &out);
+    AddLevels(c, cuda, &out);
+    AddCandidates(c, &out);
+    AddGrid(c, quick, &out);
+    return out;
+}
+
+}  // namespace surlens::gridbench
