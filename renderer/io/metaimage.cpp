@@ -240,13 +240,9 @@ std::string Modality(const std::string& value) {
     return "";
 }
 
-}  // namespace
-
-Volume ReadMetaImage(const fs::path& path, const ReadOptions& options) {
-    const std::string name = path.filename().string();
-    PlainFile file(path, name);
-    const Header h = ParseHeader(file, name);
-
+// ObjectType, NDims, DimSize, ElementType, ElementNumberOfChannels and BinaryData: the image's
+// shape and type, into vol. Returns NDims.
+std::size_t ParseShape(const Header& h, const std::string& name, Volume* vol) {
     if (const std::string* obj = Find(h, {"objecttype"})) {
         if (Lower(*obj) != "image") {
             Fail(ErrorCode::kInvalidArgument,
@@ -270,10 +266,9 @@ Volume ReadMetaImage(const fs::path& path, const ReadOptions& options) {
              name + ": DimSize has " + std::to_string(dim_words.size()) +
                  " values where NDims is " + std::to_string(ndims) + ".");
     }
-    Volume vol;
-    vol.dims = {1, 1, 1};
+    vol->dims = {1, 1, 1};
     for (std::size_t a = 0; a < nd; ++a) {
-        if (!ParseInt(dim_words[a], &vol.dims[a])) {
+        if (!ParseInt(dim_words[a], &vol->dims[a])) {
             Fail(ErrorCode::kInvalidArgument, name + ": DimSize value '" +
                                                   std::string(dim_words[a]).substr(0, 32) +
                                                   "' is not an integer.");
@@ -282,7 +277,7 @@ Volume ReadMetaImage(const fs::path& path, const ReadOptions& options) {
 
     const std::string* type_s = Find(h, {"elementtype"});
     if (!type_s) Fail(ErrorCode::kInvalidArgument, name + ": the header has no ElementType.");
-    vol.type = ParseElementType(*type_s, name);
+    vol->type = ParseElementType(*type_s, name);
 
     if (const std::string* ch = Find(h, {"elementnumberofchannels"})) {
         std::int64_t channels = 0;
@@ -298,9 +293,65 @@ Volume ReadMetaImage(const fs::path& path, const ReadOptions& options) {
                  name + ": BinaryData = False (voxels as text) is not supported.");
         }
     }
+    return nd;
+}
 
-    const std::uint64_t bytes = CheckedVoxelBytes(vol.dims, vol.type, options.limits, name);
+// TransformMatrix (or Rotation, Orientation; `key` as written): the direction of each index axis,
+// into vol->axes.
+void ParseMatrix(const std::string& matrix, std::size_t nd, const std::string& key,
+                 const std::string& name, Volume* vol) {
+    const auto v = Numbers(matrix, nd * nd, key, name);
+    for (std::size_t a = 0; a < nd; ++a) {
+        Vec3d axis{0, 0, 0};
+        double norm = 0;
+        for (std::size_t c = 0; c < nd; ++c) {
+            axis[c] = v[a * nd + c];
+            norm += axis[c] * axis[c];
+        }
+        norm = std::sqrt(norm);
+        if (std::abs(norm - 1.0) > 1e-2) {
+            Fail(ErrorCode::kInvalidArgument, name + ": " + key + " row " + std::to_string(a) +
+                                                  " is not a unit vector (length " +
+                                                  std::to_string(norm) + ").");
+        }
+        for (double& x : axis) x /= norm;  // undo rounding in the written digits
+        vol->axes[a] = axis;
+    }
+}
 
+// AnatomicalOrientation: checked against the matrix (`matrix_key` as written) when there is one,
+// else the orientation of the axes.
+void ApplyAnatomicalOrientation(const std::string& value, std::size_t nd, bool matrix,
+                                const std::string& matrix_key, const std::string& name,
+                                Volume* vol) {
+    std::array<Vec3d, 3> code_axes = vol->axes;
+    const std::string code = value.substr(0, 8);
+    if (code.find('?') != std::string::npos) {
+        // "???": unknown orientation, written by tools that do not know; nothing to check.
+    } else if (!OrientationAxes(code, static_cast<int>(nd), &code_axes)) {
+        vol->warnings.push_back(name + ": AnatomicalOrientation '" + code +
+                                "' is not understood and was ignored.");
+    } else if (matrix) {
+        for (std::size_t a = 0; a < nd; ++a) {
+            double dot = 0;
+            for (std::size_t c = 0; c < 3; ++c) dot += code_axes[a][c] * vol->axes[a][c];
+            if (dot < 0.5) {
+                vol->warnings.push_back(name + ": AnatomicalOrientation '" + code +
+                                        "' disagrees with " + matrix_key +
+                                        "; the matrix is used, as ITK does.");
+                break;
+            }
+        }
+    } else if (Lower(code) != (nd == 3 ? "rai" : "ra")) {
+        vol->axes = code_axes;
+        vol->warnings.push_back(name + ": the orientation comes from AnatomicalOrientation '" +
+                                code + "' (ITK convention, RAI = LPS) as there is no " +
+                                "TransformMatrix.");
+    }
+}
+
+// Spacing, origin, direction and modality, into vol.
+void ParseGeometry(const Header& h, std::size_t nd, const std::string& name, Volume* vol) {
     std::string key;
     if (const std::string* sp = Find(h, {"elementspacing", "elementsize"}, &key)) {
         const auto v = Numbers(*sp, nd, key, name);
@@ -310,85 +361,63 @@ Volume ReadMetaImage(const fs::path& path, const ReadOptions& options) {
                                                       std::to_string(a) + " is " +
                                                       std::to_string(v[a]) + ").");
             }
-            vol.spacing[a] = v[a];
+            vol->spacing[a] = v[a];
         }
     }
     if (const std::string* off = Find(h, {"offset", "origin", "position"}, &key)) {
         const auto v = Numbers(*off, nd, key, name);
-        for (std::size_t a = 0; a < nd; ++a) vol.origin[a] = v[a];
+        for (std::size_t a = 0; a < nd; ++a) vol->origin[a] = v[a];
     }
     const std::string* matrix = Find(h, {"transformmatrix", "rotation", "orientation"}, &key);
-    if (matrix) {
-        const auto v = Numbers(*matrix, nd * nd, key, name);
-        for (std::size_t a = 0; a < nd; ++a) {
-            Vec3d axis{0, 0, 0};
-            double norm = 0;
-            for (std::size_t c = 0; c < nd; ++c) {
-                axis[c] = v[a * nd + c];
-                norm += axis[c] * axis[c];
-            }
-            norm = std::sqrt(norm);
-            if (std::abs(norm - 1.0) > 1e-2) {
-                Fail(ErrorCode::kInvalidArgument, name + ": " + key + " row " + std::to_string(a) +
-                                                      " is not a unit vector (length " +
-                                                      std::to_string(norm) + ").");
-            }
-            for (double& x : axis) x /= norm;  // undo rounding in the written digits
-            vol.axes[a] = axis;
-        }
-    }
+    if (matrix) ParseMatrix(*matrix, nd, key, name, vol);
     if (const std::string* ao = Find(h, {"anatomicalorientation"})) {
-        std::array<Vec3d, 3> code_axes = vol.axes;
-        const std::string code = ao->substr(0, 8);
-        if (code.find('?') != std::string::npos) {
-            // "???": unknown orientation, written by tools that do not know; nothing to check.
-        } else if (!OrientationAxes(code, static_cast<int>(ndims), &code_axes)) {
-            vol.warnings.push_back(name + ": AnatomicalOrientation '" + code +
-                                   "' is not understood and was ignored.");
-        } else if (matrix) {
-            for (std::size_t a = 0; a < nd; ++a) {
-                double dot = 0;
-                for (std::size_t c = 0; c < 3; ++c) dot += code_axes[a][c] * vol.axes[a][c];
-                if (dot < 0.5) {
-                    vol.warnings.push_back(name + ": AnatomicalOrientation '" + code +
-                                           "' disagrees with " + key +
-                                           "; the matrix is used, as ITK does.");
-                    break;
-                }
-            }
-        } else if (Lower(code) != (ndims == 3 ? "rai" : "ra")) {
-            vol.axes = code_axes;
-            vol.warnings.push_back(name + ": the orientation comes from AnatomicalOrientation '" +
-                                   code + "' (ITK convention, RAI = LPS) as there is no " +
-                                   "TransformMatrix.");
-        }
+        ApplyAnatomicalOrientation(*ao, nd, matrix != nullptr, key, name, vol);
     }
-    if (const std::string* mod = Find(h, {"modality"})) vol.modality = Modality(*mod);
+    if (const std::string* mod = Find(h, {"modality"})) vol->modality = Modality(*mod);
+}
 
+// How the voxels are stored.
+struct Storage {
     bool msb = false;
-    if (const std::string* bo = Find(h, {"elementbyteordermsb", "binarydatabyteordermsb"}, &key)) {
-        msb = ParseBool(*bo, key, name);
-    }
     bool compressed = false;
-    if (const std::string* cd = Find(h, {"compresseddata"})) {
-        compressed = ParseBool(*cd, "CompressedData", name);
-    }
     std::int64_t compressed_size = -1;
+    std::int64_t header_size = 0;
+};
+
+Storage ParseStorage(const Header& h, const std::string& name) {
+    Storage st;
+    std::string key;
+    if (const std::string* bo = Find(h, {"elementbyteordermsb", "binarydatabyteordermsb"}, &key)) {
+        st.msb = ParseBool(*bo, key, name);
+    }
+    if (const std::string* cd = Find(h, {"compresseddata"})) {
+        st.compressed = ParseBool(*cd, "CompressedData", name);
+    }
     if (const std::string* cs = Find(h, {"compresseddatasize"})) {
-        if (!ParseInt(*cs, &compressed_size) || compressed_size < 0) {
+        if (!ParseInt(*cs, &st.compressed_size) || st.compressed_size < 0) {
             Fail(ErrorCode::kInvalidArgument,
                  name + ": CompressedDataSize '" + cs->substr(0, 32) + "' is not a byte count.");
         }
     }
-    std::int64_t header_size = 0;
     if (const std::string* hs = Find(h, {"headersize"})) {
-        if (!ParseInt(*hs, &header_size) || header_size < -1) {
+        if (!ParseInt(*hs, &st.header_size) || st.header_size < -1) {
             Fail(ErrorCode::kInvalidArgument,
                  name + ": HeaderSize '" + hs->substr(0, 32) + "' must be -1 or a byte count.");
         }
     }
+    return st;
+}
 
-    // Where the voxels are.
+// The file that holds the voxels (the header's own for LOCAL) and where they may start.
+struct DataFile {
+    std::unique_ptr<PlainFile> separate;  // null for LOCAL
+    PlainFile* file = nullptr;
+    std::string name;
+    std::uint64_t start = 0;
+};
+
+DataFile OpenDataFile(const fs::path& path, PlainFile& header_file, const Header& h,
+                      const std::string& name) {
     const std::string& data_file = h.fields.at("elementdatafile");
     const std::string lower_df = Lower(data_file);
     if (data_file.empty()) Fail(ErrorCode::kInvalidArgument, name + ": ElementDataFile is empty.");
@@ -404,91 +433,120 @@ Volume ReadMetaImage(const fs::path& path, const ReadOptions& options) {
                  "' is a file-name pattern, which is not supported; convert the volume to a "
                  "single .mha file.");
     }
-    std::unique_ptr<PlainFile> separate;
-    PlainFile* df = &file;
-    std::string df_name = name;
-    std::uint64_t start = 0;
+    DataFile df;
+    df.file = &header_file;
+    df.name = name;
     if (lower_df == "local") {
-        start = h.data_start;
-    } else {
-        // The header's own folder, absolute: "a.mhd" alone has an empty parent_path().
-        const fs::path data_path = ResolveInside(fs::absolute(path).parent_path(), data_file, name);
-        df_name = data_path.filename().string();
-        std::error_code ec;
-        if (!fs::is_regular_file(data_path, ec)) {
-            Fail(ErrorCode::kNotFound,
-                 name + ": the data file '" + data_file.substr(0, 256) + "' does not exist.");
-        }
-        separate = std::make_unique<PlainFile>(data_path, df_name);
-        df = separate.get();
+        df.start = h.data_start;
+        return df;
     }
-    const std::uint64_t size = df->size();
-    const std::uint64_t stored =
-        compressed ? (compressed_size >= 0 ? static_cast<std::uint64_t>(compressed_size) : 0)
-                   : bytes;
-    if (header_size == -1) {
-        if (compressed && compressed_size < 0) {
+    // The header's own folder, absolute: "a.mhd" alone has an empty parent_path().
+    const fs::path data_path = ResolveInside(fs::absolute(path).parent_path(), data_file, name);
+    df.name = data_path.filename().string();
+    std::error_code ec;
+    if (!fs::is_regular_file(data_path, ec)) {
+        Fail(ErrorCode::kNotFound,
+             name + ": the data file '" + data_file.substr(0, 256) + "' does not exist.");
+    }
+    df.separate = std::make_unique<PlainFile>(data_path, df.name);
+    df.file = df.separate.get();
+    return df;
+}
+
+// Moves df->start to the first voxel byte: HeaderSize bytes on, or (-1) `stored` bytes before
+// the end of the file.
+void SeekVoxels(const Storage& st, std::uint64_t stored, const std::string& name, DataFile* df) {
+    const std::uint64_t size = df->file->size();
+    if (st.header_size == -1) {
+        if (st.compressed && st.compressed_size < 0) {
             Fail(ErrorCode::kInvalidArgument,
                  name + ": HeaderSize = -1 with compressed data needs CompressedDataSize.");
         }
-        if (stored > size - std::min(size, start)) {
-            Fail(ErrorCode::kInvalidArgument, df_name + ": the file is truncated: it holds " +
-                                                  std::to_string(size - std::min(size, start)) +
+        if (stored > size - std::min(size, df->start)) {
+            Fail(ErrorCode::kInvalidArgument, df->name + ": the file is truncated: it holds " +
+                                                  std::to_string(size - std::min(size, df->start)) +
                                                   " bytes of voxel data where the header needs " +
                                                   std::to_string(stored) + ".");
         }
-        start = size - stored;
+        df->start = size - stored;
     } else {
-        const auto skip = static_cast<std::uint64_t>(header_size);
-        if (skip > size || start > size - skip) {
-            Fail(ErrorCode::kInvalidArgument,
-                 df_name + ": the voxel data would start at byte " + std::to_string(start + skip) +
-                     ", past the end of the file (" + std::to_string(size) + " bytes).");
+        const auto skip = static_cast<std::uint64_t>(st.header_size);
+        if (skip > size || df->start > size - skip) {
+            Fail(ErrorCode::kInvalidArgument, df->name + ": the voxel data would start at byte " +
+                                                  std::to_string(df->start + skip) +
+                                                  ", past the end of the file (" +
+                                                  std::to_string(size) + " bytes).");
         }
-        start += skip;
+        df->start += skip;
     }
-    const std::uint64_t avail = size - start;
+}
 
-    if (!compressed) {
+// The `bytes` voxel bytes from df->start on, inflated when compressed, into vol->data.
+void ReadVoxelData(const DataFile& df, const Storage& st, std::uint64_t stored, std::uint64_t bytes,
+                   Volume* vol) {
+    const std::uint64_t avail = df.file->size() - df.start;
+    if (!st.compressed) {
         if (avail < bytes) {
             Fail(ErrorCode::kInvalidArgument,
-                 df_name + ": the file is truncated: it holds " + std::to_string(avail) +
+                 df.name + ": the file is truncated: it holds " + std::to_string(avail) +
                      " bytes of voxel data where the header needs " + std::to_string(bytes) + ".");
         }
         if (avail > bytes) {
-            vol.warnings.push_back(df_name + ": " + std::to_string(avail - bytes) +
-                                   " bytes after the voxel data were ignored.");
+            vol->warnings.push_back(df.name + ": " + std::to_string(avail - bytes) +
+                                    " bytes after the voxel data were ignored.");
         }
-        vol.data.resize(static_cast<std::size_t>(bytes));
-        df->ReadAt(start, vol.data.data(), vol.data.size(), "voxel data");
-    } else {
-        const std::uint64_t span = compressed_size >= 0 ? stored : avail;
-        if (span > avail) {
-            Fail(ErrorCode::kInvalidArgument,
-                 df_name + ": the file is truncated: CompressedDataSize is " +
-                     std::to_string(span) + " bytes but only " + std::to_string(avail) +
-                     " follow the header.");
-        }
-        if (span == 0) {
-            Fail(ErrorCode::kInvalidArgument, df_name + ": the compressed voxel data is empty.");
-        }
-        if (span > std::numeric_limits<std::uint32_t>::max()) {
-            Fail(ErrorCode::kInvalidArgument,
-                 df_name +
-                     ": the compressed voxel data is larger than 4 GiB, which is not "
-                     "supported.");
-        }
-        std::vector<std::uint8_t> packed(static_cast<std::size_t>(span));
-        df->ReadAt(start, packed.data(), packed.size(), "compressed voxel data");
-        vol.data = Inflate(packed.data(), packed.size(), bytes, df_name, bytes);
-        if (vol.data.size() != bytes) {
-            Fail(ErrorCode::kInvalidArgument,
-                 df_name + ": the compressed data is truncated: it inflates to " +
-                     std::to_string(vol.data.size()) + " bytes where the header needs " +
-                     std::to_string(bytes) + ".");
-        }
+        vol->data.resize(static_cast<std::size_t>(bytes));
+        df.file->ReadAt(df.start, vol->data.data(), vol->data.size(), "voxel data");
+        return;
     }
-    if (msb == HostIsLittleEndian()) {
+    const std::uint64_t span = st.compressed_size >= 0 ? stored : avail;
+    if (span > avail) {
+        Fail(ErrorCode::kInvalidArgument,
+             df.name + ": the file is truncated: CompressedDataSize is " + std::to_string(span) +
+                 " bytes but only " + std::to_string(avail) + " follow the header.");
+    }
+    if (span == 0) {
+        Fail(ErrorCode::kInvalidArgument, df.name + ": the compressed voxel data is empty.");
+    }
+    if (span > std::numeric_limits<std::uint32_t>::max()) {
+        Fail(ErrorCode::kInvalidArgument,
+             df.name +
+                 ": the compressed voxel data is larger than 4 GiB, which is not "
+                 "supported.");
+    }
+    std::vector<std::uint8_t> packed(static_cast<std::size_t>(span));
+    df.file->ReadAt(df.start, packed.data(), packed.size(), "compressed voxel data");
+    vol->data = Inflate(packed.data(), packed.size(), bytes, df.name, bytes);
+    if (vol->data.size() != bytes) {
+        Fail(ErrorCode::kInvalidArgument,
+             df.name + ": the compressed data is truncated: it inflates to " +
+                 std::to_string(vol->data.size()) + " bytes where the header needs " +
+                 std::to_string(bytes) + ".");
+    }
+}
+
+}  // namespace
+
+Volume ReadMetaImage(const fs::path& path, const ReadOptions& options) {
+    const std::string name = path.filename().string();
+    PlainFile file(path, name);
+    const Header h = ParseHeader(file, name);
+
+    Volume vol;
+    const std::size_t nd = ParseShape(h, name, &vol);
+    const std::uint64_t bytes = CheckedVoxelBytes(vol.dims, vol.type, options.limits, name);
+    ParseGeometry(h, nd, name, &vol);
+    const Storage st = ParseStorage(h, name);
+
+    // Where the voxels are.
+    DataFile df = OpenDataFile(path, file, h, name);
+    const std::uint64_t stored =
+        st.compressed
+            ? (st.compressed_size >= 0 ? static_cast<std::uint64_t>(st.compressed_size) : 0)
+            : bytes;
+    SeekVoxels(st, stored, name, &df);
+    ReadVoxelData(df, st, stored, bytes, &vol);
+    if (st.msb == HostIsLittleEndian()) {
         SwapBytesInPlace(vol.data.data(), static_cast<std::size_t>(vol.VoxelCount()),
                          ScalarSize(vol.type));
     }

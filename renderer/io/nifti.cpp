@@ -141,112 +141,124 @@ std::string FormatNumber(double v) {
     return buf;
 }
 
+// Byte order and flavor from sizeof_hdr (the first 4 bytes of `h`); returns the header's size.
+std::size_t DetectFlavor(const std::uint8_t* h, const std::string& name, Header* hdr) {
+    const auto size_le = Get<std::int32_t>(h, 0, false);
+    const auto size_sw = Get<std::int32_t>(h, 0, true);
+    if (size_le == static_cast<std::int32_t>(kNifti1HeaderSize) ||
+        size_sw == static_cast<std::int32_t>(kNifti1HeaderSize)) {
+        hdr->flavor = Flavor::kNifti1;
+        hdr->swap = size_le != static_cast<std::int32_t>(kNifti1HeaderSize);
+        return kNifti1HeaderSize;
+    }
+    if (size_le == static_cast<std::int32_t>(kNifti2HeaderSize) ||
+        size_sw == static_cast<std::int32_t>(kNifti2HeaderSize)) {
+        hdr->flavor = Flavor::kNifti2;
+        hdr->swap = size_le != static_cast<std::int32_t>(kNifti2HeaderSize);
+        return kNifti2HeaderSize;
+    }
+    Fail(ErrorCode::kInvalidArgument, name + ": not a NIfTI file: the header size field is " +
+                                          std::to_string(size_le) +
+                                          " where NIfTI-1 has 348 and NIfTI-2 has 540.");
+}
+
+// The fields of a NIfTI-1 (or Analyze 7.5) header, after its magic.
+void ParseNifti1Fields(const std::uint8_t* h, const std::string& name, bool pair_by_name,
+                       Header* hdr) {
+    const bool sw = hdr->swap;
+    const std::uint8_t* magic = h + 344;
+    if (std::memcmp(magic, "n+1\0", 4) == 0) {
+        hdr->pair = false;
+    } else if (std::memcmp(magic, "ni1\0", 4) == 0) {
+        hdr->pair = true;
+    } else if (pair_by_name && magic[0] == 0 && magic[1] == 0 && magic[2] == 0 && magic[3] == 0) {
+        hdr->flavor = Flavor::kAnalyze;  // Analyze 7.5: a .hdr/.img pair without a magic
+        hdr->pair = true;
+    } else {
+        Fail(ErrorCode::kInvalidArgument,
+             name +
+                 ": bad magic: a NIfTI-1 header must end in \"n+1\" (single file) or "
+                 "\"ni1\" (.hdr/.img pair).");
+    }
+    for (int n = 0; n < 8; ++n) {
+        hdr->dim[n] = Get<std::int16_t>(h, 40 + 2 * n, sw);
+        hdr->pixdim[n] = Get<float>(h, 76 + 4 * n, sw);
+    }
+    hdr->datatype = Get<std::int16_t>(h, 70, sw);
+    hdr->bitpix = Get<std::int16_t>(h, 72, sw);
+    hdr->vox_offset = Get<float>(h, 108, sw);
+    hdr->scl_slope = Get<float>(h, 112, sw);
+    hdr->scl_inter = Get<float>(h, 116, sw);
+    hdr->descrip = CleanText(h + 148, 80);
+    if (hdr->flavor != Flavor::kNifti1) return;
+    // In Analyze these bytes are other fields (unused1, funused3, orient, originator).
+    hdr->intent_code = Get<std::int16_t>(h, 68, sw);
+    hdr->xyzt_units = h[123];
+    hdr->qform_code = Get<std::int16_t>(h, 252, sw);
+    hdr->sform_code = Get<std::int16_t>(h, 254, sw);
+    for (int n = 0; n < 3; ++n) {
+        hdr->quatern[n] = Get<float>(h, 256 + 4 * n, sw);
+        hdr->qoffset[n] = Get<float>(h, 268 + 4 * n, sw);
+    }
+    for (int r = 0; r < 3; ++r) {
+        for (int c = 0; c < 4; ++c) hdr->srow[r][c] = Get<float>(h, 280 + 16 * r + 4 * c, sw);
+    }
+}
+
+// The fields of a NIfTI-2 header, after its magic and signature.
+void ParseNifti2Fields(const std::uint8_t* h, const std::string& name, Header* hdr) {
+    const bool sw = hdr->swap;
+    const std::uint8_t* magic = h + 4;
+    static const std::uint8_t kTail[4] = {'\r', '\n', 0x1A, '\n'};
+    if (std::memcmp(magic, "n+2\0", 4) == 0) {
+        hdr->pair = false;
+    } else if (std::memcmp(magic, "ni2\0", 4) == 0) {
+        hdr->pair = true;
+    } else {
+        Fail(ErrorCode::kInvalidArgument,
+             name +
+                 ": bad magic: a NIfTI-2 header must start with \"n+2\" (single file) or "
+                 "\"ni2\" (.hdr/.img pair).");
+    }
+    if (std::memcmp(magic + 4, kTail, 4) != 0) {
+        Fail(ErrorCode::kInvalidArgument,
+             name + ": the NIfTI-2 signature is damaged (was the file transferred as text?).");
+    }
+    hdr->datatype = Get<std::int16_t>(h, 12, sw);
+    hdr->bitpix = Get<std::int16_t>(h, 14, sw);
+    for (int n = 0; n < 8; ++n) {
+        hdr->dim[n] = Get<std::int64_t>(h, 16 + 8 * n, sw);
+        hdr->pixdim[n] = Get<double>(h, 104 + 8 * n, sw);
+    }
+    const auto offset = Get<std::int64_t>(h, 168, sw);
+    hdr->vox_offset = static_cast<double>(offset);
+    hdr->scl_slope = Get<double>(h, 176, sw);
+    hdr->scl_inter = Get<double>(h, 184, sw);
+    hdr->descrip = CleanText(h + 240, 80);
+    hdr->qform_code = Get<std::int32_t>(h, 344, sw);
+    hdr->sform_code = Get<std::int32_t>(h, 348, sw);
+    for (int n = 0; n < 3; ++n) {
+        hdr->quatern[n] = Get<double>(h, 352 + 8 * n, sw);
+        hdr->qoffset[n] = Get<double>(h, 376 + 8 * n, sw);
+    }
+    for (int r = 0; r < 3; ++r) {
+        for (int c = 0; c < 4; ++c) hdr->srow[r][c] = Get<double>(h, 400 + 32 * r + 8 * c, sw);
+    }
+    hdr->xyzt_units = Get<std::int32_t>(h, 500, sw);
+    hdr->intent_code = Get<std::int32_t>(h, 504, sw);
+}
+
 // Parses the header that `source` starts with; `name` names the file in errors.
 Header ParseHeader(ByteSource& source, const std::string& name, bool pair_by_name) {
     std::uint8_t h[kNifti2HeaderSize] = {};
     source.ReadExact(h, 4, "header");
     Header hdr;
-    const auto size_le = Get<std::int32_t>(h, 0, false);
-    const auto size_sw = Get<std::int32_t>(h, 0, true);
-    std::size_t header_size = 0;
-    if (size_le == static_cast<std::int32_t>(kNifti1HeaderSize) ||
-        size_sw == static_cast<std::int32_t>(kNifti1HeaderSize)) {
-        hdr.flavor = Flavor::kNifti1;
-        hdr.swap = size_le != static_cast<std::int32_t>(kNifti1HeaderSize);
-        header_size = kNifti1HeaderSize;
-    } else if (size_le == static_cast<std::int32_t>(kNifti2HeaderSize) ||
-               size_sw == static_cast<std::int32_t>(kNifti2HeaderSize)) {
-        hdr.flavor = Flavor::kNifti2;
-        hdr.swap = size_le != static_cast<std::int32_t>(kNifti2HeaderSize);
-        header_size = kNifti2HeaderSize;
-    } else {
-        Fail(ErrorCode::kInvalidArgument, name + ": not a NIfTI file: the header size field is " +
-                                              std::to_string(size_le) +
-                                              " where NIfTI-1 has 348 and NIfTI-2 has 540.");
-    }
+    const std::size_t header_size = DetectFlavor(h, name, &hdr);
     source.ReadExact(h + 4, header_size - 4, "header");
-    const bool sw = hdr.swap;
-
     if (hdr.flavor == Flavor::kNifti1) {
-        const std::uint8_t* magic = h + 344;
-        if (std::memcmp(magic, "n+1\0", 4) == 0) {
-            hdr.pair = false;
-        } else if (std::memcmp(magic, "ni1\0", 4) == 0) {
-            hdr.pair = true;
-        } else if (pair_by_name && magic[0] == 0 && magic[1] == 0 && magic[2] == 0 &&
-                   magic[3] == 0) {
-            hdr.flavor = Flavor::kAnalyze;  // Analyze 7.5: a .hdr/.img pair without a magic
-            hdr.pair = true;
-        } else {
-            Fail(ErrorCode::kInvalidArgument,
-                 name +
-                     ": bad magic: a NIfTI-1 header must end in \"n+1\" (single file) or "
-                     "\"ni1\" (.hdr/.img pair).");
-        }
-        for (int n = 0; n < 8; ++n) {
-            hdr.dim[n] = Get<std::int16_t>(h, 40 + 2 * n, sw);
-            hdr.pixdim[n] = Get<float>(h, 76 + 4 * n, sw);
-        }
-        hdr.datatype = Get<std::int16_t>(h, 70, sw);
-        hdr.bitpix = Get<std::int16_t>(h, 72, sw);
-        hdr.vox_offset = Get<float>(h, 108, sw);
-        hdr.scl_slope = Get<float>(h, 112, sw);
-        hdr.scl_inter = Get<float>(h, 116, sw);
-        hdr.descrip = CleanText(h + 148, 80);
-        if (hdr.flavor == Flavor::kNifti1) {
-            // In Analyze these bytes are other fields (unused1, funused3, orient, originator).
-            hdr.intent_code = Get<std::int16_t>(h, 68, sw);
-            hdr.xyzt_units = h[123];
-            hdr.qform_code = Get<std::int16_t>(h, 252, sw);
-            hdr.sform_code = Get<std::int16_t>(h, 254, sw);
-            for (int n = 0; n < 3; ++n) {
-                hdr.quatern[n] = Get<float>(h, 256 + 4 * n, sw);
-                hdr.qoffset[n] = Get<float>(h, 268 + 4 * n, sw);
-            }
-            for (int r = 0; r < 3; ++r) {
-                for (int c = 0; c < 4; ++c)
-                    hdr.srow[r][c] = Get<float>(h, 280 + 16 * r + 4 * c, sw);
-            }
-        }
+        ParseNifti1Fields(h, name, pair_by_name, &hdr);
     } else {
-        const std::uint8_t* magic = h + 4;
-        static const std::uint8_t kTail[4] = {'\r', '\n', 0x1A, '\n'};
-        if (std::memcmp(magic, "n+2\0", 4) == 0) {
-            hdr.pair = false;
-        } else if (std::memcmp(magic, "ni2\0", 4) == 0) {
-            hdr.pair = true;
-        } else {
-            Fail(ErrorCode::kInvalidArgument,
-                 name +
-                     ": bad magic: a NIfTI-2 header must start with \"n+2\" (single file) or "
-                     "\"ni2\" (.hdr/.img pair).");
-        }
-        if (std::memcmp(magic + 4, kTail, 4) != 0) {
-            Fail(ErrorCode::kInvalidArgument,
-                 name + ": the NIfTI-2 signature is damaged (was the file transferred as text?).");
-        }
-        hdr.datatype = Get<std::int16_t>(h, 12, sw);
-        hdr.bitpix = Get<std::int16_t>(h, 14, sw);
-        for (int n = 0; n < 8; ++n) {
-            hdr.dim[n] = Get<std::int64_t>(h, 16 + 8 * n, sw);
-            hdr.pixdim[n] = Get<double>(h, 104 + 8 * n, sw);
-        }
-        const auto offset = Get<std::int64_t>(h, 168, sw);
-        hdr.vox_offset = static_cast<double>(offset);
-        hdr.scl_slope = Get<double>(h, 176, sw);
-        hdr.scl_inter = Get<double>(h, 184, sw);
-        hdr.descrip = CleanText(h + 240, 80);
-        hdr.qform_code = Get<std::int32_t>(h, 344, sw);
-        hdr.sform_code = Get<std::int32_t>(h, 348, sw);
-        for (int n = 0; n < 3; ++n) {
-            hdr.quatern[n] = Get<double>(h, 352 + 8 * n, sw);
-            hdr.qoffset[n] = Get<double>(h, 376 + 8 * n, sw);
-        }
-        for (int r = 0; r < 3; ++r) {
-            for (int c = 0; c < 4; ++c) hdr.srow[r][c] = Get<double>(h, 400 + 32 * r + 8 * c, sw);
-        }
-        hdr.xyzt_units = Get<std::int32_t>(h, 500, sw);
-        hdr.intent_code = Get<std::int32_t>(h, 504, sw);
+        ParseNifti2Fields(h, name, &hdr);
     }
     return hdr;
 }
@@ -589,6 +601,113 @@ void SkipChecked(ByteSource& src, std::uint64_t n, const std::string& what_sente
     src.Skip(n, what);
 }
 
+// The image's extent from dim[]: dim[0] axes; 1..3 space, 4 time, 5..7 must be 1.
+struct Shape {
+    Dims3 dims{};
+    std::int64_t frames = 1;
+};
+
+Shape CheckedShape(const Header& hdr, const std::string& header_name, const ReadLimits& limits) {
+    const std::int64_t ndim = hdr.dim[0];
+    if (ndim < 1 || ndim > 7) {
+        Fail(ErrorCode::kInvalidArgument,
+             header_name + ": dim[0] is " + std::to_string(ndim) + "; it must be 1 to 7.");
+    }
+    for (std::int64_t n = 1; n <= ndim; ++n) {
+        if (hdr.dim[n] < 1) {
+            Fail(ErrorCode::kInvalidArgument, header_name + ": dim[" + std::to_string(n) + "] is " +
+                                                  std::to_string(hdr.dim[n]) +
+                                                  "; every dimension must be at least 1.");
+        }
+    }
+    for (std::int64_t n = 5; n <= ndim; ++n) {
+        if (hdr.dim[n] != 1) {
+            Fail(ErrorCode::kInvalidArgument,
+                 header_name + ": dim[" + std::to_string(n) + "] is " + std::to_string(hdr.dim[n]) +
+                     "; volumes with more than four dimensions are not supported.");
+        }
+    }
+    Shape shape;
+    shape.dims = {hdr.dim[1], ndim >= 2 ? hdr.dim[2] : 1, ndim >= 3 ? hdr.dim[3] : 1};
+    shape.frames = ndim >= 4 ? hdr.dim[4] : 1;
+    if (shape.frames > limits.max_dim) {
+        Fail(ErrorCode::kInvalidArgument,
+             header_name + ": the header claims " + std::to_string(shape.frames) +
+                 " frames, over the limit of " + std::to_string(limits.max_dim) + ".");
+    }
+    return shape;
+}
+
+// scl_slope 0 or not finite: no scaling (NIfTI-1 standard, section on scl_slope).
+void ApplyScaling(const Header& hdr, Volume* vol) {
+    if (!std::isfinite(hdr.scl_slope) || hdr.scl_slope == 0) return;
+    vol->slope = hdr.scl_slope;
+    if (std::isfinite(hdr.scl_inter)) {
+        vol->intercept = hdr.scl_inter;
+    } else {
+        vol->warnings.push_back("scl_inter is not finite; 0 was used.");
+    }
+}
+
+// Where the voxels are: after the header in the same file (`header_source`, taken over), or in
+// the .img beside it (the header is closed first). *skip: bytes from the source's position to
+// the voxels.
+std::unique_ptr<ByteSource> OpenVoxelSource(const fs::path& path, const fs::path& header_path,
+                                            bool given_img, const Header& hdr,
+                                            std::unique_ptr<ByteSource> header_source,
+                                            std::uint64_t* skip) {
+    const std::string name = path.filename().string();
+    const std::string header_name = header_path.filename().string();
+    if (hdr.pair) {
+        fs::path image_path = path;
+        if (!given_img) {
+            image_path = FindCompanion(header_path, {".img"});
+            if (image_path.empty()) {
+                Fail(ErrorCode::kNotFound,
+                     header_name +
+                         ": the header is one of a .hdr/.img pair, but no image file "
+                         "(.img) with the same name lies beside it.");
+            }
+        }
+        header_source.reset();
+        return ByteSource::Open(image_path);
+    }
+    if (given_img) {
+        Fail(ErrorCode::kInvalidArgument,
+             header_name +
+                 ": the header says it is a single-file NIfTI (\"n+1\"/\"n+2\"), "
+                 "yet it was opened through the image file " +
+                 name + ".");
+    }
+    *skip -= hdr.flavor == Flavor::kNifti2 ? kNifti2HeaderSize : kNifti1HeaderSize;
+    return header_source;
+}
+
+// Skips the extensions and the frames before `frame`, then reads that frame's voxels.
+std::vector<std::uint8_t> ReadFrame(ByteSource& src, std::uint64_t skip, std::int64_t vox_offset,
+                                    std::uint64_t frame_bytes, std::int64_t frame,
+                                    std::int64_t frames, const std::string& name) {
+    SkipChecked(src, skip,
+                "vox_offset " + std::to_string(vox_offset) + " points past the end of the file.",
+                "header extensions");
+    std::uint64_t frame_skip = 0;
+    if (__builtin_mul_overflow(frame_bytes, static_cast<std::uint64_t>(frame), &frame_skip)) {
+        Fail(ErrorCode::kResourceExhausted,
+             name + ": frame " + std::to_string(frame) + " lies beyond any file size.");
+    }
+    SkipChecked(src, frame_skip,
+                "the file is truncated: frame " + std::to_string(frame) + " starts past its end.",
+                "earlier frames");
+    std::vector<std::uint8_t> data = src.ReadVoxels(frame_bytes);
+    if (src.compressed() && frame == frames - 1) {
+        // Reading one byte past the last frame makes zlib check the gzip trailer (CRC and
+        // length), so a corrupt stream is caught even when its deflate blocks decode.
+        std::uint8_t extra = 0;
+        (void)src.Read(&extra, 1);
+    }
+    return data;
+}
+
 }  // namespace
 
 Volume ReadNifti(const fs::path& path, const ReadOptions& options) {
@@ -609,41 +728,15 @@ Volume ReadNifti(const fs::path& path, const ReadOptions& options) {
     const std::string header_name = header_path.filename().string();
     const Header hdr = ParseHeader(*header_source, header_name, pair_by_name);
 
-    // Dimensions: dim[0] axes; 1..3 space, 4 time, 5..7 must be 1.
-    const std::int64_t ndim = hdr.dim[0];
-    if (ndim < 1 || ndim > 7) {
-        Fail(ErrorCode::kInvalidArgument,
-             header_name + ": dim[0] is " + std::to_string(ndim) + "; it must be 1 to 7.");
-    }
-    for (std::int64_t n = 1; n <= ndim; ++n) {
-        if (hdr.dim[n] < 1) {
-            Fail(ErrorCode::kInvalidArgument, header_name + ": dim[" + std::to_string(n) + "] is " +
-                                                  std::to_string(hdr.dim[n]) +
-                                                  "; every dimension must be at least 1.");
-        }
-    }
-    for (std::int64_t n = 5; n <= ndim; ++n) {
-        if (hdr.dim[n] != 1) {
-            Fail(ErrorCode::kInvalidArgument,
-                 header_name + ": dim[" + std::to_string(n) + "] is " + std::to_string(hdr.dim[n]) +
-                     "; volumes with more than four dimensions are not supported.");
-        }
-    }
-    const Dims3 dims{hdr.dim[1], ndim >= 2 ? hdr.dim[2] : 1, ndim >= 3 ? hdr.dim[3] : 1};
-    const std::int64_t frames = ndim >= 4 ? hdr.dim[4] : 1;
-    if (frames > options.limits.max_dim) {
-        Fail(ErrorCode::kInvalidArgument,
-             header_name + ": the header claims " + std::to_string(frames) +
-                 " frames, over the limit of " + std::to_string(options.limits.max_dim) + ".");
-    }
-
+    const Shape shape = CheckedShape(hdr, header_name, options.limits);
     const ScalarType type = DatatypeToScalar(hdr.datatype, header_name);
-    const std::uint64_t frame_bytes = CheckedVoxelBytes(dims, type, options.limits, header_name);
+    const std::uint64_t frame_bytes =
+        CheckedVoxelBytes(shape.dims, type, options.limits, header_name);
     Volume vol;
     const std::int64_t vox_offset = CheckedVoxOffset(hdr, header_name, &vol.warnings);
-    vol.dims = dims;
+    vol.dims = shape.dims;
     vol.type = type;
-    vol.frames = frames;
+    vol.frames = shape.frames;
     if (hdr.bitpix != static_cast<int>(8 * ScalarSize(type))) {
         vol.warnings.push_back("bitpix is " + std::to_string(hdr.bitpix) + " but datatype " +
                                std::to_string(hdr.datatype) + " has " +
@@ -651,78 +744,25 @@ Volume ReadNifti(const fs::path& path, const ReadOptions& options) {
                                " bits; the datatype was used.");
     }
 
-    const Geometry g = ChooseGeometry(hdr, dims, &vol.warnings);
+    const Geometry g = ChooseGeometry(hdr, shape.dims, &vol.warnings);
     vol.spacing = g.spacing;
     vol.origin = g.origin;
     vol.axes = g.axes;
+    ApplyScaling(hdr, &vol);
 
-    // scl_slope 0 or not finite: no scaling (NIfTI-1 standard, section on scl_slope).
-    if (std::isfinite(hdr.scl_slope) && hdr.scl_slope != 0) {
-        vol.slope = hdr.scl_slope;
-        if (std::isfinite(hdr.scl_inter)) {
-            vol.intercept = hdr.scl_inter;
-        } else {
-            vol.warnings.push_back("scl_inter is not finite; 0 was used.");
-        }
-    }
-
-    if (options.frame < 0 || options.frame >= frames) {
-        Fail(ErrorCode::kInvalidArgument,
-             name + ": frame " + std::to_string(options.frame) + " was requested but the file " +
-                 "holds " + std::to_string(frames) + (frames == 1 ? " frame." : " frames."));
+    if (options.frame < 0 || options.frame >= shape.frames) {
+        Fail(ErrorCode::kInvalidArgument, name + ": frame " + std::to_string(options.frame) +
+                                              " was requested but the file " + "holds " +
+                                              std::to_string(shape.frames) +
+                                              (shape.frames == 1 ? " frame." : " frames."));
     }
     vol.frame = options.frame;
 
-    // Where the voxels are: after the header in the same file, or in the .img beside it.
-    std::unique_ptr<ByteSource> data_source;
     std::uint64_t skip = static_cast<std::uint64_t>(vox_offset);
-    if (hdr.pair) {
-        fs::path image_path = path;
-        if (!given_img) {
-            image_path = FindCompanion(header_path, {".img"});
-            if (image_path.empty()) {
-                Fail(ErrorCode::kNotFound,
-                     header_name +
-                         ": the header is one of a .hdr/.img pair, but no image file "
-                         "(.img) with the same name lies beside it.");
-            }
-        }
-        header_source.reset();
-        data_source = ByteSource::Open(image_path);
-    } else {
-        if (given_img) {
-            Fail(ErrorCode::kInvalidArgument,
-                 header_name +
-                     ": the header says it is a single-file NIfTI (\"n+1\"/\"n+2\"), "
-                     "yet it was opened through the image file " +
-                     name + ".");
-        }
-        skip -= hdr.flavor == Flavor::kNifti2 ? kNifti2HeaderSize : kNifti1HeaderSize;
-        data_source = std::move(header_source);
-    }
-    ByteSource& src = *data_source;
-    SkipChecked(src, skip,
-                "vox_offset " + std::to_string(vox_offset) + " points past the end of the file.",
-                "header extensions");
-
-    // Frames before the chosen one.
-    std::uint64_t frame_skip = 0;
-    if (__builtin_mul_overflow(frame_bytes, static_cast<std::uint64_t>(options.frame),
-                               &frame_skip)) {
-        Fail(ErrorCode::kResourceExhausted,
-             name + ": frame " + std::to_string(options.frame) + " lies beyond any file size.");
-    }
-    SkipChecked(
-        src, frame_skip,
-        "the file is truncated: frame " + std::to_string(options.frame) + " starts past its end.",
-        "earlier frames");
-    vol.data = src.ReadVoxels(frame_bytes);
-    if (src.compressed() && options.frame == frames - 1) {
-        // Reading one byte past the last frame makes zlib check the gzip trailer (CRC and
-        // length), so a corrupt stream is caught even when its deflate blocks decode.
-        std::uint8_t extra = 0;
-        (void)src.Read(&extra, 1);
-    }
+    const std::unique_ptr<ByteSource> data_source =
+        OpenVoxelSource(path, header_path, given_img, hdr, std::move(header_source), &skip);
+    vol.data =
+        ReadFrame(*data_source, skip, vox_offset, frame_bytes, options.frame, shape.frames, name);
     if (hdr.swap) SwapBytesInPlace(vol.data.data(), vol.VoxelCount(), ScalarSize(type));
 
     const char* format = hdr.flavor == Flavor::kNifti1   ? "NIfTI-1 "

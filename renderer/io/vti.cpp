@@ -350,15 +350,10 @@ constexpr TypeName kTypes[] = {
     {"Float32", ScalarType::kF32}, {"Float64", ScalarType::kF64},
 };
 
-}  // namespace
+// ---- The parts of the document -----------------------------------------------------------------
 
-Volume ReadVti(const fs::path& path, const ReadOptions& options) {
-    const std::string name = path.filename().string();
-    PlainFile file(path, name);
-    const std::string xml = ReadXmlPart(file, name, options.limits);
-    const XmlDocument doc = ParseXml(xml, name, kXmlOptions);
-
-    const XmlElement& root = doc.elements[0];
+// The <VTKFile> root: its type, and the byte order, header words and compressor of the data.
+Format ParseRoot(const XmlElement& root, const std::string& name) {
     if (root.name != "VTKFile")
         Bad(name, "the root element is <" + root.name.substr(0, 64) + ">, not <VTKFile>.");
     const std::string* type = root.Attr("type");
@@ -390,37 +385,52 @@ Volume ReadVti(const fs::path& path, const ReadOptions& options) {
                           "' is not supported; write the file with vtkZLibDataCompressor or none.");
         }
     }
+    return fmt;
+}
 
+// <ImageData>'s extent and geometry attributes, and its first <Piece> (which must cover the
+// WholeExtent).
+struct ImageData {
+    std::vector<std::int64_t> whole;
+    std::vector<double> origin, spacing, dir;
+    const XmlElement* piece = nullptr;
+};
+
+ImageData ParseImageData(const XmlDocument& doc, const XmlElement& root, const std::string& name) {
     const XmlElement* image = doc.Child(root, "ImageData");
     if (!image) Bad(name, "the file has no <ImageData> element.");
-    const auto whole = AttrNumbers<std::int64_t>(*image, "WholeExtent", 6, name, true, {});
-    const auto origin = AttrNumbers<double>(*image, "Origin", 3, name, false, {0, 0, 0});
-    const auto spacing = AttrNumbers<double>(*image, "Spacing", 3, name, false, {1, 1, 1});
-    const auto dir =
-        AttrNumbers<double>(*image, "Direction", 9, name, false, {1, 0, 0, 0, 1, 0, 0, 0, 1});
-    const XmlElement* piece = doc.Child(*image, "Piece");
-    if (!piece) Bad(name, "<ImageData> has no <Piece>.");
-    const auto extent = AttrNumbers<std::int64_t>(*piece, "Extent", 6, name, false, whole);
+    ImageData out;
+    out.whole = AttrNumbers<std::int64_t>(*image, "WholeExtent", 6, name, true, {});
+    out.origin = AttrNumbers<double>(*image, "Origin", 3, name, false, {0, 0, 0});
+    out.spacing = AttrNumbers<double>(*image, "Spacing", 3, name, false, {1, 1, 1});
+    out.dir = AttrNumbers<double>(*image, "Direction", 9, name, false, {1, 0, 0, 0, 1, 0, 0, 0, 1});
+    out.piece = doc.Child(*image, "Piece");
+    if (!out.piece) Bad(name, "<ImageData> has no <Piece>.");
+    const auto extent = AttrNumbers<std::int64_t>(*out.piece, "Extent", 6, name, false, out.whole);
     for (int n = 0; n < 6; ++n) {
-        if (std::abs(whole[static_cast<std::size_t>(n)]) > kMaxExtent) {
-            Bad(name, "WholeExtent value " + std::to_string(whole[static_cast<std::size_t>(n)]) +
+        if (std::abs(out.whole[static_cast<std::size_t>(n)]) > kMaxExtent) {
+            Bad(name, "WholeExtent value " +
+                          std::to_string(out.whole[static_cast<std::size_t>(n)]) +
                           " is out of range.");
         }
     }
-    if (extent != whole) {
+    if (extent != out.whole) {
         Bad(name,
             "the first <Piece> does not cover the WholeExtent; files split into several "
             "pieces are not supported.");
     }
+    return out;
+}
 
-    Volume vol;
-    for (std::size_t a = 0; a < 3; ++a) vol.dims[a] = whole[2 * a + 1] - whole[2 * a] + 1;
-
-    const XmlElement* point_data = doc.Child(*piece, "PointData");
+// The <DataArray> of the piece's <PointData> that is read: the one its Scalars attribute names,
+// else the first (with a warning when the named one is missing).
+const XmlElement& FindScalarArray(const XmlDocument& doc, const XmlElement& piece,
+                                  const std::string& name, std::vector<std::string>* warnings) {
+    const XmlElement* point_data = doc.Child(piece, "PointData");
     if (!point_data) {
-        Bad(name, doc.Child(*piece, "CellData") ? "the piece holds only cell data; point data "
-                                                  "(one value per voxel) is needed."
-                                                : "the piece has no <PointData>.");
+        Bad(name, doc.Child(piece, "CellData") ? "the piece holds only cell data; point data "
+                                                 "(one value per voxel) is needed."
+                                               : "the piece has no <PointData>.");
     }
     const XmlElement* array = nullptr;
     const std::string* scalars = point_data->Attr("Scalars");
@@ -438,15 +448,21 @@ Volume ReadVti(const fs::path& path, const ReadOptions& options) {
     }
     if (!array) Bad(name, "<PointData> holds no <DataArray>.");
     if (scalars && (!array->Attr("Name") || *array->Attr("Name") != *scalars)) {
-        vol.warnings.push_back(name + ": the Scalars array '" + scalars->substr(0, 64) +
-                               "' is missing; the first array was read.");
+        warnings->push_back(name + ": the Scalars array '" + scalars->substr(0, 64) +
+                            "' is missing; the first array was read.");
     }
-    const std::string* array_type = array->Attr("type");
+    return *array;
+}
+
+// The array's scalar type; only single-component arrays are read.
+ScalarType ArrayType(const XmlElement& array, const std::string& name) {
+    const std::string* array_type = array.Attr("type");
     if (!array_type) Bad(name, "the <DataArray> has no type.");
     bool known = false;
+    ScalarType type = ScalarType::kU8;
     for (const auto& t : kTypes) {
         if (*array_type == t.name) {
-            vol.type = t.type;
+            type = t.type;
             known = true;
         }
     }
@@ -455,98 +471,122 @@ Volume ReadVti(const fs::path& path, const ReadOptions& options) {
                       "' is not supported; use UInt8, Int8, UInt16, Int16, UInt32, Int32, Float32 "
                       "or Float64.");
     }
-    if (const std::string* nc = array->Attr("NumberOfComponents")) {
+    if (const std::string* nc = array.Attr("NumberOfComponents")) {
         if (*nc != "1") {
             Bad(name, "the data array has NumberOfComponents = " + nc->substr(0, 32) +
                           "; only single-component (scalar) arrays are supported.");
         }
     }
-    const std::uint64_t bytes = CheckedVoxelBytes(vol.dims, vol.type, options.limits, name);
+    return type;
+}
 
-    const std::string* format = array->Attr("format");
+// ---- The voxels ---------------------------------------------------------------------------------
+
+// format="ascii": the numbers of the array's text, into vol->data.
+void ReadAsciiArray(std::string_view content, std::uint64_t bytes, const std::string& name,
+                    Volume* vol) {
+    if (content.size() / 2 + 1 < vol->VoxelCount()) {
+        Bad(name, "the ascii data array is too short for the extent (" +
+                      std::to_string(vol->VoxelCount()) + " values).");
+    }
+    vol->data.resize(static_cast<std::size_t>(bytes));
+    std::uint8_t* d = vol->data.data();
+    const std::uint64_t n = vol->VoxelCount();
+    switch (vol->type) {
+        case ScalarType::kU8:
+            ParseAscii<std::uint8_t>(content, n, d, name);
+            break;
+        case ScalarType::kI8:
+            ParseAscii<std::int8_t>(content, n, d, name);
+            break;
+        case ScalarType::kU16:
+            ParseAscii<std::uint16_t>(content, n, d, name);
+            break;
+        case ScalarType::kI16:
+            ParseAscii<std::int16_t>(content, n, d, name);
+            break;
+        case ScalarType::kU32:
+            ParseAscii<std::uint32_t>(content, n, d, name);
+            break;
+        case ScalarType::kI32:
+            ParseAscii<std::int32_t>(content, n, d, name);
+            break;
+        case ScalarType::kF32:
+            ParseAscii<float>(content, n, d, name);
+            break;
+        case ScalarType::kF64:
+            ParseAscii<double>(content, n, d, name);
+            break;
+    }
+}
+
+// format="appended": the array's blocks in <AppendedData>, raw or base64, at its offset.
+std::vector<std::uint8_t> ReadAppendedArray(const XmlDocument& doc, const XmlElement& array,
+                                            PlainFile& file, const Format& fmt, std::uint64_t bytes,
+                                            const std::string& name) {
+    if (!doc.has_raw) Bad(name, "the data array is appended but there is no <AppendedData>.");
+    const std::string* off_s = array.Attr("offset");
+    std::uint64_t offset = 0;
+    if (!off_s) Bad(name, "the appended data array has no offset.");
+    {
+        std::string_view o(*off_s);
+        while (!o.empty() && IsXmlSpace(o.front())) o.remove_prefix(1);
+        while (!o.empty() && IsXmlSpace(o.back())) o.remove_suffix(1);
+        const auto [p, ec] = std::from_chars(o.data(), o.data() + o.size(), offset);
+        if (ec != std::errc() || p != o.data() + o.size() || o.empty()) {
+            Bad(name,
+                "the appended data offset '" + off_s->substr(0, 32) + "' is not a byte count.");
+        }
+    }
+    const std::uint64_t base = doc.raw_data;
+    if (offset >= file.size() || base > file.size() - offset) {
+        Bad(name,
+            "the appended data offset " + std::to_string(offset) + " is past the end of the file.");
+    }
+    const XmlElement& appended = doc.elements[doc.raw_element];
+    const std::string* enc = appended.Attr("encoding");
+    if (enc && *enc == "raw") {
+        RawFileStream in(file, base + offset, name);
+        return ReadBlocks(in, fmt, bytes, name);
+    }
+    if (enc && *enc == "base64") {
+        Base64Stream in(std::make_unique<FileChars>(file, base + offset), name);
+        return ReadBlocks(in, fmt, bytes, name);
+    }
+    Bad(name, "<AppendedData> encoding '" + (enc ? enc->substr(0, 32) : std::string()) +
+                  "' is neither raw nor base64.");
+}
+
+// The array's voxels in the host's byte order, into vol->data, by its format attribute.
+void ReadArrayData(const XmlDocument& doc, const XmlElement& array, const std::string& xml,
+                   PlainFile& file, const Format& fmt, std::uint64_t bytes, const std::string& name,
+                   Volume* vol) {
+    const std::string* format = array.Attr("format");
     if (!format) Bad(name, "the <DataArray> has no format attribute.");
-    const std::string_view content(xml.data() + array->content_begin,
-                                   array->content_end - array->content_begin);
+    const std::string_view content(xml.data() + array.content_begin,
+                                   array.content_end - array.content_begin);
     if (*format == "ascii") {
-        if (content.size() / 2 + 1 < vol.VoxelCount()) {
-            Bad(name, "the ascii data array is too short for the extent (" +
-                          std::to_string(vol.VoxelCount()) + " values).");
-        }
-        vol.data.resize(static_cast<std::size_t>(bytes));
-        std::uint8_t* d = vol.data.data();
-        const std::uint64_t n = vol.VoxelCount();
-        switch (vol.type) {
-            case ScalarType::kU8:
-                ParseAscii<std::uint8_t>(content, n, d, name);
-                break;
-            case ScalarType::kI8:
-                ParseAscii<std::int8_t>(content, n, d, name);
-                break;
-            case ScalarType::kU16:
-                ParseAscii<std::uint16_t>(content, n, d, name);
-                break;
-            case ScalarType::kI16:
-                ParseAscii<std::int16_t>(content, n, d, name);
-                break;
-            case ScalarType::kU32:
-                ParseAscii<std::uint32_t>(content, n, d, name);
-                break;
-            case ScalarType::kI32:
-                ParseAscii<std::int32_t>(content, n, d, name);
-                break;
-            case ScalarType::kF32:
-                ParseAscii<float>(content, n, d, name);
-                break;
-            case ScalarType::kF64:
-                ParseAscii<double>(content, n, d, name);
-                break;
-        }
+        ReadAsciiArray(content, bytes, name, vol);
     } else if (*format == "binary") {
         Base64Stream in(std::make_unique<MemoryChars>(content), name);
-        vol.data = ReadBlocks(in, fmt, bytes, name);
+        vol->data = ReadBlocks(in, fmt, bytes, name);
     } else if (*format == "appended") {
-        if (!doc.has_raw) Bad(name, "the data array is appended but there is no <AppendedData>.");
-        const std::string* off_s = array->Attr("offset");
-        std::uint64_t offset = 0;
-        if (!off_s) Bad(name, "the appended data array has no offset.");
-        {
-            std::string_view o(*off_s);
-            while (!o.empty() && IsXmlSpace(o.front())) o.remove_prefix(1);
-            while (!o.empty() && IsXmlSpace(o.back())) o.remove_suffix(1);
-            const auto [p, ec] = std::from_chars(o.data(), o.data() + o.size(), offset);
-            if (ec != std::errc() || p != o.data() + o.size() || o.empty()) {
-                Bad(name,
-                    "the appended data offset '" + off_s->substr(0, 32) + "' is not a byte count.");
-            }
-        }
-        const std::uint64_t base = doc.raw_data;
-        if (offset >= file.size() || base > file.size() - offset) {
-            Bad(name, "the appended data offset " + std::to_string(offset) +
-                          " is past the end of the file.");
-        }
-        const XmlElement& appended = doc.elements[doc.raw_element];
-        const std::string* enc = appended.Attr("encoding");
-        if (enc && *enc == "raw") {
-            RawFileStream in(file, base + offset, name);
-            vol.data = ReadBlocks(in, fmt, bytes, name);
-        } else if (enc && *enc == "base64") {
-            Base64Stream in(std::make_unique<FileChars>(file, base + offset), name);
-            vol.data = ReadBlocks(in, fmt, bytes, name);
-        } else {
-            Bad(name, "<AppendedData> encoding '" + (enc ? enc->substr(0, 32) : std::string()) +
-                          "' is neither raw nor base64.");
-        }
+        vol->data = ReadAppendedArray(doc, array, file, fmt, bytes, name);
     } else {
         Bad(name, "the data array format '" + format->substr(0, 32) +
                       "' is not ascii, binary or appended.");
     }
     if (fmt.big_endian == HostIsLittleEndian() && *format != "ascii") {
-        SwapBytesInPlace(vol.data.data(), static_cast<std::size_t>(vol.VoxelCount()),
-                         ScalarSize(vol.type));
+        SwapBytesInPlace(vol->data.data(), static_cast<std::size_t>(vol->VoxelCount()),
+                         ScalarSize(vol->type));
     }
+}
 
-    // Geometry: column a of the row-major Direction is index axis a. Negative spacing flips the
-    // axis; VTK allows it.
+// Geometry: column a of the row-major Direction is index axis a. Negative spacing flips the
+// axis; VTK allows it.
+void SetGeometry(const ImageData& image, const std::string& name, Volume* vol) {
+    const auto& dir = image.dir;
+    const auto& spacing = image.spacing;
     for (std::size_t a = 0; a < 3; ++a) {
         Vec3d axis{dir[a], dir[3 + a], dir[6 + a]};
         const double norm = std::sqrt(axis[0] * axis[0] + axis[1] * axis[1] + axis[2] * axis[2]);
@@ -557,17 +597,41 @@ Volume ReadVti(const fs::path& path, const ReadOptions& options) {
         if (spacing[a] == 0) Bad(name, "Spacing along axis " + std::to_string(a) + " is zero.");
         const double sign = spacing[a] < 0 ? -1.0 : 1.0;
         for (double& x : axis) x = x / norm * sign;
-        vol.axes[a] = axis;
-        vol.spacing[a] = std::abs(spacing[a]);
+        vol->axes[a] = axis;
+        vol->spacing[a] = std::abs(spacing[a]);
     }
     // Voxel 0 is extent index (x0, y0, z0).
     for (std::size_t c = 0; c < 3; ++c) {
-        double p = origin[c];
+        double p = image.origin[c];
         for (std::size_t a = 0; a < 3; ++a) {
-            p += dir[3 * c + a] * spacing[a] * static_cast<double>(whole[2 * a]);
+            p += dir[3 * c + a] * spacing[a] * static_cast<double>(image.whole[2 * a]);
         }
-        vol.origin[c] = p;
+        vol->origin[c] = p;
     }
+}
+
+}  // namespace
+
+Volume ReadVti(const fs::path& path, const ReadOptions& options) {
+    const std::string name = path.filename().string();
+    PlainFile file(path, name);
+    const std::string xml = ReadXmlPart(file, name, options.limits);
+    const XmlDocument doc = ParseXml(xml, name, kXmlOptions);
+
+    const XmlElement& root = doc.elements[0];
+    const Format fmt = ParseRoot(root, name);
+    const ImageData image = ParseImageData(doc, root, name);
+
+    Volume vol;
+    for (std::size_t a = 0; a < 3; ++a) {
+        vol.dims[a] = image.whole[2 * a + 1] - image.whole[2 * a] + 1;
+    }
+    const XmlElement& array = FindScalarArray(doc, *image.piece, name, &vol.warnings);
+    vol.type = ArrayType(array, name);
+    const std::uint64_t bytes = CheckedVoxelBytes(vol.dims, vol.type, options.limits, name);
+    ReadArrayData(doc, array, xml, file, fmt, bytes, name, &vol);
+
+    SetGeometry(image, name, &vol);
     vol.description = "VTK ImageData " + name;
     vol.Validate(name);
     return vol;
