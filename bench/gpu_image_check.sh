@@ -8,20 +8,11 @@
 # Everything lands under OUT.
 set -uo pipefail
 cd "$(dirname "$0")/.."
-out=${OUT:-/tmp/gpu-image}
-mkdir -p "$out"
-work=$(mktemp -d)
-tar -C "$work" -xJf build-gpu/bundle.tar.xz
+GPU_OUT_DEFAULT=/tmp/gpu-image
+. bench/gpu_common.sh
 tar -C "$work" -xJf build-gpu/image-bundle.tar.xz
-b=$work/bundle
 img=$work/root
-nvidia-smi --query-gpu=name,driver_version,memory.total --format=csv,noheader > "$out/gpu.txt" 2>&1
-cat "$out/gpu.txt"
-
-echo "== GPU tests (this build)"
-LD_LIBRARY_PATH=$b/lib SURLENS_DATA_DIR=$b/data timeout 300 "$b/bin/cuda_test" > "$out/cuda_test.txt" 2>&1
-echo "cuda_test: exit $?"
-grep -E '^\[  (PASSED|FAILED) |GPU TEST SKIPPED|FAILED' "$out/cuda_test.txt" | head -20
+run_gpu_tests
 
 echo "== the CUDA image's daemon"
 host_cuda=$(ldconfig -p | awk '/libcuda\.so\.1 / {print $NF; exit}')

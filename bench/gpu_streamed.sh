@@ -7,18 +7,10 @@
 # Figures: docs/BENCHMARKS.md, "Streamed frames on the GPU".
 set -uo pipefail
 cd "$(dirname "$0")/.."
-out=${OUT:-/tmp/gpu-streamed}
-mkdir -p "$out"
-work=$(mktemp -d)
-tar -C "$work" -xJf build-gpu/bundle.tar.xz
-b=$work/bundle
+GPU_OUT_DEFAULT=/tmp/gpu-streamed
+. bench/gpu_common.sh
 export LD_LIBRARY_PATH=$b/lib
-nvidia-smi --query-gpu=name,driver_version,memory.total --format=csv,noheader > "$out/gpu.txt" 2>&1
-nproc >> "$out/gpu.txt"
-
-echo "== GPU tests"
-SURLENS_DATA_DIR=$b/data timeout 300 "$b/bin/cuda_test" > "$out/cuda_test.txt" 2>&1
-echo "cuda_test: exit $?"; grep -E '^\[  (PASSED|FAILED) |GPU TEST SKIPPED|frames of another|FAILED' "$out/cuda_test.txt" | head -20
+run_gpu_tests
 
 timeout 120 "$b/bin/surlens-gpu-bench" --write-volumes "$b/data" > "$out/write-volumes.txt" 2>&1
 echo "write-volumes: exit $?"

@@ -86,11 +86,15 @@ if [ ! -d "$seeds_root/raw" ]; then
   printf '\001\001\001\000\000\000\000\000\001\002\003\004\005\006\007\010' > "$seeds_root/raw/u8.bin"
   printf '\001\000\000\003\001\004\000\000HEAD\000\001\000\002' > "$seeds_root/raw/i16be.bin"
 fi
+# A crashing input is written to build-fuzz/artifacts/ (not the repository root), named after its
+# target; the run then fails (pipefail) and the last lines name the file.
+mkdir -p build-fuzz/artifacts
 for t in "${targets[@]}"; do
   corpus=build-fuzz/corpus/$t
   mkdir -p "$corpus"
   seeds=$seeds_root/${t%_fuzz}
   echo "fuzz: $t for ${seconds}s"
   build-fuzz/tests/fuzz/$t -max_total_time="$seconds" -timeout=10 -rss_limit_mb=2048 \
-    -max_len=1048576 -print_final_stats=1 "$corpus" $( [ -d "$seeds" ] && echo "$seeds" ) 2>&1 | tail -n 12
+    -max_len=1048576 -print_final_stats=1 -artifact_prefix="build-fuzz/artifacts/$t-" \
+    "$corpus" $( [ -d "$seeds" ] && echo "$seeds" ) 2>&1 | tail -n 12
 done
