@@ -721,8 +721,16 @@ SURLENS_HD RayResult<T> MarchRay(const FrameParams<T>& P, const S& vol, const L&
     r.step = P.step_mm;
     r.jitter = jitter;
     const T span = (r.t1 - r.t0) / r.step - jitter;
-    if (span < T(0)) return out;
-    r.count = static_cast<int>(Floor(span)) + 1;
+    if (span < T(0)) {
+        // A chord shorter than jitter x step holds no jittered sample: one sample at its middle
+        // stands for the whole chord (the end segments are weighted by their length), so a
+        // structure thinner than a step does not vanish at random pixels (docs/ACCURACY.md 6.5).
+        if (!(r.t1 > r.t0)) return out;
+        r.jitter = (r.t1 - r.t0) / (T(2) * r.step);
+        r.count = 1;
+    } else {
+        r.count = static_cast<int>(Floor(span)) + 1;
+    }
     r.skipping = P.skip.visible != nullptr;
     r.to_eye = -rd;
     r.to_light = -P.camera.forward;  // headlight

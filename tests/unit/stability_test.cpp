@@ -13,14 +13,14 @@
 #include <random>
 #include <string>
 
-#include "tests/support/hw_trilinear.h"
-#include "tests/support/scenes.h"
 #include "renderer/calibration.h"
 #include "renderer/cpu_renderer.h"
 #include "renderer/error.h"
 #include "renderer/frame_plan.h"
 #include "renderer/histogram.h"
 #include "renderer/image.h"
+#include "tests/support/hw_trilinear.h"
+#include "tests/support/scenes.h"
 #include "tests/test_util.h"
 
 namespace surlens {
@@ -746,11 +746,8 @@ TEST(TinyVolumes, OneSliceAndOneVoxelAreSlabsOfTheirSpacing) {
                     return r.RenderLinear(s);
                 };
                 // A step longer than the structure with jitter on (the reference never jitters):
-                // the ray's one sample may fall past the exit and the ray sees nothing. A failure
-                // of the core's sampling, measured here.
-                const bool jittered = jitter && q != Quality::kReference;
-                const bool thin_slab = step > 2.5 && jittered;
-                const bool thin_voxel = step > 2.0 && jittered;
+                // the jittered sample may fall past the exit; the core then samples the chord's
+                // middle, so every pixel still sees the structure (docs/ACCURACY.md 6.5).
                 // Face-on through the slice: alpha = 1 - (1 - a)^2.5 on the 15 mm square.
                 const ImageF face = run(slice, Ortho(10.1, {0, 0, 1}, {0, 1, 0}), 40);
                 int covered = 0;
@@ -786,16 +783,8 @@ TEST(TinyVolumes, OneSliceAndOneVoxelAreSlabsOfTheirSpacing) {
                     }
                 }
                 const int want_cube = 3 * inside(16, 2, 1, 1);
-                if (thin_slab) {
-                    EXPECT_LT(covered, want_face) << "step " << step;
-                } else {
-                    EXPECT_EQ(covered, want_face) << "step " << step;
-                }
-                if (thin_voxel) {
-                    EXPECT_LT(cube, want_cube) << "step " << step;
-                } else {
-                    EXPECT_EQ(cube, want_cube) << "step " << step;
-                }
+                EXPECT_EQ(covered, want_face) << "step " << step << " jitter " << jitter;
+                EXPECT_EQ(cube, want_cube) << "step " << step << " jitter " << jitter;
                 if (q == Quality::kStill && jitter && step >= 2.0) {
                     std::printf(
                         "stability: step %.1f mm, jitter on: the 2.5 mm slice covers %.1f %% of "
@@ -806,8 +795,8 @@ TEST(TinyVolumes, OneSliceAndOneVoxelAreSlabsOfTheirSpacing) {
         }
     }
     std::printf(
-        "stability: one slice (2.5 mm) and one voxel (2 mm): alpha exact (2e-4) at every step and "
-        "quality; full coverage at steps up to their thickness, and at any step without jitter\n");
+        "stability: one slice (2.5 mm) and one voxel (2 mm): alpha exact (2e-4) and full coverage "
+        "at every step and quality, jittered or not\n");
 }
 
 // ---- NaN and infinite voxels --------------------------------------------------------------------
