@@ -7,20 +7,15 @@
 // Screenshots go to $SURLENS_E2E_SCREENSHOTS when it is set (docs/screenshots/ for the docs).
 
 import assert from 'node:assert/strict';
-import fs from 'node:fs';
-import os from 'node:os';
 import path from 'node:path';
 import { after, before, describe, it } from 'node:test';
 
 import {
-    loadVolume, meanAbsDiff, openViewer, planePixel, screenshotDir, sleep, sliceDigest, stillDigest,
-    viewLinkFor, voxelLps, waitFor, writeNifti4d,
+    SLICES, loadVolume, meanAbsDiff, openViewer, planePixel, pressKey, screenshotDir, settle, sleep, sliceCanvas,
+    viewLinkFor, viewState, voxelLps, waitFor, writeNifti4d,
 } from './helpers.mjs';
 
 const shots = screenshotDir();
-const SLICES = ['axial', 'coronal', 'sagittal'];
-const PANE = { axial: 0, coronal: 1, sagittal: 2 };
-const canvasOf = (name) => `.pane-slice[data-slot="${PANE[name]}"] canvas`;
 
 // beating.nii: 24 × 24 × 24 voxels of 1 mm, 5 frames. Frame t is a sphere of radius 4 + 1.5 t mm
 // about the volume's centre (voxel 11.5, 11.5, 11.5), 250 at its centre falling to 120 at its
@@ -45,22 +40,13 @@ const qValue = (t) => beat(Q[0], Q[1], 11, t);
 
 let viewer;
 let page;
-let dataDir;
 const ids = { frames: [] };
 const hook = (fn, arg) => page.evaluate(fn, arg);
-const state = () => page.evaluate(() => JSON.parse(JSON.stringify(window.__surlens.state)));
+const state = () => viewState(page);
 const frames = () => hook(() => window.__surlens.frames());
 
-// A shortcut key with the focus on the page itself (not in a form control or a pane).
-async function key(k) {
-    await page.evaluate(() => document.activeElement?.blur());
-    await page.keyboard.press(k);
-}
-
-async function settled(timeout = 90000) {
-    await stillDigest(page, timeout);
-    for (const p of SLICES) await sliceDigest(page, p, timeout);
-}
+const key = (k) => pressKey(page, k);
+const settled = (timeout = 90000) => settle(page, { timeout });
 
 // Waits until the page shows frame t (0-based) of beating.nii and every pane has its frame.
 async function atFrame(t) {
@@ -130,13 +116,12 @@ const refs = { d3: [], dAx: [], camera: null, wl: null };
 
 describe('Cine and 4-D', { timeout: 900000 }, () => {
     before(async () => {
-        dataDir = fs.mkdtempSync(path.join(os.tmpdir(), 'surlens-e2e-cine4d-data-'));
-        writeNifti4d(path.join(dataDir, 'beating.nii'), { dims: [...DIMS, FRAMES], values: beat });
-        writeNifti4d(path.join(dataDir, 'alone.nii'), { dims: [...DIMS, 3], values: cube });
         viewer = await openViewer({
-            name: 'cine4d', demo: 'data/mricron/ch2.nii.gz', extra: ['--data-root', dataDir],
-            ready: () => window.__surlens.info?.histogram?.counts?.length > 0, readyWhat: 'the demo volume',
-            readyTimeout: 120000,
+            name: 'cine4d', readyTimeout: 120000,
+            data: (dir) => {
+                writeNifti4d(path.join(dir, 'beating.nii'), { dims: [...DIMS, FRAMES], values: beat });
+                writeNifti4d(path.join(dir, 'alone.nii'), { dims: [...DIMS, 3], values: cube });
+            },
         });
         ({ page } = viewer);
         ids.demo = (await state()).volumeId;
@@ -145,7 +130,6 @@ describe('Cine and 4-D', { timeout: 900000 }, () => {
 
     after(async () => {
         await viewer?.close();
-        if (dataDir) fs.rmSync(dataDir, { recursive: true, force: true });
     });
 
     it('shows no Frames control for a 3-D volume', async () => {
@@ -213,7 +197,7 @@ describe('Cine and 4-D', { timeout: 900000 }, () => {
         const { width, height } = await hook(() => window.__surlens.paneView('axial'));
         const px = planePixel(plane, P, width, height).map(Math.round);
         // The cursor over that point: the pane's header shows the value under it (a probe).
-        const box = await page.locator(canvasOf('axial')).boundingBox();
+        const box = await page.locator(sliceCanvas('axial')).boundingBox();
         const css = planePixel(plane, P, box.width, box.height);
         await page.mouse.move(box.x + css[0], box.y + css[1]);
         await startSampling(false);
@@ -441,7 +425,7 @@ describe('Cine and 4-D', { timeout: 900000 }, () => {
         await atFrame(3);
         const info = await hook(() => window.__surlens.info);
         const plane = await hook(() => window.__surlens.slicePlane('axial'));
-        const box = await page.locator(canvasOf('axial')).boundingBox();
+        const box = await page.locator(sliceCanvas('axial')).boundingBox();
         const at = (P) => {
             const [x, y] = planePixel(plane, P, box.width, box.height);
             return [box.x + x, box.y + y];

@@ -137,29 +137,73 @@ export async function launchBrowser({ width = 1200, height = 760 } = {}) {
     };
 }
 
+// The ready condition most tests open the viewer with: the demo volume is shown (its histogram came).
+export const demoVolumeReady = () => window.__surlens.info?.histogram?.counts?.length > 0;
+
 // One daemon with a fresh state folder and one viewer page on it, for a describe() block: the page
-// opens the viewer and waits for `ready` (a page function). close() closes the browser, stops the
-// daemon, removes the state folder and fails when the page threw an uncaught error.
-export async function openViewer({ name, demo, extra, ready, readyWhat = 'the viewer', readyTimeout = 60000 }) {
-    const stateDir = fs.mkdtempSync(path.join(os.tmpdir(), `surlens-e2e-${name}-`));
-    const daemon = new Daemon({ httpPort: await freePort(), grpcPort: await freePort(), stateDir, demo, extra });
+// opens the viewer (`query` appended to its address, e.g. '?token=...') and waits for `ready` (a
+// page function; null: no wait). With `data` (a function given a fresh folder), the test writes its
+// fixtures there before the daemon starts, which then serves that folder as --data-root. close()
+// closes the browser, stops the daemon, removes the folders and fails when the page threw an
+// uncaught error (a failed start closes what it started and rethrows).
+export async function openViewer({ name, demo, extra = [], data, httpPort, grpcPort, query = '', width, height,
+    ready = demoVolumeReady, readyWhat = 'the demo volume', readyTimeout = 60000 }) {
+    const tempDir = (what) => fs.mkdtempSync(path.join(os.tmpdir(), `surlens-e2e-${name}-${what}`));
+    const stateDir = tempDir('');
+    const dataDir = data ? tempDir('data-') : null;
+    const daemon = new Daemon({
+        httpPort: httpPort ?? await freePort(), grpcPort: grpcPort ?? await freePort(), stateDir, demo,
+        extra: dataDir ? ['--data-root', dataDir, ...extra] : extra,
+    });
     const pageErrors = [];
     const session = {
-        daemon, stateDir, pageErrors, browser: null, page: null,
+        daemon, stateDir, dataDir, pageErrors, browser: null, page: null,
         async close() {
             await session.browser?.close();
             await daemon.stop('SIGTERM');
             fs.rmSync(stateDir, { recursive: true, force: true });
+            if (dataDir) fs.rmSync(dataDir, { recursive: true, force: true });
             if (pageErrors.length) throw new Error(`uncaught errors in the page: ${pageErrors.join('; ')}`);
         },
     };
-    await daemon.start();
-    session.browser = await launchBrowser();
-    session.page = await session.browser.context.newPage();
-    session.page.on('pageerror', (e) => pageErrors.push(e.message));
-    await session.page.goto(daemon.url);
-    await waitFor(session.page, ready, undefined, readyTimeout, readyWhat);
+    try {
+        if (data) await data(dataDir);
+        await daemon.start();
+        session.browser = await launchBrowser({ width, height });
+        session.page = await session.browser.context.newPage();
+        session.page.on('pageerror', (e) => pageErrors.push(e.message));
+        await session.page.goto(`${daemon.url}${query}`);
+        if (ready) await waitFor(session.page, ready, undefined, readyTimeout, readyWhat);
+    } catch (err) {
+        await session.close().catch(() => {});
+        throw err;
+    }
     return session;
+}
+
+// ---- page plumbing shared by the tests -----------------------------------------------------------
+
+// The slice panes of the default layout and the slot each one is in.
+export const SLICES = ['axial', 'coronal', 'sagittal'];
+export const SLICE_SLOTS = { axial: 0, coronal: 1, sagittal: 2 };
+
+// The canvas (a selector) of slice pane `name`, in the slot `slots` gives it.
+export const sliceCanvas = (name, slots = SLICE_SLOTS) => `.pane-slice[data-slot="${slots[name]}"] canvas`;
+
+// A copy of the page's view state (window.__surlens.state).
+export const viewState = (page) => page.evaluate(() => JSON.parse(JSON.stringify(window.__surlens.state)));
+
+// A shortcut key with the focus on the page itself (not in a form control or a pane).
+export async function pressKey(page, k) {
+    await page.evaluate(() => document.activeElement?.blur());
+    await page.keyboard.press(k);
+}
+
+// Every pane shows a decoded frame answering the newest request: the 3-D still frame (within
+// `timeout`), then each slice pane of `panes` (within `sliceTimeout` each).
+export async function settle(page, { panes = SLICES, timeout = 90000, sliceTimeout = timeout } = {}) {
+    await stillDigest(page, timeout);
+    for (const p of panes) await sliceDigest(page, p, sliceTimeout);
 }
 
 // Width and height from a PNG's IHDR; throws when the signature or the first chunk is wrong.
@@ -338,14 +382,14 @@ export function viewLinkFor(url, compact) {
 }
 
 // Opens `pathUnderRoot` with the page's Load form; resolves with the new volume's id once shown.
-export async function loadVolume(page, pathUnderRoot) {
+export async function loadVolume(page, pathUnderRoot, { timeout = 120000, what = `${pathUnderRoot} to open` } = {}) {
     const before = await page.evaluate(() => window.__surlens.state.volumeId);
     await page.fill('#load-path', pathUnderRoot);
     await page.click('#load-form button[type=submit]');
     return waitFor(page, (v) => {
         const s = window.__surlens;
         return s.state.volumeId !== v && s.info?.id === s.state.volumeId ? s.state.volumeId : null;
-    }, before, 120000, `${pathUnderRoot} to open`);
+    }, before, timeout, what);
 }
 
 // Writes an uncompressed 4-D NIfTI-1 file (.nii: the 348-byte header, 4 bytes of no extension,

@@ -7,7 +7,7 @@ import assert from 'node:assert/strict';
 import path from 'node:path';
 import { after, before, describe, it } from 'node:test';
 
-import { openViewer, screenshotDir, sliceDigest, stillDigest, waitFor } from './helpers.mjs';
+import { openViewer, screenshotDir, sliceCanvas, sliceDigest, stillDigest, waitFor } from './helpers.mjs';
 
 const shots = screenshotDir();
 let viewer;
@@ -71,7 +71,7 @@ describe('Label maps', { timeout: 170000 }, () => {
 
     it('shows the name and value of the label under the cursor in a slice pane', async () => {
         await sliceDigest(page, 'axial');
-        const canvas = page.locator('.pane-slice[data-slot="0"] canvas');
+        const canvas = page.locator(sliceCanvas('axial'));
         const box = await canvas.boundingBox();
         // A spot inside one label, away from the crosshair: the middle of a uniform, coloured
         // 7x7 block of the frame, found in the canvas itself.

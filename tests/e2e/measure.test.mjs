@@ -6,18 +6,17 @@
 
 import assert from 'node:assert/strict';
 import fs from 'node:fs';
-import os from 'node:os';
 import path from 'node:path';
 import { after, before, describe, it } from 'node:test';
 
 import {
-    loadVolume, openViewer, planePixel, screenshotDir, sleep, sliceDigest, stillDigest, vdot,
+    loadVolume, openViewer, planePixel, pressKey, screenshotDir, settle, sleep, sliceCanvas, stillDigest, vdot,
     viewLinkFor, voxelLps, waitFor, writeMetaImage,
 } from './helpers.mjs';
 
 const shots = screenshotDir();
 const PANE = { axial: 0, coronal: 1, oblique: 2 };
-const canvasOf = (name) => `.pane-slice[data-slot="${PANE[name]}"] canvas`;
+const canvasOf = (name) => sliceCanvas(name, PANE);
 
 // The phantom: air (-1000 HU) around a box of 40 HU (i 4..59, j 4..51, k 2..37), three marker
 // voxels of 1000 HU: A and B on one row (index axis i, which has no superior component, so both
@@ -44,19 +43,11 @@ const mul = (p, s) => p.map((x) => x * s);
 
 let viewer;
 let page;
-let dataDir;
 const ids = {};
 const hook = (fn, arg) => page.evaluate(fn, arg);
 
-async function key(k) {
-    await page.evaluate(() => document.activeElement?.blur());
-    await page.keyboard.press(k);
-}
-
-async function settled(timeout = 90000) {
-    await stillDigest(page, timeout);
-    for (const p of Object.keys(PANE)) await sliceDigest(page, p, timeout);
-}
+const key = (k) => pressKey(page, k);
+const settled = (timeout = 90000) => settle(page, { panes: Object.keys(PANE), timeout });
 
 // Page coordinates (CSS px) of patient point P in a slice pane, through the pane's plane now.
 async function screenOf(pane, P) {
@@ -122,14 +113,11 @@ function bruteForceEllipse(info, m, k) {
 
 describe('Measurements', { timeout: 900000 }, () => {
     before(async () => {
-        dataDir = fs.mkdtempSync(path.join(os.tmpdir(), 'surlens-e2e-measure-data-'));
-        writeMetaImage(path.join(dataDir, 'measure-oblique.mha'), {
-            dims: DIMS, spacing: SPACING, origin: ORIGIN, axes: AXES, type: 'i16', modality: 'CT', values: huAt,
-        });
         viewer = await openViewer({
-            name: 'measure', demo: 'data/mricron/ch2.nii.gz', extra: ['--data-root', dataDir],
-            ready: () => window.__surlens.info?.histogram?.counts?.length > 0, readyWhat: 'the demo volume',
-            readyTimeout: 120000,
+            name: 'measure', readyTimeout: 120000,
+            data: (dir) => writeMetaImage(path.join(dir, 'measure-oblique.mha'), {
+                dims: DIMS, spacing: SPACING, origin: ORIGIN, axes: AXES, type: 'i16', modality: 'CT', values: huAt,
+            }),
         });
         ({ page } = viewer);
         ids.demo = await hook(() => window.__surlens.state.volumeId);
@@ -154,7 +142,6 @@ describe('Measurements', { timeout: 900000 }, () => {
 
     after(async () => {
         await viewer?.close();
-        if (dataDir) fs.rmSync(dataDir, { recursive: true, force: true });
     });
 
     it('measures a length between two voxel centres clicked in the axial pane of an oblique volume', async (t) => {

@@ -9,16 +9,14 @@ import os from 'node:os';
 import path from 'node:path';
 import { after, before, describe, it } from 'node:test';
 
-import { Daemon, freePort, launchBrowser, screenshotDir, waitFor } from './helpers.mjs';
+import { openViewer, screenshotDir, waitFor } from './helpers.mjs';
 import { roundIso } from '../../web-client/js/mesh.js';
 
 const TOKEN = 'e2e-mesh-token';
 const shots = screenshotDir();
-let daemon;
-let browser;
+let viewer;
 let page;
 let tmp;
-const pageErrors = [];
 
 // A download started by `action`, as {name, buf}.
 async function downloadOf(action, timeout = 60000) {
@@ -35,18 +33,12 @@ describe('Download surface', { timeout: 170000 }, () => {
         tmp = fs.mkdtempSync(path.join(os.tmpdir(), 'surlens-e2e-mesh-'));
         const tokenFile = path.join(tmp, 'token');
         fs.writeFileSync(tokenFile, `${TOKEN}\n`);
-        daemon = new Daemon({
-            httpPort: await freePort(), grpcPort: await freePort(), stateDir: path.join(tmp, 'state'),
+        viewer = await openViewer({
+            name: 'mesh', query: `?token=${TOKEN}`, readyTimeout: 30000,
             // ch2 at iso 60 has 5.3 M triangles: over this limit, for the refusal below.
             extra: ['--token-file', tokenFile, '--max-mesh-triangles', '3000000'],
         });
-        await daemon.start();
-        browser = await launchBrowser();
-        page = await browser.context.newPage();
-        page.on('pageerror', (e) => pageErrors.push(e.message));
-        await page.goto(`${daemon.url}?token=${TOKEN}`);
-        await waitFor(page, () => window.__surlens.info?.histogram?.counts?.length > 0, undefined, 30000,
-            'the demo volume');
+        ({ page } = viewer);
         // The section is folded away until opened (from the keyboard here).
         assert.equal(await page.isVisible('#mesh-go'), false);
         await page.focus('#mesh-details > summary');
@@ -55,10 +47,11 @@ describe('Download surface', { timeout: 170000 }, () => {
     });
 
     after(async () => {
-        await browser?.close();
-        await daemon?.stop('SIGTERM');
-        if (tmp) fs.rmSync(tmp, { recursive: true, force: true });
-        assert.deepEqual(pageErrors, [], 'uncaught errors in the page');
+        try {
+            await viewer?.close();
+        } finally {
+            if (tmp) fs.rmSync(tmp, { recursive: true, force: true });
+        }
     });
 
     it('starts from the view threshold and follows it until edited', async () => {

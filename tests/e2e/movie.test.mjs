@@ -56,9 +56,7 @@ describe('Rotation movie', { timeout: 600000 }, () => {
     before(async () => {
         outDir = fs.mkdtempSync(path.join(os.tmpdir(), 'surlens-e2e-movie-'));
         viewer = await openViewer({
-            name: 'movie', demo: 'data/mricron/ch2better.nii.gz',
-            ready: () => window.__surlens.info?.histogram?.counts?.length > 0, readyWhat: 'the demo volume',
-            readyTimeout: 120000,
+            name: 'movie', demo: 'data/mricron/ch2better.nii.gz', readyTimeout: 120000,
         });
         ({ page } = viewer);
         await stillDigest(page, 90000);

@@ -9,7 +9,7 @@ import { after, before, describe, it } from 'node:test';
 
 import path from 'node:path';
 
-import { openViewer, screenshotDir, sliceDigest, stillDigest, waitFor } from './helpers.mjs';
+import { openViewer, screenshotDir, sliceCanvas, sliceDigest, stillDigest, waitFor } from './helpers.mjs';
 
 const shots = screenshotDir();
 
@@ -19,11 +19,7 @@ describe('Picking in the 3-D view', { timeout: 240000 }, () => {
     const hook = (fn, arg) => page.evaluate(fn, arg);
 
     before(async () => {
-        viewer = await openViewer({
-            name: 'pick', demo: 'data/mricron/ch2.nii.gz',
-            ready: () => window.__surlens.info?.histogram?.counts?.length > 0, readyWhat: 'the demo volume',
-            readyTimeout: 120000,
-        });
+        viewer = await openViewer({ name: 'pick', readyTimeout: 120000 });
         ({ page } = viewer);
         await stillDigest(page, 60000);
     });
@@ -101,7 +97,7 @@ describe('Picking in the 3-D view', { timeout: 240000 }, () => {
     it('moves the 3-D mark when the crosshair moves in a slice pane', async () => {
         const before = await hook(() => window.__surlens.crossIn3d);
         // Ten slices up in the axial pane: the crosshair rises 10 mm, its mark rises on screen.
-        await page.locator('.pane-slice[data-slot="0"] canvas').focus();
+        await page.locator(sliceCanvas('axial')).focus();
         for (let i = 0; i < 10; ++i) await page.keyboard.press('ArrowUp');
         const after = await waitFor(page, (y0) => {
             const m = window.__surlens.crossIn3d;
@@ -111,7 +107,7 @@ describe('Picking in the 3-D view', { timeout: 240000 }, () => {
     });
 
     it('shows the value of the voxel under the cursor in a slice pane', async () => {
-        const canvas = page.locator('.pane-slice[data-slot="0"] canvas');
+        const canvas = page.locator(sliceCanvas('axial'));
         const box = await canvas.boundingBox();
         await page.mouse.move(box.x + box.width * 0.5, box.y + box.height * 0.45);
         const probe = await waitFor(page, () => {

@@ -8,17 +8,16 @@
 import assert from 'node:assert/strict';
 import { execFileSync } from 'node:child_process';
 import fs from 'node:fs';
-import os from 'node:os';
 import path from 'node:path';
 import { after, before, describe, it } from 'node:test';
 
-import { REPO, meanAbsDiff, openViewer, screenshotDir, sleep, sliceDigest, stillDigest, waitFor } from './helpers.mjs';
+import {
+    REPO, SLICES, loadVolume, meanAbsDiff, openViewer, planePixel, pressKey, screenshotDir, settle, sleep, sliceCanvas,
+    sliceDigest, stillDigest, viewState, waitFor,
+} from './helpers.mjs';
 import { CT_WINDOWS } from '../../web-client/js/windows.js';
 
 const shots = screenshotDir();
-const SLICES = ['axial', 'coronal', 'sagittal'];
-const PANE = { axial: 0, coronal: 1, sagittal: 2 };
-const canvasOf = (name) => `.pane-slice[data-slot="${PANE[name]}"] canvas`;
 
 // The CT phantom (written with tests/fixtures/make_dicom_series.py's writer): air (-1000 HU), a
 // water-like cylinder of 40 HU and radius 42 mm, eight rods of radius 7 mm on a 25 mm ring, and a
@@ -90,46 +89,19 @@ const grey = (hu, w, l) => Math.round(Math.min(1, Math.max(0, (hu - (l - w / 2))
 
 let viewer;
 let page;
-let dataDir;
 const ids = {};
 
-const state = () => page.evaluate(() => JSON.parse(JSON.stringify(window.__surlens.state)));
+const state = () => viewState(page);
 const hook = (fn, arg) => page.evaluate(fn, arg);
-
-// A shortcut key with the focus on the page itself (not in a form control or a pane).
-async function key(k) {
-    await page.evaluate(() => document.activeElement?.blur());
-    await page.keyboard.press(k);
-}
+const key = (k) => pressKey(page, k);
 
 // A key pressed in a slice pane (focused without a click, which would move the crosshair).
 async function paneKey(name, k) {
-    await page.focus(canvasOf(name));
+    await page.focus(sliceCanvas(name));
     await page.keyboard.press(k);
 }
 
-async function settled(timeout = 90000) {
-    await stillDigest(page, timeout);
-    for (const p of SLICES) await sliceDigest(page, p, timeout);
-}
-
-// Canvas pixel of patient point P in a slice pane (the plane of the frame shown).
-function toCanvas(plane, P, width, height) {
-    const mm = plane.fov / height;
-    const d = P.map((v, a) => v - plane.centre[a]);
-    const dot = (u, v) => u[0] * v[0] + u[1] * v[1] + u[2] * v[2];
-    return [width / 2 + dot(d, plane.right) / mm, height / 2 - dot(d, plane.up) / mm];
-}
-
-async function openVolume(pathUnderRoot) {
-    const before = (await state()).volumeId;
-    await page.fill('#load-path', pathUnderRoot);
-    await page.click('#load-form button[type=submit]');
-    return waitFor(page, (v) => {
-        const s = window.__surlens;
-        return s.state.volumeId !== v && s.info?.id === s.state.volumeId ? s.state.volumeId : null;
-    }, before, 120000, `${pathUnderRoot} to open`);
-}
+const settled = (timeout = 90000) => settle(page, { timeout });
 
 // The image's first axis (LPS) along which `pane` scrolls, and the expected "n / N" at a point.
 function expectedIndex(info, pane, P) {
@@ -149,16 +121,15 @@ function expectedIndex(info, pane, P) {
 
 describe('Reading tools', { timeout: 900000 }, () => {
     before(async () => {
-        dataDir = fs.mkdtempSync(path.join(os.tmpdir(), 'surlens-e2e-reading-data-'));
-        execFileSync('/usr/bin/python3', ['-c', PHANTOM_PY, path.join(REPO, 'tests/fixtures'), dataDir,
-            JSON.stringify(PHANTOM)], { stdio: 'pipe' });
-        // An oblique MR series (rows and columns turned 20° and 25° from the patient axes).
-        execFileSync('/usr/bin/python3', [path.join(REPO, 'tests/fixtures/make_dicom_series.py'),
-            path.join(REPO, 'data'), dataDir, 'oblique'], { stdio: 'pipe' });
         viewer = await openViewer({
-            name: 'reading', demo: 'data/mricron/ch2.nii.gz', extra: ['--data-root', dataDir],
-            ready: () => window.__surlens.info?.histogram?.counts?.length > 0, readyWhat: 'the demo volume',
-            readyTimeout: 120000,
+            name: 'reading', readyTimeout: 120000,
+            data: (dir) => {
+                execFileSync('/usr/bin/python3', ['-c', PHANTOM_PY, path.join(REPO, 'tests/fixtures'), dir,
+                    JSON.stringify(PHANTOM)], { stdio: 'pipe' });
+                // An oblique MR series (rows and columns turned 20° and 25° from the patient axes).
+                execFileSync('/usr/bin/python3', [path.join(REPO, 'tests/fixtures/make_dicom_series.py'),
+                    path.join(REPO, 'data'), dir, 'oblique'], { stdio: 'pipe' });
+            },
         });
         ({ page } = viewer);
         ids.demo = (await state()).volumeId;
@@ -167,7 +138,6 @@ describe('Reading tools', { timeout: 900000 }, () => {
 
     after(async () => {
         await viewer?.close();
-        if (dataDir) fs.rmSync(dataDir, { recursive: true, force: true });
     });
 
     it('numbers the image in each slice pane ("image n / N") and shows it on a scroll bar', async (t) => {
@@ -240,7 +210,7 @@ describe('Reading tools', { timeout: 900000 }, () => {
             `zoomed: ${sb1.mm} mm = ${sb1.px.toFixed(1)} px at ${sb1.mmPerPixel.toFixed(4)} mm/px`);
 
         // Ctrl+wheel zooms by 2^¼ a notch; the plain wheel still scrolls slices.
-        const box = await page.locator(canvasOf('axial')).boundingBox();
+        const box = await page.locator(sliceCanvas('axial')).boundingBox();
         const cx = Math.round(box.x + box.width / 2);
         const cy = Math.round(box.y + box.height / 2);
         await page.mouse.move(cx, cy);
@@ -266,7 +236,7 @@ describe('Reading tools', { timeout: 900000 }, () => {
         const drag = async (dx, dy, how) => {
             await sliceDigest(page, 'axial', 60000);
             const before = await hook(() => window.__surlens.slicePlane('axial'));
-            const css = (await page.locator(canvasOf('axial')).boundingBox()).height;
+            const css = (await page.locator(sliceCanvas('axial')).boundingBox()).height;
             await page.mouse.move(cx, cy);
             if (how === 'shift') await page.keyboard.down('Shift');
             await page.mouse.down({ button: how === 'shift' ? 'left' : 'middle' });
@@ -383,7 +353,7 @@ describe('Reading tools', { timeout: 900000 }, () => {
     });
 
     it('on a CT: window presets send exactly their W/L and show the greys they should', async (t) => {
-        ids.ct = await openVolume('phantom');
+        ids.ct = await loadVolume(page, 'phantom');
         const info = await hook(() => window.__surlens.info);
         assert.equal(info.modality, 'CT');
         await settled();
@@ -392,14 +362,14 @@ describe('Reading tools', { timeout: 900000 }, () => {
             const plane = await hook(() => window.__surlens.paneView('axial') && window.__surlens.slicePlane('axial'));
             const { width, height } = await hook(() => window.__surlens.paneView('axial'));
             const k = (await hook(() => window.__surlens.sliceIndex('axial'))).n - 1;
-            const pts = rods(info).map((r) => ({ hu: r.hu, at: toCanvas(plane, phantomPoint(info, r.dx, r.dy, k), width, height) }));
+            const pts = rods(info).map((r) => ({ hu: r.hu, at: planePixel(plane, phantomPoint(info, r.dx, r.dy, k), width, height) }));
             // The body (40 HU) halfway between the centre and the ring, and air in a corner.
             const cxm = ((PHANTOM.cols - 1) * Number(info.spacing.x)) / 2;
             const cym = ((PHANTOM.rows - 1) * Number(info.spacing.y)) / 2;
             const a = Math.PI / PHANTOM.rods.length;   // between two rods
             const rb = PHANTOM.ring;
-            pts.push({ hu: PHANTOM.body.hu, at: toCanvas(plane, phantomPoint(info, cxm + rb * Math.cos(a), cym + rb * Math.sin(a), k), width, height) });
-            pts.push({ hu: -1000, at: toCanvas(plane, phantomPoint(info, 1, 1, k), width, height) });
+            pts.push({ hu: PHANTOM.body.hu, at: planePixel(plane, phantomPoint(info, cxm + rb * Math.cos(a), cym + rb * Math.sin(a), k), width, height) });
+            pts.push({ hu: -1000, at: planePixel(plane, phantomPoint(info, 1, 1, k), width, height) });
             const got = await hook(([n, p]) => window.__surlens.slicePixels(n, p), ['axial', pts.map((q) => q.at)]);
             return pts.map((q, i) => ({ ...q, screen: got[i].screen, frame: got[i].frame }));
         };
@@ -462,7 +432,7 @@ describe('Reading tools', { timeout: 900000 }, () => {
         const s = await state();
         assert.deepEqual([s.window, s.level], [500, -150]);
         // Right-drag still sets W/L, and the fields follow it.
-        const box = await page.locator(canvasOf('axial')).boundingBox();
+        const box = await page.locator(sliceCanvas('axial')).boundingBox();
         await page.mouse.move(box.x + box.width / 2, box.y + box.height / 2);
         await page.mouse.down({ button: 'right' });
         await page.mouse.move(box.x + box.width / 2 + 30, box.y + box.height / 2 - 10, { steps: 3 });
@@ -545,7 +515,7 @@ describe('Reading tools', { timeout: 900000 }, () => {
     it('runs cine in the focused pane, through the last image back to the first', async (t) => {
         await page.fill('#cine-fps', '15');
         await page.locator('#cine-fps').dispatchEvent('change');
-        await page.focus(canvasOf('axial'));
+        await page.focus(sliceCanvas('axial'));
         const i0 = await hook(() => window.__surlens.sliceIndex('axial'));
         // Every image number the pane shows, sampled on each animation frame.
         await hook(() => {
@@ -603,7 +573,7 @@ describe('Reading tools', { timeout: 900000 }, () => {
         await paneKey('axial', '+');
         await paneKey('axial', '+');
         await paneKey('coronal', '+');
-        const box = await page.locator(canvasOf('axial')).boundingBox();
+        const box = await page.locator(sliceCanvas('axial')).boundingBox();
         const cx = Math.round(box.x + box.width / 2);
         const cy = Math.round(box.y + box.height / 2);
         await page.mouse.move(cx, cy);
@@ -664,7 +634,7 @@ describe('Reading tools', { timeout: 900000 }, () => {
     });
 
     it('gives an oblique volume the patient\'s views, not its grid\'s', async (t) => {
-        ids.oblique = await openVolume('oblique');
+        ids.oblique = await loadVolume(page, 'oblique');
         await settled();
         const info = await hook(() => window.__surlens.info);
         const axes = info.axes.map((v) => [Number(v.x ?? 0), Number(v.y ?? 0), Number(v.z ?? 0)]);

@@ -17,10 +17,7 @@ let page;
 
 describe('Several series in a folder, a damaged stored copy', { timeout: 240000 }, () => {
     before(async () => {
-        viewer = await openViewer({
-            name: 'series', demo: 'data/mricron/ch2.nii.gz',
-            ready: () => window.__surlens.info?.histogram?.counts?.length > 0, readyWhat: 'the demo volume',
-        });
+        viewer = await openViewer({ name: 'series' });
         ({ page } = viewer);
     });
 

@@ -6,20 +6,15 @@
 // Screenshots go to $SURLENS_E2E_SCREENSHOTS when it is set.
 
 import assert from 'node:assert/strict';
-import fs from 'node:fs';
-import os from 'node:os';
 import path from 'node:path';
 import { after, before, describe, it } from 'node:test';
 
 import {
-    loadVolume, openViewer, planePixel, screenshotDir, seeded, sliceDigest, stillDigest, voxelLps,
-    waitFor, writeMetaImage,
+    SLICES, loadVolume, openViewer, planePixel, pressKey, screenshotDir, seeded, settle, sliceCanvas, sliceDigest,
+    stillDigest, viewState, voxelLps, waitFor, writeMetaImage,
 } from './helpers.mjs';
 
 const shots = screenshotDir();
-const SLICES = ['axial', 'coronal', 'sagittal'];
-const PANE = { axial: 0, coronal: 1, sagittal: 2 };
-const canvasOf = (name) => `.pane-slice[data-slot="${PANE[name]}"] canvas`;
 
 const DIMS = [36, 30, 31];
 const SPACING = [1.0, 0.8, 2.0];
@@ -54,20 +49,12 @@ function slabExpect(mode, thicknessMm, k0, bi, bj) {
 
 let viewer;
 let page;
-let dataDir;
 const ids = {};
 const hook = (fn, arg) => page.evaluate(fn, arg);
-const state = () => page.evaluate(() => JSON.parse(JSON.stringify(window.__surlens.state)));
+const state = () => viewState(page);
 
-async function key(k) {
-    await page.evaluate(() => document.activeElement?.blur());
-    await page.keyboard.press(k);
-}
-
-async function settled(timeout = 90000) {
-    await stillDigest(page, timeout);
-    for (const p of SLICES) await sliceDigest(page, p, timeout);
-}
+const key = (k) => pressKey(page, k);
+const settled = (timeout = 90000) => settle(page, { timeout });
 
 // The axial pane's slice index (k) and, at the pixel holding each checked block's centre, the
 // grey of the daemon's frame.
@@ -102,14 +89,11 @@ async function slabSent(name) {
 
 describe('Slab slice panes', { timeout: 600000 }, () => {
     before(async () => {
-        dataDir = fs.mkdtempSync(path.join(os.tmpdir(), 'surlens-e2e-slab-data-'));
-        writeMetaImage(path.join(dataDir, 'slab-blocks.mha'), {
-            dims: DIMS, spacing: SPACING, origin: ORIGIN, type: 'u8', values: value,
-        });
         viewer = await openViewer({
-            name: 'slab', demo: 'data/mricron/ch2.nii.gz', extra: ['--data-root', dataDir],
-            ready: () => window.__surlens.info?.histogram?.counts?.length > 0, readyWhat: 'the demo volume',
-            readyTimeout: 120000,
+            name: 'slab', readyTimeout: 120000,
+            data: (dir) => writeMetaImage(path.join(dir, 'slab-blocks.mha'), {
+                dims: DIMS, spacing: SPACING, origin: ORIGIN, type: 'u8', values: value,
+            }),
         });
         ({ page } = viewer);
         ids.demo = await hook(() => window.__surlens.state.volumeId);
@@ -126,7 +110,6 @@ describe('Slab slice panes', { timeout: 600000 }, () => {
 
     after(async () => {
         await viewer?.close();
-        if (dataDir) fs.rmSync(dataDir, { recursive: true, force: true });
     });
 
     it('shows a thin slice without slab fields, then a MIP slab of 10 mm by default', async (t) => {
@@ -173,7 +156,7 @@ describe('Slab slice panes', { timeout: 600000 }, () => {
         assert.equal((await state()).slab.thickness, 10);
         // Near the bottom of the stack (slice 1) a MIP slab of 10 mm spans slices 0–3 only.
         await page.selectOption('#slab-mode', 'BLEND_MODE_MIP');
-        await page.focus(canvasOf('axial'));
+        await page.focus(sliceCanvas('axial'));
         for (let i = 0; i < 14; ++i) await page.keyboard.press('ArrowDown');
         const edge = await checkSlab('BLEND_MODE_MIP', 10, 'MIP 10 mm at slice 1');
         assert.equal(edge.k0, 1);

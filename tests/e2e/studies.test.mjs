@@ -17,7 +17,7 @@ import path from 'node:path';
 import { fileURLToPath } from 'node:url';
 import { after, before, describe, it } from 'node:test';
 
-import { Daemon, REPO, launchBrowser, screenshotDir, sleep, stillDigest, spread, waitFor } from './helpers.mjs';
+import { REPO, openViewer, screenshotDir, sleep, stillDigest, spread, waitFor } from './helpers.mjs';
 
 const SELF = fileURLToPath(import.meta.url);
 const ORTHANC = '/usr/sbin/Orthanc';
@@ -125,10 +125,8 @@ function inside() {
     const shots = screenshotDir();
     let work;
     let orthanc;
-    let daemon;
-    let browser;
+    let viewer;
     let page;
-    const pageErrors = [];
     let axial;
     let twoA;
     let twoB;
@@ -147,7 +145,7 @@ function inside() {
                 launch: window.__surlens.launch, progress: window.__surlens.debug.progress,
                 shown: window.__surlens.info?.dicom ?? null, error: document.querySelector('#error')?.textContent,
             })).catch(() => ({}));
-            err.message += `\npage: ${JSON.stringify(seen)}\n--- daemon log ---\n${daemon.log.slice(-3000)}`;
+            err.message += `\npage: ${JSON.stringify(seen)}\n--- daemon log ---\n${viewer.daemon.log.slice(-3000)}`;
             throw err;
         }
         const { digest } = await stillDigest(page, 60000);
@@ -174,29 +172,24 @@ function inside() {
             fs.writeFileSync(path.join(work, 'token'), `${TOKEN}\n`);
             fs.writeFileSync(path.join(work, 'credentials'), `basic ${USER}:${PASSWORD}\n`, { mode: 0o600 });
             fs.writeFileSync(path.join(work, 'peers'), `ORTHANC 127.0.0.1 ${ORTHANC_DICOM}\nSTORESCU 127.0.0.1 104\n`);
-            daemon = new Daemon({
-                httpPort: 18080, grpcPort: 18081, stateDir: path.join(work, 'state'),
+            viewer = await openViewer({
+                name: 'studies', httpPort: 18080, grpcPort: 18081, width: 1280, height: 800, query: `?token=${TOKEN}`,
                 extra: ['--token-file', path.join(work, 'token'),
                     '--pacs-dicomweb', `http://127.0.0.1:${ORTHANC_HTTP}/dicom-web`,
                     '--pacs-credentials', path.join(work, 'credentials'),
                     '--dicom-port', String(SURLENS_DICOM), '--dicom-peers', path.join(work, 'peers'),
                     '--dicom-quiet-s', '0.5'],
             });
-            await daemon.start();
-            browser = await launchBrowser({ width: 1280, height: 800 });
-            page = await browser.context.newPage();
-            page.on('pageerror', (e) => pageErrors.push(e.message));
-            await page.goto(`${daemon.url}?token=${TOKEN}`);
-            await waitFor(page, () => window.__surlens.info?.histogram?.counts?.length > 0, undefined, 60000,
-                'the demo volume');
+            ({ page } = viewer);
         });
 
         after(async () => {
-            await browser?.close();
-            await daemon?.stop('SIGTERM');
-            orthanc?.kill('SIGKILL');
-            if (work) fs.rmSync(work, { recursive: true, force: true });
-            assert.deepEqual(pageErrors, [], 'uncaught errors in the page');
+            try {
+                await viewer?.close();
+            } finally {
+                orthanc?.kill('SIGKILL');
+                if (work) fs.rmSync(work, { recursive: true, force: true });
+            }
         });
 
         it('searches, hears of a pushed study, shows its thumbnail and opens it in 3-D', async () => {
@@ -277,14 +270,14 @@ function inside() {
 
         it('opens a study from the launch link, retrieving it from the PACS', async () => {
             const t0 = Date.now();
-            await page.goto(`${daemon.url}?token=${TOKEN}&StudyInstanceUID=${twoA.study}`);
+            await page.goto(`${viewer.daemon.url}?token=${TOKEN}&StudyInstanceUID=${twoA.study}`);
             // No series named: the largest image series (40 images, not the 24 of series B).
             const v = await shows3dOf(twoA.series, 'the launched study');
             console.log(`# launch link: retrieved and shown in ${Date.now() - t0} ms`);
             assert.equal(Number(v.dims[2]), 40);
             assert.match(await page.textContent('#patient'), /Roe, Richard · ID SURLENS-TEST-0002 · M 65 y/);
 
-            await page.goto(`${daemon.url}?token=${TOKEN}&StudyInstanceUID=${twoA.study}&SeriesInstanceUID=${twoB.series}`);
+            await page.goto(`${viewer.daemon.url}?token=${TOKEN}&StudyInstanceUID=${twoA.study}&SeriesInstanceUID=${twoB.series}`);
             const b = await shows3dOf(twoB.series, 'the named series');
             assert.equal(Number(b.dims[2]), 24);
 
@@ -299,7 +292,7 @@ function inside() {
             const cap = 'ip link set lo mtu 1500 && tc qdisc add dev lo root tbf rate 2mbit burst 16kb latency 400ms';
             execFileSync('sh', ['-c', cap]);
             try {
-                await page.goto(`${daemon.url}?token=${TOKEN}&StudyInstanceUID=${oblique.study}`);
+                await page.goto(`${viewer.daemon.url}?token=${TOKEN}&StudyInstanceUID=${oblique.study}`);
                 await waitFor(page, () => (window.__surlens.debug.loadPreviews ?? 0) >= 1, undefined, 60000,
                     'a preview in the 3-D pane while the series arrives');
                 if (shots) await page.screenshot({ path: path.join(shots, 'studies-preview.png') });
@@ -321,7 +314,7 @@ function inside() {
         });
 
         it('says so when the launch link names a study nobody has', async () => {
-            await page.goto(`${daemon.url}?token=${TOKEN}&StudyInstanceUID=1.2.3.4.5.6.7.8.9`);
+            await page.goto(`${viewer.daemon.url}?token=${TOKEN}&StudyInstanceUID=1.2.3.4.5.6.7.8.9`);
             await page.waitForSelector('#error:not([hidden])', { timeout: 20000 });
             const text = await page.textContent('#error');
             assert.match(text, /Cannot open the study/);

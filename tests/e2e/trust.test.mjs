@@ -6,45 +6,33 @@
 
 import assert from 'node:assert/strict';
 import fs from 'node:fs';
-import os from 'node:os';
 import path from 'node:path';
 import { after, before, describe, it } from 'node:test';
 
 import {
-    Daemon, freePort, launchBrowser, meanAbsDiff, pngSize, screenshotDir, sleep, sliceDigest,
-    stillDigest, waitFor,
+    SLICES, loadVolume, meanAbsDiff, openViewer, pngSize, pressKey, screenshotDir, settle, sleep, sliceCanvas,
+    sliceDigest, stillDigest, viewState, waitFor,
 } from './helpers.mjs';
 
 const A_PATH = 'mricron/ch2better.nii.gz';
 const B_PATH = 'mricron/inia19-t1-brain.nii.gz';
-const SLICES = ['axial', 'coronal', 'sagittal'];
 const PANES = ['3d', ...SLICES];
 
 const shots = screenshotDir();
-let daemon;
-let browser;
+let viewer;
 let page;
-let stateDir;
-const pageErrors = [];
 const ids = {};
 
 async function shot(name) {
     if (shots) await page.screenshot({ path: path.join(shots, name) });
 }
 
-async function key(k) {
-    await page.evaluate(() => document.activeElement?.blur());
-    await page.keyboard.press(k);
-}
-
-const state = () => page.evaluate(() => JSON.parse(JSON.stringify(window.__surlens.state)));
+const key = (k) => pressKey(page, k);
+const state = () => viewState(page);
 const view = (pane) => page.evaluate((p) => window.__surlens.paneView(p), pane);
 
 // Every pane shows a decoded frame answering the newest request of the shown volume.
-async function settled() {
-    await stillDigest(page, 60000);
-    for (const p of SLICES) await sliceDigest(page, p, 30000);
-}
+const settled = () => settle(page, { timeout: 60000, sliceTimeout: 30000 });
 
 // 32x32 RGB digests of what the four canvases show now (frame and overlays, as on screen).
 function canvasDigests() {
@@ -101,34 +89,17 @@ async function switchSampled(to) {
 
 describe('What a reader can trust', { timeout: 300000 }, () => {
     before(async () => {
-        stateDir = fs.mkdtempSync(path.join(os.tmpdir(), 'surlens-e2e-trust-'));
-        daemon = new Daemon({
-            httpPort: await freePort(), grpcPort: await freePort(), stateDir, demo: `data/${A_PATH}`,
-        });
-        await daemon.start();
-        browser = await launchBrowser();
-        page = await browser.context.newPage();
-        page.on('pageerror', (e) => pageErrors.push(e.message));
-        await page.goto(daemon.url);
-        await waitFor(page, () => window.__surlens.info?.histogram?.counts?.length > 0, undefined, 60000,
-            'the demo volume');
+        viewer = await openViewer({ name: 'trust', demo: `data/${A_PATH}` });
+        ({ page } = viewer);
         ids.a = (await state()).volumeId;
         await settled();
-        await page.fill('#load-path', B_PATH);
-        await page.click('#load-form button[type=submit]');
-        ids.b = await waitFor(page, (v) => {
-            const s = window.__surlens;
-            return s.state.volumeId !== v && s.info?.id === s.state.volumeId ? s.state.volumeId : null;
-        }, ids.a, 60000, 'the second volume to show');
+        ids.b = await loadVolume(page, B_PATH, { timeout: 60000, what: 'the second volume to show' });
         await settled();
     });
 
     after(async () => {
-        if (daemon?.proc) daemon.proc.kill('SIGCONT');
-        await browser?.close();
-        await daemon?.stop('SIGTERM');
-        if (stateDir) fs.rmSync(stateDir, { recursive: true, force: true });
-        assert.deepEqual(pageErrors, [], 'uncaught errors in the page');
+        viewer?.daemon.proc?.kill('SIGCONT');
+        await viewer?.close();
     });
 
     it('never shows the previous volume under the new volume\'s labels', async (t) => {
@@ -177,9 +148,9 @@ describe('What a reader can trust', { timeout: 300000 }, () => {
         assert.match(await page.textContent('#conn'), /^Connected/);
         // The daemon answers the page's heartbeat ({"ping": {}} -> {"pong": {}}).
         assert.equal(await page.evaluate(() => window.__surlens.heartbeat), 'yes');
-        const axial = await page.locator('.pane-slice[data-slot="0"] canvas').boundingBox();
+        const axial = await page.locator(sliceCanvas('axial')).boundingBox();
         await page.mouse.move(axial.x + axial.width / 2, axial.y + axial.height / 2);
-        daemon.proc.kill('SIGSTOP');
+        viewer.daemon.proc.kill('SIGSTOP');
         const stoppedAt = Date.now();
         try {
             for (let i = 0; i < 5; ++i) {
@@ -202,7 +173,7 @@ describe('What a reader can trust', { timeout: 300000 }, () => {
             assert.match(await page.textContent('.pane-slice[data-slot="0"] .pane-state'), /waiting/i);
             await shot('stalled-daemon.png');
         } finally {
-            daemon.proc.kill('SIGCONT');
+            viewer.daemon.proc.kill('SIGCONT');
         }
         await waitFor(page, () => !window.__surlens.paneView('axial').stale
             && !document.querySelector('.pane.stale')
@@ -301,7 +272,7 @@ describe('What a reader can trust', { timeout: 300000 }, () => {
         await page.mouse.down();
         await page.mouse.move(box.x + box.width / 2 + 60, box.y + box.height / 2 + 20, { steps: 6 });
         await page.mouse.up();
-        const axial = await page.locator('.pane-slice[data-slot="0"] canvas').boundingBox();
+        const axial = await page.locator(sliceCanvas('axial')).boundingBox();
         await page.mouse.move(axial.x + axial.width / 2, axial.y + axial.height / 2);
         await page.mouse.down({ button: 'right' });
         await page.mouse.move(axial.x + axial.width / 2 - 40, axial.y + axial.height / 2 + 30, { steps: 4 });
@@ -362,7 +333,7 @@ describe('What a reader can trust', { timeout: 300000 }, () => {
 
     it('keeps overlay labels readable over bright tissue and inside the pane at every size', async (t) => {
         // A window/level that paints every voxel white: labels without a backing would vanish.
-        const axial = page.locator('.pane-slice[data-slot="0"] canvas');
+        const axial = page.locator(sliceCanvas('axial'));
         for (let i = 0; i < 3; ++i) {
             const b = await axial.boundingBox();
             await page.mouse.move(b.x + b.width - 5, b.y + b.height - 5);

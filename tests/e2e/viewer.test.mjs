@@ -4,13 +4,12 @@
 
 import assert from 'node:assert/strict';
 import fs from 'node:fs';
-import os from 'node:os';
 import path from 'node:path';
 import { after, before, describe, it } from 'node:test';
 
 import {
-    Daemon, freePort, launchBrowser, meanAbsDiff, pngSize, screenshotDir, sleep, sliceDigest,
-    spread, stillDigest, waitFor,
+    meanAbsDiff, openViewer, pngSize, pressKey, screenshotDir, sleep, sliceDigest, spread, stillDigest, viewState,
+    waitFor,
 } from './helpers.mjs';
 import { histogramPercentile } from '../../web-client/js/presets.js';
 
@@ -20,21 +19,15 @@ const CHANGED = 1;
 const SAME = 0.5;
 
 const shots = screenshotDir();
-let daemon;
-let browser;
+let viewer;
 let page;
-let stateDir;
-const pageErrors = [];
 
 async function shot(name, target = page) {
     if (shots) await target.screenshot({ path: path.join(shots, name) });
 }
 
 // A shortcut key with the focus on the page itself (not in a form control).
-async function key(k) {
-    await page.evaluate(() => document.activeElement?.blur());
-    await page.keyboard.press(k);
-}
+const key = (k) => pressKey(page, k);
 
 // Screenshot of the 3-D view alone (1x1 layout), then back to 2x2; only when screenshots are on.
 async function shotAlone(name) {
@@ -50,7 +43,7 @@ async function shotAlone(name) {
 }
 
 const frames3d = () => page.evaluate(() => window.__surlens.debug.counts['3d'] ?? 0);
-const state = () => page.evaluate(() => JSON.parse(JSON.stringify(window.__surlens.state)));
+const state = () => viewState(page);
 
 // A left-drag across the 3-D view in `moves` steps, `pause` ms apart (about a user's pace).
 async function drag3d(moves = 30, pause = 25, dx = 5, dy = 1.5) {
@@ -68,20 +61,13 @@ async function drag3d(moves = 30, pause = 25, dx = 5, dy = 1.5) {
 
 describe('SurLens web client', { timeout: 170000 }, () => {
     before(async () => {
-        stateDir = fs.mkdtempSync(path.join(os.tmpdir(), 'surlens-e2e-state-'));
-        daemon = new Daemon({ httpPort: await freePort(), grpcPort: await freePort(), stateDir });
-        await daemon.start();
-        browser = await launchBrowser();
-        page = await browser.context.newPage();
-        page.on('pageerror', (e) => pageErrors.push(e.message));
-        await page.goto(daemon.url);
+        // No wait here: the first test waits for the first frame.
+        viewer = await openViewer({ name: 'viewer', ready: null });
+        ({ page } = viewer);
     });
 
     after(async () => {
-        await browser?.close();
-        await daemon?.stop('SIGTERM');
-        if (stateDir) fs.rmSync(stateDir, { recursive: true, force: true });
-        assert.deepEqual(pageErrors, [], 'uncaught errors in the page');
+        await viewer?.close();
     });
 
     it('shows the first frame, then a still one', async () => {
@@ -430,8 +416,8 @@ describe('SurLens web client', { timeout: 170000 }, () => {
         await stillDigest(page);
         const link = await page.evaluate(() => window.__surlens.viewLink());
         const s0 = await state();
-        const other = await browser.context.newPage();
-        other.on('pageerror', (e) => pageErrors.push(e.message));
+        const other = await viewer.browser.context.newPage();
+        other.on('pageerror', (e) => viewer.pageErrors.push(e.message));
         try {
             await other.goto(link);
             await waitFor(other, () => window.__surlens.debug.lastUpdateId !== undefined, undefined, 20000,
@@ -478,11 +464,11 @@ describe('SurLens web client', { timeout: 170000 }, () => {
     it('reconnects after the daemon restarts and resumes frames', async () => {
         const before = await stillDigest(page);
         const cam = (await state()).camera;
-        await daemon.stop('SIGKILL');
+        await viewer.daemon.stop('SIGKILL');
         await waitFor(page, () => !window.__surlens.connected, undefined, 10000, 'the page to notice');
         assert.match(await page.textContent('#conn'), /reconnecting/i);
         await sleep(500);
-        await daemon.start();
+        await viewer.daemon.start();
         await waitFor(page, () => window.__surlens.connected && window.__surlens.reconnects >= 1,
             undefined, 15000, 'the page to reconnect');
         const again = await stillDigest(page);
