@@ -12,62 +12,70 @@ std::string StepLabel(double v) {
     return Fmt("%g", v);
 }
 
+// One setting per value of `knob`, each the base setting with `set` applied (it returns the
+// point's label).
+template <typename V, typename Set>
+void Sweep(const char* knob, const std::vector<V>& values, Set set, std::vector<Setting>* out) {
+    for (V v : values) {
+        Setting s;
+        s.knob = knob;
+        s.label = set(&s, v);
+        out->push_back(s);
+    }
+}
+
 // One knob at a time away from the base setting.
 void AddSweeps(const bench::Case& c, bool quick, std::vector<Setting>* out) {
-    const Setting base;
-    const std::vector<double> steps = quick ? std::vector<double>{2, 1, 0.5, 0.25, 0.125}
-                                            : std::vector<double>{4, 2, 1, 0.5, 0.25, 0.125};
-    for (double v : steps) {
-        Setting s = base;
-        s.knob = "step";
-        s.step_vox = v;
-        s.label = StepLabel(v);
-        out->push_back(s);
-    }
+    Sweep(
+        "step",
+        quick ? std::vector<double>{2, 1, 0.5, 0.25, 0.125}
+              : std::vector<double>{4, 2, 1, 0.5, 0.25, 0.125},
+        [](Setting* s, double v) {
+            s->step_vox = v;
+            return StepLabel(v);
+        },
+        out);
     if (c.composite) {
-        const std::vector<double> ets = quick
-                                            ? std::vector<double>{0.9, 0.95, 0.99, 0.999, 1.0}
-                                            : std::vector<double>{0.8, 0.9, 0.95, 0.99, 0.999, 1.0};
-        for (double v : ets) {
-            Setting s = base;
-            s.knob = "early-termination";
-            s.et = v;
-            s.label = Fmt("%g", v);
-            out->push_back(s);
-        }
+        Sweep(
+            "early-termination",
+            quick ? std::vector<double>{0.9, 0.95, 0.99, 0.999, 1.0}
+                  : std::vector<double>{0.8, 0.9, 0.95, 0.99, 0.999, 1.0},
+            [](Setting* s, double v) {
+                s->et = v;
+                return Fmt("%g", v);
+            },
+            out);
     }
-    const std::vector<double> scales =
-        quick ? std::vector<double>{0.5, 0.75, 1.0} : std::vector<double>{0.25, 0.5, 0.75, 1.0};
-    for (double v : scales) {
-        Setting s = base;
-        s.knob = "resolution";
-        s.res = v;
-        s.label = Fmt("x%g", v);
-        out->push_back(s);
-    }
-    {
-        Setting s = base;
-        s.knob = "skipping";
-        s.skipping = false;
-        s.label = "off";
-        out->push_back(s);
-    }
-    {
-        Setting s = base;
-        s.knob = "trilinear";
-        s.hw_trilinear = true;
-        s.label = "8-bit";
-        out->push_back(s);
-    }
-    const std::vector<int> qs =
-        quick ? std::vector<int>{50, 75, 85, 95} : std::vector<int>{50, 75, 85, 90, 95, 100};
-    for (int q : qs) {
-        Setting s = base;
-        s.knob = "encoder";
-        s.jpeg_quality = q;
-        s.label = Fmt("q%g", q);
-        out->push_back(s);
-    }
+    Sweep(
+        "resolution",
+        quick ? std::vector<double>{0.5, 0.75, 1.0} : std::vector<double>{0.25, 0.5, 0.75, 1.0},
+        [](Setting* s, double v) {
+            s->res = v;
+            return Fmt("x%g", v);
+        },
+        out);
+    Sweep(
+        "skipping", std::vector<bool>{false},
+        [](Setting* s, bool on) {
+            s->skipping = on;
+            return std::string("off");
+        },
+        out);
+    Sweep(
+        "trilinear", std::vector<bool>{true},
+        [](Setting* s, bool hw) {
+            s->hw_trilinear = hw;
+            return std::string("8-bit");
+        },
+        out);
+    Sweep(
+        "encoder",
+        quick ? std::vector<int>{50, 75, 85, 95} : std::vector<int>{50, 75, 85, 90, 95, 100},
+        [](Setting* s, int q) {
+            s->jpeg_quality = q;
+            return Fmt("q%g", q);
+        },
+        out);
 }
 
 // The quality levels as the daemon uses them: interactive frames go out as JPEG 85.
