@@ -39,30 +39,33 @@ void ExpectRefused(std::string_view text, const std::vector<std::string>& parts)
     }
 }
 
+// RFC 4648's vectors; the HTTP Basic credentials the DICOMweb client and the Orthanc tests send;
+// every character of the alphabet ('+' and '/' included) and bytes with the high bit set.
+struct Vector {
+    std::string plain, encoded;
+};
+const std::vector<Vector>& Vectors() {
+    static const std::vector<Vector> v = {
+        {"", ""},
+        {"f", "Zg=="},
+        {"fo", "Zm8="},
+        {"foo", "Zm9v"},
+        {"foob", "Zm9vYg=="},
+        {"fooba", "Zm9vYmE="},
+        {"foobar", "Zm9vYmFy"},
+        {"user:pa ss", "dXNlcjpwYSBzcw=="},
+        {std::string("\xfb\xff\xbf", 3), "+/+/"},
+        {std::string("\0\0\0", 3), "AAAA"},
+    };
+    return v;
+}
+
 TEST(Base64, EncodesTheRfc4648Vectors) {
-    EXPECT_EQ(Base64Encode(""), "");
-    EXPECT_EQ(Base64Encode("f"), "Zg==");
-    EXPECT_EQ(Base64Encode("fo"), "Zm8=");
-    EXPECT_EQ(Base64Encode("foo"), "Zm9v");
-    EXPECT_EQ(Base64Encode("foob"), "Zm9vYg==");
-    EXPECT_EQ(Base64Encode("fooba"), "Zm9vYmE=");
-    EXPECT_EQ(Base64Encode("foobar"), "Zm9vYmFy");
-    // HTTP Basic credentials, as the DICOMweb client and the Orthanc tests send them.
-    EXPECT_EQ(Base64Encode("user:pa ss"), "dXNlcjpwYSBzcw==");
-    // Every character of the alphabet, '+' and '/' included, and bytes with the high bit set.
-    EXPECT_EQ(Base64Encode(std::string("\xfb\xff\xbf", 3)), "+/+/");
-    EXPECT_EQ(Base64Encode(std::string("\0\0\0", 3)), "AAAA");
+    for (const Vector& t : Vectors()) EXPECT_EQ(Base64Encode(t.plain), t.encoded) << t.encoded;
 }
 
 TEST(Base64, DecodesTheRfc4648Vectors) {
-    EXPECT_EQ(Decoded(""), "");
-    EXPECT_EQ(Decoded("Zg=="), "f");
-    EXPECT_EQ(Decoded("Zm8="), "fo");
-    EXPECT_EQ(Decoded("Zm9v"), "foo");
-    EXPECT_EQ(Decoded("Zm9vYg=="), "foob");
-    EXPECT_EQ(Decoded("Zm9vYmE="), "fooba");
-    EXPECT_EQ(Decoded("Zm9vYmFy"), "foobar");
-    EXPECT_EQ(Decoded("+/+/"), std::string("\xfb\xff\xbf", 3));
+    for (const Vector& t : Vectors()) EXPECT_EQ(Decoded(t.encoded), t.plain) << t.encoded;
 }
 
 TEST(Base64, RoundTripsEveryByteAndLength) {
