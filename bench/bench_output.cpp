@@ -75,10 +75,11 @@ void WriteSvg(const std::filesystem::path& path, const std::vector<CaseResult>& 
         "Error: RMSE (8-bit levels, log) of the displayed frame against the converged reference "
         "(0.05-voxel step, double precision); right axis: the same as PSNR.",
         "Each curve moves one knob away from a base setting (1/2-voxel step, early termination "
-        "0.99, full resolution, skipping on, software trilinear, PNG); labels give the knob's "
-        "value (step in voxels).",
+        "0.99, full resolution, skipping on, software trilinear, PNG).",
+        "Labels: the Pareto front (ringed) only, the knob's value (step in voxels), where they do "
+        "not overlap; hover over any point for its setting, time and error.",
         "Grey: step/resolution combinations (early termination 0.95). Cyan: candidates for the "
-        "levels (S step,ET = still; unlabelled = interactive variants).",
+        "levels (S step,ET = still; I = interactive variants).",
         "Diamonds: the daemon's quality levels as they are today (interactive frames are sent as "
         "JPEG 85). Pink (DVR): the levels with pre-integration forced off (post) and on (pre)."};
     ch.x_label = "frame time, ms (log)";
@@ -113,17 +114,19 @@ void WriteSvg(const std::filesystem::path& path, const std::vector<CaseResult>& 
                         knob != "candidate" && knob != "pre-integration";
             for (const Row& r : cr.rows) {
                 if (r.s.knob != knob) continue;
-                // Interactive candidates sit among the grid points: their labels would only
-                // cover those (they are in the CSV and the summary's tables).
-                const bool quiet = knob == "candidate" && r.s.label[0] == 'I';
-                s.points.push_back({r.median_ms, r.Rmse(), quiet ? std::string() : r.s.label});
+                // Dozens of settings share a panel: text only on the front, the rest on hover.
+                const std::string hover = s.name + " " + r.s.label + ": " +
+                                          Fmt("%.3g ms", r.median_ms) + ", RMSE " +
+                                          Fmt("%.3g", r.Rmse()) + " (" + PsnrOf(r.Rmse()) + ")";
+                s.points.push_back(
+                    {r.median_ms, r.Rmse(), r.pareto ? r.s.label : std::string(), hover});
             }
             if (!s.points.empty()) p.series.push_back(s);
         }
         for (const Row& r : cr.rows) {
-            if (r.pareto) p.front.push_back({r.median_ms, r.Rmse(), ""});
+            if (r.pareto) p.front.push_back({r.median_ms, r.Rmse(), "", ""});
             if (r.s.knob == "level")
-                p.callouts.push_back({{r.median_ms, r.Rmse(), ""},
+                p.callouts.push_back({{r.median_ms, r.Rmse(), "", ""},
                                       r.s.label,
                                       r.s.label == "still" ? "#006d2c" : "#b35806"});
         }

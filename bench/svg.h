@@ -14,7 +14,8 @@ namespace surlens::bench::svg {
 
 struct Point {
     double x = 0, y = 0;
-    std::string label;  // drawn next to the point (short)
+    std::string label;  // drawn next to the point (short); empty: no text
+    std::string hover;  // the point's tooltip (an SVG <title>); empty: none
 };
 
 struct Series {
@@ -240,6 +241,16 @@ inline std::string Render(const Chart& c) {
                  "\" fill=\"none\" stroke=\"black\" stroke-width=\"1.2\" stroke-dasharray=\"4 "
                  "3\"/>\n";
         }
+        // Labels placed so far in this panel: one that would sit on top of another is left to
+        // its point's tooltip.
+        std::vector<std::pair<double, double>> placed;
+        auto free_at = [&placed](double at_x, double at_y) {
+            for (const auto& [px, py] : placed) {
+                if (std::abs(px - at_x) < 22 && std::abs(py - at_y) < 9) return false;
+            }
+            placed.emplace_back(at_x, at_y);
+            return true;
+        };
         for (const auto& s : p.series) {
             if (s.connect && s.points.size() > 1) {
                 std::string pts;
@@ -249,8 +260,9 @@ inline std::string Render(const Chart& c) {
             }
             for (const auto& q : s.points) {
                 o += "<circle cx=\"" + Num(X(q.x)) + "\" cy=\"" + Num(Y(clampy(q.y))) +
-                     "\" r=\"3.2\" fill=\"" + s.colour + "\"/>";
-                if (!q.label.empty()) {
+                     "\" r=\"3.2\" fill=\"" + s.colour + "\"" +
+                     (q.hover.empty() ? "/>" : "><title>" + Esc(q.hover) + "</title></circle>");
+                if (!q.label.empty() && free_at(X(q.x), Y(clampy(q.y)))) {
                     o += "<text x=\"" + Num(X(q.x) + 4) + "\" y=\"" + Num(Y(clampy(q.y)) - 4) +
                          "\" font-size=\"8.5\" fill=\"" + s.colour + "\">" + Esc(q.label) +
                          "</text>";
