@@ -79,31 +79,7 @@ std::uint64_t DeviceVolumeCache::SkipGridBytes(const Volume& v) {
 DeviceVolume* DeviceVolumeCache::Acquire(const std::shared_ptr<const Volume>& v) {
     std::unique_lock<std::mutex> lock(mutex_);
     ++clock_;
-    for (auto it = cache_.begin(); it != cache_.end();) {
-        if (it->source.expired() && it->in_use == 0) {
-            used_ -= it->bytes;
-            it = cache_.erase(it);
-        } else {
-            ++it;
-        }
-    }
-    for (;;) {
-        DeviceVolume* pending = nullptr;
-        for (auto& dv : cache_) {
-            if (dv.key == v.get() && dv.source.lock() == v) {
-                if (!dv.ready) {
-                    pending = &dv;
-                    break;
-                }
-                dv.last_use = clock_;
-                ++dv.in_use;
-                return &dv;
-            }
-        }
-        if (!pending) break;
-        // Another thread uploads this volume: wait until it is published or dropped.
-        uploaded_.wait(lock);
-    }
+    if (DeviceVolume* dv = FindLocked(v, lock)) return dv;
     for (int a = 0; a < 3; ++a) {
         if (v->dims[a] > max_3d_[a]) {
             Fail(ErrorCode::kResourceExhausted,
@@ -114,23 +90,7 @@ DeviceVolume* DeviceVolumeCache::Acquire(const std::shared_ptr<const Volume>& v)
     }
     const std::uint64_t need =
         v->VoxelCount() * ChannelFor(v->type).texel_bytes + SkipGridBytes(*v);
-    // Evict idle volumes, least recently used first, until it fits.
-    while (used_ + need > budget_) {
-        auto victim = cache_.end();
-        for (auto it = cache_.begin(); it != cache_.end(); ++it) {
-            if (it->in_use == 0 && (victim == cache_.end() || it->last_use < victim->last_use))
-                victim = it;
-        }
-        if (victim == cache_.end()) break;
-        used_ -= victim->bytes;
-        cache_.erase(victim);
-    }
-    if (used_ + need > budget_) {
-        Fail(ErrorCode::kResourceExhausted,
-             "the volume needs " + std::to_string(need >> 20) +
-                 " MiB of GPU memory; the budget is " + std::to_string(budget_ >> 20) +
-                 " MiB with " + std::to_string(used_ >> 20) + " MiB held by volumes in use.");
-    }
+    MakeRoomLocked(need);
     // Reserve: the entry holds its bytes and is in use, but nobody renders from it yet.
     cache_.emplace_back();
     const auto entry = std::prev(cache_.end());
@@ -166,6 +126,55 @@ DeviceVolume* DeviceVolumeCache::Acquire(const std::shared_ptr<const Volume>& v)
     lock.unlock();
     uploaded_.notify_all();
     return &*entry;
+}
+
+DeviceVolume* DeviceVolumeCache::FindLocked(const std::shared_ptr<const Volume>& v,
+                                            std::unique_lock<std::mutex>& lock) {
+    for (auto it = cache_.begin(); it != cache_.end();) {
+        if (it->source.expired() && it->in_use == 0) {
+            used_ -= it->bytes;
+            it = cache_.erase(it);
+        } else {
+            ++it;
+        }
+    }
+    for (;;) {
+        DeviceVolume* pending = nullptr;
+        for (auto& dv : cache_) {
+            if (dv.key == v.get() && dv.source.lock() == v) {
+                if (!dv.ready) {
+                    pending = &dv;
+                    break;
+                }
+                dv.last_use = clock_;
+                ++dv.in_use;
+                return &dv;
+            }
+        }
+        if (!pending) return nullptr;
+        // Another thread uploads this volume: wait until it is published or dropped.
+        uploaded_.wait(lock);
+    }
+}
+
+void DeviceVolumeCache::MakeRoomLocked(std::uint64_t need) {
+    // Evict idle volumes, least recently used first, until it fits.
+    while (used_ + need > budget_) {
+        auto victim = cache_.end();
+        for (auto it = cache_.begin(); it != cache_.end(); ++it) {
+            if (it->in_use == 0 && (victim == cache_.end() || it->last_use < victim->last_use))
+                victim = it;
+        }
+        if (victim == cache_.end()) break;
+        used_ -= victim->bytes;
+        cache_.erase(victim);
+    }
+    if (used_ + need > budget_) {
+        Fail(ErrorCode::kResourceExhausted,
+             "the volume needs " + std::to_string(need >> 20) +
+                 " MiB of GPU memory; the budget is " + std::to_string(budget_ >> 20) +
+                 " MiB with " + std::to_string(used_ >> 20) + " MiB held by volumes in use.");
+    }
 }
 
 void DeviceVolumeCache::UploadInto(const Volume& v, DeviceVolume* dv) {

@@ -81,6 +81,12 @@ class DeviceVolumeCache {
   private:
     // Device bytes of a volume's skip grid (2 floats per block, as BlockGrid::Build makes it).
     static std::uint64_t SkipGridBytes(const Volume& v);
+    // Under the lock: drops entries whose volume is gone, then finds `v` (waiting while another
+    // thread uploads it) and marks it in use; null when it is not cached.
+    DeviceVolume* FindLocked(const std::shared_ptr<const Volume>& v,
+                             std::unique_lock<std::mutex>& lock);
+    // Under the lock: evicts idle volumes until `need` more bytes fit the budget, or throws.
+    void MakeRoomLocked(std::uint64_t need);
     // Uploads `v` into the reserved entry's resources, outside the lock.
     static void UploadInto(const Volume& v, DeviceVolume* dv);
 
