@@ -100,23 +100,7 @@ template <class Stream>
 void HttpSession<Stream>::OnRead(beast::error_code ec, std::size_t) {
     if (ec == http::error::end_of_stream) return DoClose();
     if (ec) {
-        if (ec == http::error::body_limit || ec == http::error::header_limit) {
-            http::request<http::string_body> dummy;
-            dummy.version(11);
-            dummy.keep_alive(false);
-            // The start line is parsed by now (the limits apply to the fields and the body).
-            if (PathOf(parser_->get().target()).rfind("/api/", 0) == 0) {
-                auto res = Text(dummy, http::status::payload_too_large,
-                                ErrorJson(state_->core().Count(
-                                    {grpc::StatusCode::RESOURCE_EXHAUSTED,
-                                     "the request is over " + std::to_string(kBodyLimit / 1024) +
-                                         " KiB; API requests are small JSON objects."})) +
-                                    "\n",
-                                "application/json");
-                return Send(std::move(res));
-            }
-            return Send(Text(dummy, http::status::payload_too_large, "request too large\n"));
-        }
+        if (ec == http::error::body_limit || ec == http::error::header_limit) return SendTooLarge();
         return;  // timeout, reset, TLS failure: nothing to answer
     }
     auto& req = parser_->get();
@@ -145,8 +129,45 @@ void HttpSession<Stream>::OnRead(beast::error_code ec, std::size_t) {
     if (path == "/ws") {
         return Send(Text(req, http::status::upgrade_required, "connect with a WebSocket\n"));
     }
+    ServeStatic(path);
+}
 
-    const auto file = ResolveWebPath(core.config.web_root, path);
+template <class Stream>
+void HttpSession<Stream>::SendTooLarge() {
+    http::request<http::string_body> dummy;
+    dummy.version(11);
+    dummy.keep_alive(false);
+    // The start line is parsed by now (the limits apply to the fields and the body).
+    if (PathOf(parser_->get().target()).rfind("/api/", 0) == 0) {
+        auto res = Text(dummy, http::status::payload_too_large,
+                        ErrorJson(state_->core().Count(
+                            {grpc::StatusCode::RESOURCE_EXHAUSTED,
+                             "the request is over " + std::to_string(kBodyLimit / 1024) +
+                                 " KiB; API requests are small JSON objects."})) +
+                            "\n",
+                        "application/json");
+        return Send(std::move(res));
+    }
+    Send(Text(dummy, http::status::payload_too_large, "request too large\n"));
+}
+
+namespace {
+
+// The headers every static file's answer carries (also 304 and HEAD).
+template <class Response>
+void StaticHeaders(Response& res, const std::string& etag, bool keep_alive) {
+    res.set(http::field::server, "surlens-server");
+    res.set(http::field::etag, etag);
+    res.set(http::field::cache_control, "no-cache");
+    res.keep_alive(keep_alive);
+}
+
+}  // namespace
+
+template <class Stream>
+void HttpSession<Stream>::ServeStatic(const std::string& path) {
+    auto& req = parser_->get();
+    const auto file = ResolveWebPath(state_->core().config.web_root, path);
     if (!file) return Send(Text(req, http::status::not_found, "not found\n"));
     std::error_code fec;
     const auto size = fs::file_size(*file, fec);
@@ -154,21 +175,15 @@ void HttpSession<Stream>::OnRead(beast::error_code ec, std::size_t) {
     const std::string etag = ETagOf(*file, size);
     if (req[http::field::if_none_match] == etag) {
         http::response<http::empty_body> res{http::status::not_modified, req.version()};
-        res.set(http::field::server, "surlens-server");
-        res.set(http::field::etag, etag);
-        res.set(http::field::cache_control, "no-cache");
-        res.keep_alive(req.keep_alive());
+        StaticHeaders(res, etag, req.keep_alive());
         return Send(std::move(res));
     }
     const std::string type = MimeType(*file);
     if (req.method() == http::verb::head) {
         http::response<http::empty_body> res{http::status::ok, req.version()};
-        res.set(http::field::server, "surlens-server");
+        StaticHeaders(res, etag, req.keep_alive());
         res.set(http::field::content_type, type);
-        res.set(http::field::etag, etag);
-        res.set(http::field::cache_control, "no-cache");
         res.content_length(size);
-        res.keep_alive(req.keep_alive());
         return Send(std::move(res));
     }
     http::file_body::value_type body;
@@ -178,14 +193,11 @@ void HttpSession<Stream>::OnRead(beast::error_code ec, std::size_t) {
     const auto body_size = body.size();
     http::response<http::file_body> res{std::piecewise_construct, std::make_tuple(std::move(body)),
                                         std::make_tuple(http::status::ok, req.version())};
-    res.set(http::field::server, "surlens-server");
+    StaticHeaders(res, etag, req.keep_alive());
     res.set(http::field::content_type, type);
-    res.set(http::field::etag, etag);
-    res.set(http::field::cache_control, "no-cache");
     res.set("X-Content-Type-Options", "nosniff");
     res.content_length(body_size);
-    res.keep_alive(req.keep_alive());
-    return Send(std::move(res));
+    Send(std::move(res));
 }
 
 template <class Stream>

@@ -30,6 +30,10 @@ class HttpSession : public std::enable_shared_from_this<HttpSession<Stream>> {
     void OnWrite(bool keep_alive, beast::error_code ec, std::size_t bytes);
     void DoClose();
     void Upgrade();
+    // 413 for a request over the header or body limit (JSON under /api/).
+    void SendTooLarge();
+    // A file of the viewer (--web-root): 304 on a matching ETag, HEAD, or the file.
+    void ServeStatic(const std::string& path);
     void Api(const std::string& path);
     void SendApiError(http::status status, const ApiStatus& s);
     void SendMesh(MeshFile file, const ApiStatus& status, const std::string& filename);
