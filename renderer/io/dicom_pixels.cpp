@@ -225,29 +225,9 @@ void FillMissingSlices(Volume* volume, const std::vector<bool>& filled_slot, boo
         FillSlicesNearest(&volume->data, per_slice * ScalarSize(volume->type), filled_slot);
         return;
     }
-    switch (volume->type) {
-        case ScalarType::kU8:
-            FillSlices<std::uint8_t>(&volume->data, per_slice, filled_slot);
-            break;
-        case ScalarType::kI8:
-            FillSlices<std::int8_t>(&volume->data, per_slice, filled_slot);
-            break;
-        case ScalarType::kU16:
-            FillSlices<std::uint16_t>(&volume->data, per_slice, filled_slot);
-            break;
-        case ScalarType::kI16:
-            FillSlices<std::int16_t>(&volume->data, per_slice, filled_slot);
-            break;
-        case ScalarType::kU32:
-            FillSlices<std::uint32_t>(&volume->data, per_slice, filled_slot);
-            break;
-        case ScalarType::kI32:
-            FillSlices<std::int32_t>(&volume->data, per_slice, filled_slot);
-            break;
-        default:
-            FillSlices<float>(&volume->data, per_slice, filled_slot);
-            break;
-    }
+    VisitScalarType(volume->type, [&](auto zero) {
+        FillSlices<decltype(zero)>(&volume->data, per_slice, filled_slot);
+    });
 }
 
 }  // namespace surlens::io::dicom

@@ -492,32 +492,7 @@ void ReadAsciiArray(std::string_view content, std::uint64_t bytes, const std::st
     vol->data.resize(static_cast<std::size_t>(bytes));
     std::uint8_t* d = vol->data.data();
     const std::uint64_t n = vol->VoxelCount();
-    switch (vol->type) {
-        case ScalarType::kU8:
-            ParseAscii<std::uint8_t>(content, n, d, name);
-            break;
-        case ScalarType::kI8:
-            ParseAscii<std::int8_t>(content, n, d, name);
-            break;
-        case ScalarType::kU16:
-            ParseAscii<std::uint16_t>(content, n, d, name);
-            break;
-        case ScalarType::kI16:
-            ParseAscii<std::int16_t>(content, n, d, name);
-            break;
-        case ScalarType::kU32:
-            ParseAscii<std::uint32_t>(content, n, d, name);
-            break;
-        case ScalarType::kI32:
-            ParseAscii<std::int32_t>(content, n, d, name);
-            break;
-        case ScalarType::kF32:
-            ParseAscii<float>(content, n, d, name);
-            break;
-        case ScalarType::kF64:
-            ParseAscii<double>(content, n, d, name);
-            break;
-    }
+    VisitScalarType(vol->type, [&](auto zero) { ParseAscii<decltype(zero)>(content, n, d, name); });
 }
 
 // format="appended": the array's blocks in <AppendedData>, raw or base64, at its offset.
