@@ -150,18 +150,13 @@ void CostsSection(std::ostream& o, const std::vector<CaseResult>& all) {
             o << Fmt("%.1f %%", 100.0 * static_cast<double>(still->skipped) /
                                     static_cast<double>(still->samples + still->skipped));
         o << " | ";
-        if (et99 && et1 && et1->samples > 0)
-            o << Fmt("%.1f %%", 100.0 * (1.0 - static_cast<double>(et99->samples) /
-                                                   static_cast<double>(et1->samples)));
-        else
-            o << "n/a";
-        o << " | ";
-        if (et95 && et1 && et1->samples > 0)
-            o << Fmt("%.1f %%", 100.0 * (1.0 - static_cast<double>(et95->samples) /
-                                                   static_cast<double>(et1->samples)));
-        else
-            o << "n/a";
-        o << " | ";
+        // Samples saved by early termination at `et`, against none (ET 1).
+        const auto saved = [&](const Row* et) {
+            if (!et || !et1 || et1->samples == 0) return std::string("n/a");
+            return Fmt("%.1f %%", 100.0 * (1.0 - static_cast<double>(et->samples) /
+                                                     static_cast<double>(et1->samples)));
+        };
+        o << saved(et99) << " | " << saved(et95) << " | ";
         if (inter)
             o << inter->render_w << "x" << inter->render_h << " / " << cr.c.base.width << "x"
               << cr.c.base.height << " = "

@@ -1,5 +1,4 @@
 #include "server/frames.h"
-#include "server/resolve.h"
 
 #include <algorithm>
 #include <cmath>
@@ -7,6 +6,7 @@
 #include "renderer/image.h"
 #include "renderer/pick.h"
 #include "renderer/slice.h"
+#include "server/resolve.h"
 
 namespace surlens::server {
 
