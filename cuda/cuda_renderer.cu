@@ -32,7 +32,7 @@ void Check(cudaError_t e, const char* what) { CheckCuda(e, "CUDA", what); }
 
 class CudaRenderer final : public CudaRendererApi {
   public:
-    explicit CudaRenderer(const CudaOptions& o) : options_(o) {
+    explicit CudaRenderer(const CudaOptions& o) {
         Check(cudaSetDevice(o.device), "select device");
         cudaDeviceProp prop{};
         Check(cudaGetDeviceProperties(&prop, o.device), "device properties");
@@ -360,7 +360,6 @@ class CudaRenderer final : public CudaRendererApi {
         *h = P.height;
     }
 
-    CudaOptions options_;
     std::string name_;
     std::unique_ptr<DeviceVolumeCache> volumes_;
     std::mutex context_mutex_;
