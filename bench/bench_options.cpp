@@ -13,7 +13,12 @@ bool Usage(const char* argv0) {
     std::fprintf(stderr,
                  "usage: %s [--scene NAME|PATH]... [--backend cpu|cuda] --out DIR [--quick]\n"
                  "          [--data DIR] [--size N] [--frames N] [--threads N] [--images]\n"
-                 "  NAME: colin1mm colin05mm ct-bone ct-soft big512 sphere vessel all\n",
+                 "          [--targets]\n"
+                 "  NAME: colin1mm colin05mm ct-bone ct-soft big512 sphere vessel all\n"
+                 "        (held out of the calibration: macaque ct-side, or heldout)\n"
+                 "  --targets: instead of the grid, render each case at the settings that\n"
+                 "        error targets pick; exit status 4 when one the calibration says is\n"
+                 "        met is not delivered. The default scenes are then the held-out ones.\n",
                  argv0);
     return false;
 }
@@ -38,6 +43,8 @@ bool ParseArgs(int argc, char** argv, Args* a) {
             a->quick = true;
         else if (k == "--images")
             a->images = true;
+        else if (k == "--targets")
+            a->targets = true;
         else if ((k == "--size" || k == "--frames" || k == "--threads") && has) {
             const std::string val = argv[++i];
             char* end = nullptr;
@@ -61,8 +68,10 @@ bool ParseArgs(int argc, char** argv, Args* a) {
         return false;
     }
     a->cuda = backend == Backend::kCuda;
-    if (a->scenes.empty() || (a->scenes.size() == 1 && a->scenes[0] == "all"))
-        a->scenes = bench::SceneNames();
+    if (a->scenes.size() == 1 && a->scenes[0] == "all") a->scenes = bench::SceneNames();
+    if ((a->scenes.empty() && a->targets) || (a->scenes.size() == 1 && a->scenes[0] == "heldout"))
+        a->scenes = bench::HeldOutSceneNames();
+    if (a->scenes.empty()) a->scenes = bench::SceneNames();
     if (a->size == 0) a->size = a->quick ? 128 : 512;
     if (a->frames == 0) a->frames = a->quick ? 3 : 20;
     if (a->size < 8) {

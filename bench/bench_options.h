@@ -14,6 +14,7 @@ struct Args {
     std::filesystem::path out;
     std::filesystem::path data = "data";
     bool quick = false, images = false;
+    bool targets = false;      // --targets: the error targets instead of the grid
     int size = 0, frames = 0;  // after ParseArgs: the defaults applied where 0
     int threads = 0;           // 0: the renderer's default (the bench uses all cores)
     std::string command;       // the command line, for the summary

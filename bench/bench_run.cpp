@@ -18,7 +18,7 @@ Bench::Bench(Renderer& r, bool is_cuda, int threads, int frames, std::filesystem
       ref_(threads),
       images_(std::move(images)) {}
 
-CaseResult Bench::Run(const bench::Case& c, int width, int height, bool quick) {
+CaseResult Bench::Run(const bench::Case& c, int width, int height, bool quick, bool targets) {
     CaseResult res;
     res.c = c;
     res.c.base.width = width;
@@ -30,7 +30,8 @@ CaseResult Bench::Run(const bench::Case& c, int width, int height, bool quick) {
     res.grid_bytes = Grid(c.base.volume)->minmax.size() * sizeof(float);
     const Image ref8 = Reference(&res);
     cache_.clear();
-    for (const Setting& s : SettingsFor(c, quick, cuda_))
+    for (const Setting& s :
+         targets ? TargetSettings(c, res.tf_class, cuda_) : SettingsFor(c, quick, cuda_))
         res.rows.push_back(Measure(res.c, s, ref8));
     MarkPareto(&res.rows);
     return res;
@@ -168,7 +169,8 @@ Bench::Rendered Bench::RenderTimed(const Scene& s, bool emulate) {
 }
 
 std::vector<CaseResult> RunScenes(Bench& b, const std::vector<std::string>& scenes,
-                                  const std::filesystem::path& data, int size, bool quick) {
+                                  const std::filesystem::path& data, int size, bool quick,
+                                  bool targets) {
     std::vector<CaseResult> results;
     for (const std::string& name : scenes) {
         const auto t0 = Clock::now();
@@ -177,7 +179,7 @@ std::vector<CaseResult> RunScenes(Bench& b, const std::vector<std::string>& scen
                      Ms(t0, Clock::now()) / 1000);
         for (const bench::Case& c : cases) {
             const auto t1 = Clock::now();
-            results.push_back(b.Run(c, size, size, quick));
+            results.push_back(b.Run(c, size, size, quick, targets));
             std::fprintf(stderr, "    %s/%s: %zu settings in %.1f s\n", c.scene.c_str(),
                          c.mode.c_str(), results.back().rows.size(), Ms(t1, Clock::now()) / 1000);
         }

@@ -22,7 +22,8 @@ class Bench {
     // quality levels' frames go as PNG; empty: nowhere.
     Bench(Renderer& r, bool is_cuda, int threads, int frames, std::filesystem::path images);
 
-    CaseResult Run(const bench::Case& c, int width, int height, bool quick);
+    // `targets`: the error-target settings (TargetSettings) instead of the grid.
+    CaseResult Run(const bench::Case& c, int width, int height, bool quick, bool targets);
 
   private:
     // What makes two settings render the same image.
@@ -64,6 +65,7 @@ class Bench {
 // Every case of each scene name (or volume path) in `scenes` at size x size pixels, with the
 // progress on stderr.
 std::vector<CaseResult> RunScenes(Bench& b, const std::vector<std::string>& scenes,
-                                  const std::filesystem::path& data, int size, bool quick);
+                                  const std::filesystem::path& data, int size, bool quick,
+                                  bool targets);
 
 }  // namespace surlens::gridbench

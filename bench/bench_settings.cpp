@@ -164,6 +164,46 @@ void AddGrid(const bench::Case& c, bool quick, std::vector<Setting>* out) {
 
 }  // namespace
 
+std::vector<Setting> TargetSettings(const bench::Case& c, TfClass tf, bool cuda) {
+    std::vector<Setting> out;
+    Setting still;
+    still.knob = "level";
+    still.step_vox = still.et = still.res = 0;
+    still.hw_trilinear = cuda;
+    still.label = "still";
+    out.push_back(still);
+    struct T {
+        ErrorMetric metric;
+        double value;
+        int jpeg;
+    };
+    const T targets[] = {{ErrorMetric::kPsnrDb, 30, 0},  {ErrorMetric::kPsnrDb, 35, 0},
+                         {ErrorMetric::kPsnrDb, 40, 0},  {ErrorMetric::kPsnrDb, 45, 0},
+                         {ErrorMetric::kP99, 16, 0},     {ErrorMetric::kP99, 8, 0},
+                         {ErrorMetric::kPsnrDb, 30, 85}, {ErrorMetric::kPsnrDb, 33, 85}};
+    const BlendMode mode = c.base.settings.mode;
+    for (const T& t : targets) {
+        Setting s;
+        s.knob = "target";
+        s.target = TargetError{t.metric, t.value};
+        s.choice =
+            ChooseForTarget(*s.target, cuda ? Backend::kCuda : Backend::kCpu, mode, tf, t.jpeg);
+        s.label =
+            (t.metric == ErrorMetric::kPsnrDb ? Fmt(">=%g dB", t.value) : Fmt("p99<=%g", t.value)) +
+            (t.jpeg ? " q85" : "");
+        s.jpeg_quality = t.jpeg;
+        if (!s.choice.calibrated) continue;  // nothing measured for this mode and encoder
+        const TargetSetting& k = s.choice.setting;
+        s.step_vox = k.step_vox;
+        s.et = k.early_termination;
+        s.res = k.resolution_scale;
+        s.hw_trilinear = k.hardware_trilinear;
+        s.preint = k.preintegration ? Preintegration::kOn : Preintegration::kOff;
+        out.push_back(s);
+    }
+    return out;
+}
+
 std::vector<Setting> SettingsFor(const bench::Case& c, bool quick, bool cuda) {
     std::vector<Setting> out;
     AddSweeps(c, quick, &out);

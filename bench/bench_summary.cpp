@@ -265,10 +265,55 @@ void ParetoChoiceSection(std::ostream& o, const std::vector<CaseResult>& all, bo
     }
 }
 
+bool Delivered(const Row& r) {
+    const TargetError& t = *r.s.target;
+    return t.metric == ErrorMetric::kPsnrDb ? r.d.psnr_db >= t.value : r.p99_error <= t.value;
+}
+
+// Each case at the settings its error targets picked: what was delivered against what was asked.
+void TargetsSection(std::ostream& o, const std::vector<CaseResult>& all) {
+    o << "\n## Error targets (displayed frame against the reference)\n\n"
+         "Each target picks the cheapest setting that the backend's calibration "
+         "(renderer/calibration_targets.cpp) says meets it for this blend mode, TF class and "
+         "encoder. Verdict: met (delivered), MISSED (the calibration said met, the frame is "
+         "not), unreachable (no calibrated setting meets it; the most accurate was used).\n\n"
+         "| scene | mode | preset | TF class | target | step vox | ET | res | pre | calibrated "
+         "PSNR / p99 | delivered PSNR / p99 | ms | still level ms | verdict |\n"
+         "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n";
+    for (const CaseResult& cr : all) {
+        const Row* still = nullptr;
+        for (const Row& r : cr.rows)
+            if (r.s.knob == "level") still = &r;
+        for (const Row& r : cr.rows) {
+            if (r.s.knob != "target") continue;
+            const TargetSetting& k = r.s.choice.setting;
+            const char* verdict =
+                !r.s.choice.met ? "unreachable" : (Delivered(r) ? "met" : "**MISSED**");
+            o << "| " << cr.c.scene << " | " << cr.c.mode << " | " << cr.c.preset << " | "
+              << (cr.tf_class == TfClass::kSharp ? "sharp" : "smooth") << " | " << r.s.label
+              << " | " << Fmt("%g", k.step_vox) << " | " << Fmt("%g", k.early_termination) << " | "
+              << Fmt("%g", k.resolution_scale) << " | " << (k.preintegration ? "on" : "off")
+              << " | " << Fmt("%.2f", k.error.psnr_db) << " / " << Fmt("%g", k.error.p99_error)
+              << " | " << Fmt("%.2f", r.d.psnr_db) << " / " << Fmt("%g", r.p99_error) << " | "
+              << Fmt("%.1f", r.median_ms) << " | "
+              << (still ? Fmt("%.1f", still->median_ms) : std::string("-")) << " | " << verdict
+              << " |\n";
+        }
+    }
+}
+
 }  // namespace
 
+int MissedTargets(const std::vector<CaseResult>& all) {
+    int n = 0;
+    for (const CaseResult& cr : all)
+        for (const Row& r : cr.rows)
+            if (r.s.knob == "target" && r.s.choice.met && !Delivered(r)) ++n;
+    return n;
+}
+
 std::string Summary(const std::vector<CaseResult>& all, const std::string& device,
-                    const std::string& command, int frames, bool cuda) {
+                    const std::string& command, int frames, bool cuda, bool targets) {
     std::ostringstream o;
     const std::time_t now = std::time(nullptr);
     char date[32];
@@ -278,6 +323,10 @@ std::string Summary(const std::vector<CaseResult>& all, const std::string& devic
       << " timed frames per setting after a warm-up."
       << (cuda ? "\n" : " CPU timings: a shared 2-core machine, noisy.\n");
     ConvergenceSection(o, all);
+    if (targets) {
+        TargetsSection(o, all);
+        return o.str();
+    }
     LevelsSection(o, all);
     PreintegrationSection(o, all);
     FrontsSection(o, all);

@@ -10,7 +10,12 @@
 
 namespace surlens::gridbench {
 
+// `targets` (a --targets run): the convergence and the error targets only.
 std::string Summary(const std::vector<CaseResult>& all, const std::string& device,
-                    const std::string& command, int frames, bool cuda);
+                    const std::string& command, int frames, bool cuda, bool targets);
+
+// Rows of knob "target" whose calibration said the target is met and whose delivered error
+// misses it.
+int MissedTargets(const std::vector<CaseResult>& all);
 
 }  // namespace surlens::gridbench

@@ -7,7 +7,7 @@
 //   DIR/summary.md          the same as markdown tables (also printed)
 //
 //   surlens-bench [--scene NAME|PATH]... [--backend cpu|cuda] --out DIR [--quick]
-//                 [--data DIR] [--size N] [--frames N] [--threads N] [--images]
+//                 [--data DIR] [--size N] [--frames N] [--threads N] [--images] [--targets]
 //
 // NAME is one of colin1mm, colin05mm, ct-bone, ct-soft, big512, sphere, vessel, or all (the
 // default); PATH is any volume file or DICOM folder the readers accept. The reference is always
@@ -88,14 +88,21 @@ int main(int argc, char** argv) {
             std::filesystem::create_directories(images);
         }
         Bench b(*renderer, a.cuda, threads, a.frames, images);
-        const std::vector<CaseResult> results = RunScenes(b, a.scenes, a.data, a.size, a.quick);
+        const std::vector<CaseResult> results =
+            RunScenes(b, a.scenes, a.data, a.size, a.quick, a.targets);
         WriteResultsCsv(a.out / "results.csv", results, a.backend, device, a.frames, a.cuda);
         WriteSvg(a.out / "speed_accuracy.svg", results, device, a.frames, a.cuda, a.quick);
         WriteConvergenceCsv(a.out / "convergence.csv", results);
         WriteCostsCsv(a.out / "costs.csv", results);
-        const std::string summary = Summary(results, device, a.command, a.frames, a.cuda);
+        const std::string summary =
+            Summary(results, device, a.command, a.frames, a.cuda, a.targets);
         std::ofstream(a.out / "summary.md") << summary;
         std::fputs(summary.c_str(), stdout);
+        if (a.targets && MissedTargets(results) > 0) {
+            std::fprintf(stderr, "surlens-bench: %d error target(s) missed\n",
+                         MissedTargets(results));
+            return 4;
+        }
     } catch (const std::exception& e) {
         std::fprintf(stderr, "error: %s\n", e.what());
         return 1;

@@ -41,6 +41,7 @@ struct GpuMeshTimings {
 
 class CudaRendererApi : public Renderer {
   public:
+    Backend Kind() const override { return Backend::kCuda; }
     // Which JPEG encoder frames use: "nvJPEG (libnvjpeg.so.12)", or why the host encodes.
     virtual std::string JpegEncoder() const = 0;
     // ExtractIsosurface with the time it took.

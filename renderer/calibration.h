@@ -13,6 +13,7 @@
 
 #include <array>
 
+#include "renderer/renderer.h"
 #include "renderer/scene.h"
 #include "renderer/transfer_function.h"
 
@@ -53,5 +54,47 @@ double EstimatedMaxError(Quality q, BlendMode mode);
 
 // The command, machine and date that produced the table.
 const char* CalibrationSource();
+
+// Error targets (RenderSettings::target_error). A second table (calibration_targets.cpp), one part
+// per backend, lists for each blend mode, TF class and encoder the settings surlens-bench measured
+// on its calibration scenes with, for each, the worst error over them and its cost (frame time
+// over the still level's, on that backend: on the GPU a fine step costs little beside the PNG
+// encode, on the CPU it is most of the frame). bench/target_table.py makes the rows.
+struct TargetSetting {
+    double step_vox = 0;           // in units of the smallest voxel spacing
+    double early_termination = 0;  // composite
+    double resolution_scale = 1;
+    bool preintegration = false;      // composite
+    bool hardware_trilinear = false;  // CUDA's hardware filtering (8-bit weights)
+    int jpeg_quality = 0;             // the encoder it was measured with; 0: PNG
+    double relative_cost = 0;
+    // The worst over the calibration scenes, with PSNR and p99 widened by the mode's margin: how
+    // far leave-one-out found one scene to fall short of the worst over the others. Targets are
+    // held to these figures.
+    ErrorEstimate error;
+};
+
+struct TargetChoice {
+    TargetSetting setting;
+    bool calibrated = false;  // false: nothing measured for this backend, mode, TF class and
+                              // encoder; the scene keeps its quality level's knobs
+    bool met = false;  // false: no calibrated setting meets the target; the most accurate is used
+};
+
+// The cheapest calibrated setting whose worst error meets `target` (among those within 5 % of the
+// cheapest cost, the most accurate: on the GPU many steps cost the same). `jpeg_quality` 0: frames
+// sent as PNG.
+TargetChoice ChooseForTarget(const TargetError& target, Backend backend, BlendMode mode, TfClass tf,
+                             int jpeg_quality);
+
+// When scene->settings.target_error is set: chooses (the TF class from `value_range`, the volume's
+// real-value range), writes the choice into the settings' step, early termination, resolution
+// scale, pre-integration and trilinear fields, and returns it; otherwise returns {} and changes
+// nothing. Label maps are not calibrated.
+TargetChoice ApplyTargetError(Scene* scene, Backend backend,
+                              const std::array<double, 2>& value_range, int jpeg_quality);
+
+// The runs the target table was filled from, for one backend.
+const char* TargetCalibrationSource(Backend backend);
 
 }  // namespace surlens

@@ -16,6 +16,7 @@ class CpuRenderer final : public Renderer {
   public:
     explicit CpuRenderer(int threads = 0);
     std::string Name() const override;
+    Backend Kind() const override { return Backend::kCpu; }
     Image Render(const Scene& scene, RenderStats* stats = nullptr) override;
     // The frame at render resolution in linear float (no stereo, no upscaling).
     ImageF RenderLinear(const Scene& scene, RenderStats* stats = nullptr);

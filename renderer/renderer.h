@@ -45,11 +45,16 @@ struct EncodedFrame {
 // The host encoders (renderer/image), what every backend falls back to.
 EncodedFrame EncodeOnHost(const Image& img, const EncodeOptions& options);
 
+enum class Backend { kAuto, kCpu, kCuda };
+bool ParseBackend(const std::string& s, Backend* b);
+
 class Renderer {
   public:
     virtual ~Renderer() = default;
     // "cpu (2 threads)", "cuda (NVIDIA H100 80GB HBM3)", ...
     virtual std::string Name() const = 0;
+    // kCpu or kCuda: which calibration its frames' error estimates and targets come from.
+    virtual Backend Kind() const = 0;
     // Renders the scene at its viewport size. Thread-safe: concurrent calls are allowed.
     virtual Image Render(const Scene& scene, RenderStats* stats = nullptr) = 0;
     // Renders and encodes. The default renders, then encodes on the host; the CUDA backend keeps
@@ -64,9 +69,6 @@ class Renderer {
     // /metrics, so that no caller needs to know which backend it has.
     virtual std::uint64_t DeviceMemoryUsed() { return 0; }
 };
-
-enum class Backend { kAuto, kCpu, kCuda };
-bool ParseBackend(const std::string& s, Backend* b);
 
 // The CPU backend on `threads` worker threads (0: all cores).
 std::unique_ptr<Renderer> CreateCpuRenderer(int threads = 0);

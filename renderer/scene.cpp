@@ -169,6 +169,16 @@ void ValidateScene(const Scene& scene, const RenderLimits& limits) {
                  "settings: the highlight needs lo <= hi and colour/opacity in [0, 1].");
         }
     }
+    if (s.target_error) {
+        const TargetError& t = *s.target_error;
+        if (t.metric == ErrorMetric::kPsnrDb && !(t.value > 0 && t.value <= 100)) {
+            Fail(ErrorCode::kInvalidArgument, "settings: a PSNR target must lie in (0, 100] dB.");
+        }
+        if (t.metric == ErrorMetric::kP99 && !(t.value >= 0 && t.value <= 255)) {
+            Fail(ErrorCode::kInvalidArgument,
+                 "settings: a 99th-percentile error target must lie in [0, 255] 8-bit levels.");
+        }
+    }
     if (!(s.eye_separation_mm >= 0 && s.eye_separation_mm < 1000)) {
         Fail(ErrorCode::kInvalidArgument, "settings: eye separation must lie in [0, 1000) mm.");
     }

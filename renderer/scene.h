@@ -35,6 +35,17 @@ inline constexpr int kQualityCount = static_cast<int>(Quality::kReference) + 1;
 enum class Preintegration { kAuto, kOn, kOff };
 inline constexpr int kPreintegrationCount = static_cast<int>(Preintegration::kOff) + 1;
 
+// An error a frame must meet, asked for instead of a quality level's knobs
+// (RenderSettings::target_error): PSNR in dB against the converged reference (at least `value`),
+// or the 99th-percentile per-pixel error in 8-bit levels (at most `value`). The renderer's caller
+// turns it into a step, early termination, resolution and pre-integration with ApplyTargetError
+// (renderer/calibration.h), from what was measured on its backend.
+enum class ErrorMetric { kPsnrDb, kP99 };
+struct TargetError {
+    ErrorMetric metric = ErrorMetric::kPsnrDb;
+    double value = 0;
+};
+
 const char* BlendModeName(BlendMode m);  // "dvr", "mip", "minip", "average", "iso"
 bool ParseBlendMode(const std::string& s, BlendMode* m);
 const char* QualityName(Quality q);  // "interactive", "still", "reference"
@@ -74,6 +85,9 @@ struct RenderSettings {
     double early_termination = 0;                           // 0: from the quality level
     Preintegration preintegration = Preintegration::kAuto;  // composite only
     std::optional<Highlight> highlight;
+    // Unset: the quality level's knobs (and the fields above that override them). Set: the caller
+    // applies it (ApplyTargetError) before rendering, which fills the fields above.
+    std::optional<TargetError> target_error;
 };
 
 // Colours of a label map: per label value, RGB and opacity (0 hides the label).

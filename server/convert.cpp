@@ -417,6 +417,19 @@ Scene SceneFromProto(const pb::Scene& p, std::shared_ptr<const Volume> volume,
             break;
     }
     rs.hardware_trilinear = ps.trilinear() != pb::TRILINEAR_SOFTWARE;
+    if (ps.has_target_error()) {
+        switch (ps.target_error().target_case()) {
+            case pb::TargetError::kPsnrDb:
+                rs.target_error = TargetError{ErrorMetric::kPsnrDb, ps.target_error().psnr_db()};
+                break;
+            case pb::TargetError::kP99Error:
+                rs.target_error = TargetError{ErrorMetric::kP99, ps.target_error().p99_error()};
+                break;
+            case pb::TargetError::TARGET_NOT_SET:
+                Fail(ErrorCode::kInvalidArgument,
+                     "settings.target_error: give psnr_db or p99_error (or leave it unset).");
+        }
+    }
     if (ps.has_highlight()) {
         const auto& h = ps.highlight();
         rs.highlight = Highlight{h.lo(), h.hi(), h.r(), h.g(), h.b(), h.opacity()};
@@ -438,8 +451,8 @@ void ToProto(const RenderStats& s, double encode_ms, double total_ms, pb::FrameS
 }
 
 void ToProto(const EncodedFrame& ef, const Encoding& enc, RenderStats stats, const Scene& scene,
-             const std::array<double, 2>* value_range, double total_ms, const std::string& backend,
-             pb::Frame* out) {
+             const std::array<double, 2>* value_range, const TargetChoice* target, double total_ms,
+             const std::string& backend, pb::Frame* out) {
     out->set_width(ef.width);
     out->set_height(ef.height);
     out->set_format(ToProto(enc));
@@ -449,12 +462,20 @@ void ToProto(const EncodedFrame& ef, const Encoding& enc, RenderStats stats, con
     ToProto(stats, ef.encode_ms, total_ms, out->mutable_stats());
     out->mutable_stats()->set_encoder(ef.encoder);
     if (!enc.png) out->mutable_stats()->set_jpeg_quality(enc.jpeg_quality);
-    if (value_range) {
+    pb::FrameStats* st = out->mutable_stats();
+    if (target && target->calibrated) {
+        // The chosen setting's worst measured error over the calibration scenes.
+        st->set_estimated_error(target->setting.error.p99_error);
+        st->set_estimated_psnr_db(target->setting.error.psnr_db);
+    } else if (value_range) {
         // 99 % of pixels within this many 8-bit levels of the converged image, from the catalogue's
         // value range.
-        out->mutable_stats()->set_estimated_error(
-            EstimateError(stats.quality, scene.settings.mode, scene.tf, *value_range).p99_error);
+        const ErrorEstimate e =
+            EstimateError(stats.quality, scene.settings.mode, scene.tf, *value_range);
+        st->set_estimated_error(e.p99_error);
+        st->set_estimated_psnr_db(e.psnr_db);
     }
+    if (target) st->set_target_met(target->calibrated && target->met);
 }
 
 void CheckSlice(const pb::SliceRequest& req, const FrameLimits& limits) {

@@ -8,6 +8,7 @@
 #include <memory>
 #include <string>
 
+#include "renderer/calibration.h"
 #include "renderer/io/reader.h"
 #include "renderer/mesh/mesh.h"
 #include "renderer/renderer.h"
@@ -81,10 +82,12 @@ void ToProto(const RenderStats& s, double encode_ms, double total_ms, pb::FrameS
 // A rendered and encoded 3-D frame of `scene` as a Frame for pane "3d": size, format, bytes, and
 // the statistics (`stats.quality` set by the caller; the backend `backend` when the renderer named
 // none; the encoder and JPEG quality), with the error its quality level is expected to show
-// (renderer/calibration.h) over `value_range` when given. `total_ms`: the request's time so far.
+// (renderer/calibration.h) over `value_range` when given, or, when `target` is given (the scene
+// had a target_error), the chosen setting's and whether it meets the target. `total_ms`: the
+// request's time so far.
 void ToProto(const EncodedFrame& ef, const Encoding& enc, RenderStats stats, const Scene& scene,
-             const std::array<double, 2>* value_range, double total_ms, const std::string& backend,
-             pb::Frame* out);
+             const std::array<double, 2>* value_range, const TargetChoice* target, double total_ms,
+             const std::string& backend, pb::Frame* out);
 
 // Slice panes. Defaults: width/height 0 -> 256, orientation unset -> axial, centre unset -> the
 // volume's centre, field_of_view_mm 0 -> fits the volume, window 0 -> the 1st..99th percentile.

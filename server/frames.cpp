@@ -2,7 +2,9 @@
 
 #include <algorithm>
 #include <cmath>
+#include <optional>
 
+#include "renderer/calibration.h"
 #include "renderer/image.h"
 #include "renderer/pick.h"
 #include "renderer/slice.h"
@@ -61,14 +63,23 @@ pb::Frame RenderSceneFrame(DaemonContext& core, const pb::Scene& scene, Quality 
         }
         enc.jpeg_quality = std::min(enc.jpeg_quality, fit->max_jpeg_quality);
     }
+    const auto entry = core.store.Find(scene.volume_id());
+    // An error target replaces the level's knobs, except where the link fit or a preview has
+    // chosen the resolution (the calibration is of full frames at their own resolution scale).
+    std::optional<TargetChoice> target;
+    if (s.settings.target_error && entry) {
+        const bool fitted = fit && (fit->resolution_scale > 0 || enc.jpeg_quality < 85);
+        target = fitted || preview ? TargetChoice{}
+                                   : ApplyTargetError(&s, core.renderer->Kind(), entry->value_range,
+                                                      enc.png ? 0 : enc.jpeg_quality);
+    }
     RenderStats stats;
     const EncodedFrame ef = core.renderer->RenderEncoded(s, {enc.png, enc.jpeg_quality}, &stats);
     stats.quality = quality;
     pb::Frame f;
     f.set_update_id(update_id);
-    const auto entry = core.store.Find(scene.volume_id());
-    ToProto(ef, enc, stats, s, entry ? &entry->value_range : nullptr, MsSince(since),
-            core.renderer->Name(), &f);
+    ToProto(ef, enc, stats, s, entry ? &entry->value_range : nullptr, target ? &*target : nullptr,
+            MsSince(since), core.renderer->Name(), &f);
     if (fit) f.mutable_stats()->set_link_mbit(fit->link_mbit);
     if (preview) {
         f.mutable_stats()->set_preview(true);

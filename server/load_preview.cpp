@@ -136,7 +136,7 @@ void SeriesPreviewer::Make(std::int64_t received, double fraction) {
     p.set_images_received(received);
     p.set_images_expected(expected_);
     stats.quality = Quality::kInteractive;
-    ToProto(ef, enc, stats, s, &entry.value_range,
+    ToProto(ef, enc, stats, s, &entry.value_range, nullptr,
             std::chrono::duration<double, std::milli>(SteadyClock::now() - t0).count(),
             core_.renderer->Name(), p.mutable_preview());
     send_(std::move(p));

@@ -14,6 +14,7 @@
 #include <string>
 #include <vector>
 
+#include "renderer/calibration.h"
 #include "renderer/camera.h"
 #include "renderer/cli/mesh_command.h"
 #include "renderer/cli/options.h"
@@ -48,6 +49,9 @@ std::string Usage() {
            "              [--preintegration " +
            PreintegrationNames("|") +
            " (dvr; auto: on for sharp transfer functions)]\n"
+           "              [--target-psnr DB | --target-p99 LEVELS (error targets: the cheapest "
+           "calibrated\n"
+           "               settings that meet it on this backend, docs/ACCURACY.md)]\n"
            "       surlens-render mesh PATH --iso-value V -o OUT.stl|.ply|.obj [--smooth N]\n"
            "              [--decimate TRIANGLES] [--largest-component] [--crop i0:i1,j0:j1,k0:k1]\n"
            "       surlens-render presets\n";
@@ -87,6 +91,21 @@ std::string JsonNumber(double v) {
     char buf[64];
     std::snprintf(buf, sizeof(buf), "%.10g", v);
     return buf;
+}
+
+// What an error target chose: the setting and its worst calibrated error.
+std::string TargetJson(const TargetChoice& c) {
+    if (!c.calibrated) return "{\"calibrated\": false, \"met\": false}";
+    const TargetSetting& t = c.setting;
+    std::ostringstream o;
+    o << "{\"calibrated\": true, \"met\": " << (c.met ? "true" : "false")
+      << ", \"step_voxels\": " << JsonNumber(t.step_vox)
+      << ", \"early_termination\": " << JsonNumber(t.early_termination)
+      << ", \"resolution_scale\": " << JsonNumber(t.resolution_scale)
+      << ", \"preintegration\": " << (t.preintegration ? "true" : "false")
+      << ", \"estimated_psnr_db\": " << JsonNumber(t.error.psnr_db)
+      << ", \"estimated_p99_error\": " << JsonNumber(t.error.p99_error) << "}";
+    return o.str();
 }
 
 std::string JsonVec(const Vec3d& v) {
@@ -208,6 +227,12 @@ int Render(const Args& args) {
         st.stereo_anaglyph = true;
     }
     if (args.Has("crop")) st.crop = ParseCropFractions(args.Str("crop"));
+    if (args.Has("target-psnr") && args.Has("target-p99"))
+        throw UsageError("give --target-psnr or --target-p99, not both");
+    if (args.Has("target-psnr"))
+        st.target_error = TargetError{ErrorMetric::kPsnrDb, args.Double("target-psnr")};
+    if (args.Has("target-p99"))
+        st.target_error = TargetError{ErrorMetric::kP99, args.Double("target-p99")};
 
     scene.camera = DefaultCamera(*volume, args.Flag("ortho"));
     if (args.Has("azimuth")) Azimuth(scene.camera, args.Double("azimuth"));
@@ -216,14 +241,15 @@ int Render(const Args& args) {
 
     std::string why;
     auto renderer = CreateRenderer(backend, &why);
+    const int jpeg_quality = args.Has("jpeg-quality") ? args.Int("jpeg-quality", 1, 100) : 90;
+    const TargetChoice target = ApplyTargetError(&scene, renderer->Kind(), volume->ValueRange(),
+                                                 format == "png" ? 0 : jpeg_quality);
     const auto t2 = std::chrono::steady_clock::now();
     RenderStats stats;
     const Image img = renderer->Render(scene, &stats);
     const auto t3 = std::chrono::steady_clock::now();
     const std::vector<std::uint8_t> bytes =
-        format == "png"
-            ? EncodePng(img)
-            : EncodeJpeg(img, args.Has("jpeg-quality") ? args.Int("jpeg-quality", 1, 100) : 90);
+        format == "png" ? EncodePng(img) : EncodeJpeg(img, jpeg_quality);
     const auto t4 = std::chrono::steady_clock::now();
     WriteFile(out_path, bytes);
 
@@ -238,7 +264,9 @@ int Render(const Args& args) {
       << (ResolvePreintegration(scene, volume->ValueRange()) ? "true" : "false")
       << ", \"step_mm\": " << JsonNumber(stats.step_mm) << ", \"samples\": " << stats.samples
       << ", \"skipped\": " << stats.skipped << ", \"bytes\": " << bytes.size()
-      << ", \"backend\": " << JsonString(renderer->Name()) << "}";
+      << ", \"backend\": " << JsonString(renderer->Name());
+    if (st.target_error) o << ", \"target\": " << TargetJson(target);
+    o << "}";
     std::cout << o.str() << "\n";
     std::cerr << why << "\n";
     return 0;

@@ -341,6 +341,45 @@ TEST(Grpc, PreintegrationAndTrilinearSettingsReachTheRenderer) {
     EXPECT_FALSE(frame(pb::PREINTEGRATION_ON, pb::TRILINEAR_HARDWARE).empty());
 }
 
+TEST(Grpc, AnErrorTargetPicksTheSettingsAndSaysWhetherItIsMet) {
+    Daemon d(TestName());
+    const pb::VolumeInfo info = LoadOrDie(*d.Volumes(), kCh2);
+    auto render = d.Renders();
+    pb::RenderRequest req;
+    *req.mutable_scene() = SmallScene(info.id(), 96, 96);
+    pb::RenderSettings* st = req.mutable_scene()->mutable_settings();
+    st->set_quality(pb::QUALITY_STILL);
+    auto frame = [&](double psnr) {
+        st->mutable_target_error()->set_psnr_db(psnr);
+        pb::Frame f;
+        const grpc::Status s = render->Render(Ctx(60s).get(), req, &f);
+        EXPECT_TRUE(s.ok()) << s.error_message();
+        return f.stats();
+    };
+    // Colin27 is 1 mm: a tighter target takes a finer step, and the estimate meets each target.
+    const pb::FrameStats loose = frame(25), tight = frame(38);
+    EXPECT_TRUE(loose.target_met());
+    EXPECT_TRUE(tight.target_met());
+    EXPECT_GE(loose.estimated_psnr_db(), 25);
+    EXPECT_GE(tight.estimated_psnr_db(), 38);
+    EXPECT_LT(tight.step_mm(), loose.step_mm());
+    EXPECT_LE(tight.estimated_error(), loose.estimated_error());
+    // Beyond anything calibrated: the most accurate setting, and the frame says it falls short.
+    const pb::FrameStats beyond = frame(90);
+    EXPECT_FALSE(beyond.target_met());
+    EXPECT_LT(beyond.estimated_psnr_db(), 90);
+    EXPECT_LE(beyond.step_mm(), tight.step_mm());
+    // A target with neither metric, or out of range, is refused by name.
+    st->mutable_target_error()->Clear();
+    pb::Frame f;
+    grpc::Status s = render->Render(Ctx(60s).get(), req, &f);
+    EXPECT_EQ(s.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+    EXPECT_NE(s.error_message().find("target_error"), std::string::npos) << s.error_message();
+    st->mutable_target_error()->set_p99_error(300);
+    s = render->Render(Ctx(60s).get(), req, &f);
+    EXPECT_EQ(s.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+}
+
 TEST(Grpc, RenderErrorsNameTheField) {
     Daemon d(TestName());
     const pb::VolumeInfo info = LoadOrDie(*d.Volumes(), kCh2);

@@ -143,7 +143,8 @@ inline std::shared_ptr<const Volume> SyntheticCt(const Volume& t1, const Volume&
     v->axes = t1.axes;
     v->type = ScalarType::kI16;
     v->modality = "CT";
-    v->description = "synthetic CT from Colin27 ch2.nii.gz + ch2bet.nii.gz (tests/support/scenes.h)";
+    v->description =
+        "synthetic CT from Colin27 ch2.nii.gz + ch2bet.nii.gz (tests/support/scenes.h)";
     v->data.resize(v->ByteCount());
     auto* out = reinterpret_cast<std::int16_t*>(v->data.data());
     for (std::size_t i = 0; i < n; ++i)
@@ -333,6 +334,30 @@ inline std::vector<std::string> SceneNames() {
     return {"colin1mm", "colin05mm", "ct-bone", "ct-soft", "big512", "sphere", "vessel"};
 }
 
+// Scenes kept out of the calibration ("all" does not include them) to check what it predicts on
+// data it never saw: "macaque" (the INIA19 macaque T1 brain, another species, scanner and voxel
+// size) and "ct-side" (the synthetic CT under other presets, CT-Muscle and CT-Soft-Tissue, and a
+// lateral view; no real CT volume is in data/). See docs/ACCURACY.md, "Error targets".
+inline std::vector<std::string> HeldOutSceneNames() { return {"macaque", "ct-side"}; }
+
+// The synthetic CT of Colin27, made once.
+inline std::shared_ptr<const Volume> CachedSyntheticCt(const std::filesystem::path& data) {
+    static std::shared_ptr<const Volume> ct;
+    if (!ct) {
+        ct = SyntheticCt(*LoadCached(data / "mricron/ch2.nii.gz"),
+                         *LoadCached(data / "mricron/ch2bet.nii.gz"));
+    }
+    return ct;
+}
+
+inline Camera SideCamera(const Volume& v, double azimuth, double elevation, double zoom) {
+    Camera c = DefaultCamera(v);
+    Azimuth(c, azimuth);
+    Elevation(c, elevation);
+    Zoom(c, zoom);
+    return c;
+}
+
 // The cases of one scene name (or of a volume file: DVR with MR-Default or CT-Bone, and MIP).
 // `quick` keeps the big volume's modes to DVR.
 inline std::vector<Case> MakeCases(const std::string& name, const std::filesystem::path& data,
@@ -366,11 +391,7 @@ inline std::vector<Case> MakeCases(const std::string& name, const std::filesyste
         if (!quick)
             out.push_back(MakeCase(name, about, v, MakePreset("MR-MIP", h), BlendMode::kMip, cam));
     } else if (name == "ct-bone" || name == "ct-soft") {
-        static std::shared_ptr<const Volume> ct;
-        if (!ct) {
-            ct = SyntheticCt(*LoadCached(data / "mricron/ch2.nii.gz"),
-                             *LoadCached(data / "mricron/ch2bet.nii.gz"));
-        }
+        const std::shared_ptr<const Volume> ct = CachedSyntheticCt(data);
         const Histogram h = ComputeHistogram(*ct);
         const Camera cam = ObliqueCamera(*ct, 1.3);
         const std::string about = "synthetic CT from Colin27 (HU), 181x217x181 i16, 1 mm";
@@ -379,6 +400,24 @@ inline std::vector<Case> MakeCases(const std::string& name, const std::filesyste
                                BlendMode::kComposite, cam));
         if (name == "ct-bone" && !quick)
             out.push_back(MakeCase(name, about, ct, MakePreset("CT-MIP", h), BlendMode::kMip, cam));
+    } else if (name == "macaque") {
+        auto v = LoadCached(data / "mricron/inia19-t1-brain.nii.gz");
+        const Histogram h = ComputeHistogram(*v);
+        const Camera cam = SideCamera(*v, -60, 25, 1.2);
+        const std::string about = "INIA19 macaque T1 brain (held out of the calibration)";
+        out.push_back(
+            MakeCase(name, about, v, MakePreset("MR-Default", h), BlendMode::kComposite, cam));
+        out.push_back(MakeCase(name, about, v, MakePreset("MR-MIP", h), BlendMode::kMip, cam));
+    } else if (name == "ct-side") {
+        const std::shared_ptr<const Volume> ct = CachedSyntheticCt(data);
+        const Histogram h = ComputeHistogram(*ct);
+        const Camera cam = SideCamera(*ct, 90, 10, 1.1);
+        const std::string about = "synthetic CT, lateral view (held out of the calibration)";
+        out.push_back(
+            MakeCase(name, about, ct, MakePreset("CT-Muscle", h), BlendMode::kComposite, cam));
+        out.push_back(
+            MakeCase(name, about, ct, MakePreset("CT-Soft-Tissue", h), BlendMode::kComposite, cam));
+        out.push_back(MakeCase(name, about, ct, MakePreset("CT-MIP", h), BlendMode::kMip, cam));
     } else if (name == "big512") {
         static std::shared_ptr<const Volume> big;
         if (!big) big = Resampled(*LoadCached(data / "mricron/ch2better.nii.gz"), 512);
@@ -430,6 +469,7 @@ inline std::vector<Case> MakeCases(const std::string& name, const std::filesyste
         if (!std::filesystem::exists(path)) {
             std::string list;
             for (const auto& s : SceneNames()) list += (list.empty() ? "" : ", ") + s;
+            for (const auto& s : HeldOutSceneNames()) list += ", " + s;
             Fail(ErrorCode::kNotFound, "--scene " + name + ": neither a scene name (" + list +
                                            ", all) nor a volume file or folder.");
         }
