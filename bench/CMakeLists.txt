@@ -16,7 +16,9 @@ target_link_libraries(surlens-bench PRIVATE SurLens::backends SurLens::test_supp
 surlens_include_root(surlens-bench bench PRIVATE)
 
 # surlens-loadgen: a load generator for the daemon's /ws (docs/PROTOCOL.md). It speaks the wire
-# protocol with Beast and Boost.JSON (header-only) and links neither the server nor the protos.
+# protocol with Beast and Boost.JSON (header-only) and links neither the server nor the protos;
+# the renderer library gives it the PNG/JPEG decoders and the bilinear resize with which it
+# compares the last interactive frame with the still (interactive_vs_still).
 find_package(Boost 1.81 QUIET)
 if(Boost_FOUND)
   add_executable(surlens-loadgen loadgen.cpp)
@@ -25,7 +27,8 @@ if(Boost_FOUND)
   target_include_directories(surlens-loadgen SYSTEM PRIVATE ${Boost_INCLUDE_DIRS})
   target_compile_definitions(surlens-loadgen PRIVATE BOOST_ASIO_NO_DEPRECATED
                                                      BOOST_BEAST_USE_STD_STRING_VIEW)
-  target_link_libraries(surlens-loadgen PRIVATE Threads::Threads SurLens::warnings)
+  target_link_libraries(surlens-loadgen PRIVATE Threads::Threads SurLens::renderer
+                                                SurLens::warnings)
 else()
   message(STATUS "surlens-loadgen: skipped (Boost 1.81 not found)")
 endif()

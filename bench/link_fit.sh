@@ -39,6 +39,7 @@ q = [int(r['jpeg_quality']) for r in rows]
 w = [int(r['render_width']) for r in rows]
 b = [int(r['bytes']) for r in rows]
 print({'fps': t['fps'], 'latency_ms': t['latency_ms'], 'still_ms': t['still_ms'],
+       'interactive_vs_still': t.get('interactive_vs_still'),
        'jpeg_quality_median': statistics.median(q) if q else None,
        'width_median': statistics.median(w) if w else None,
        'bytes_median': statistics.median(b) if b else None})

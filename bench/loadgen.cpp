@@ -7,10 +7,14 @@
 // total: DIR/summary.json, DIR/frames.csv, DIR/latency.svg (docs/BENCHMARKS.md). With --reconnect,
 // a session whose connection drops mid-run (a daemon behind a proxy killed) connects again through
 // the same URL, as the viewer does, sending back the proxy's affinity cookie; it counts the
-// reconnects and the time from the drop to its first frame after it (docs/SCALE_OUT.md).
+// reconnects and the time from the drop to its first frame after it (docs/SCALE_OUT.md). Each
+// session's last interactive frame is compared with the lossless still of the same camera that ends
+// its pause (PSNR and 99th percentile error: what the pause's still corrects).
 //
 // It speaks the documented wire protocol only (JSON via Boost.JSON, "SLF1" binary frames); it links
-// neither the server library nor the protos. One thread, one io_context, every session async.
+// neither the server library nor the protos, only the renderer library for its PNG/JPEG decoders
+// and bilinear resize. One thread, one io_context, every session async.
+#include <array>
 #include <boost/asio/connect.hpp>
 #include <boost/asio/ip/tcp.hpp>
 #include <boost/asio/steady_timer.hpp>
@@ -33,9 +37,12 @@
 #include <optional>
 #include <sstream>
 #include <string>
+#include <string_view>
+#include <utility>
 #include <vector>
 
 #include "bench/svg.h"
+#include "renderer/image.h"
 
 namespace {
 
@@ -90,6 +97,13 @@ Options:
                           (when, why, attempts, drop to open and to the first frame, cookies)
   --allow-remote          allow a daemon that is not on a loopback address
   --out DIR               writes DIR/summary.json, DIR/frames.csv, DIR/latency.svg
+
+summary.json's interactive_vs_still (per session, and in total the worst: lowest psnr_db, highest
+p99_error; null where not measured): the session's last interactive (not preview) frame of the
+last camera sent before the pause against the lossless still that ends the pause, both of the same
+update id, the interactive frame resized (bilinear) to the still's size as a viewer scales it to
+its pane: psnr_db over R, G, B (8 bits; 99 when identical) and p99_error, the 99th percentile of
+each pixel's max(|dR|, |dG|, |dB|) in 8-bit levels.
 
 Exit status: 0 when every session got frames in order and its still frame (after reconnecting,
 with --reconnect); 1 when the daemon refused (token, session limit), a session stalled or failed,
@@ -429,6 +443,88 @@ std::string JsonStr(const json::value* v) {
 }
 
 // ---------------------------------------------------------------------------------------------
+// The last interactive frame against the still of the same camera (interactive_vs_still)
+
+constexpr double kPsnrCapDb = 99;  // identical images (MSE 0), or nearly
+
+// A frame's image as it came, and the update it answers.
+struct FrameImage {
+    std::uint64_t update_id = 0;
+    std::string format;  // the header's "format": IMAGE_FORMAT_PNG or IMAGE_FORMAT_JPEG
+    std::string bytes;
+};
+
+// PSNR over R, G, B (8 bits, capped at kPsnrCapDb) and the 99th percentile (nearest rank) of each
+// pixel's max(|dR|, |dG|, |dB|).
+struct StillError {
+    double psnr_db = 0;
+    int p99_error = 0;
+};
+
+// PNG or JPEG as the header says; by the signature where it says neither.
+surlens::Image DecodeFrameImage(const FrameImage& f) {
+    const auto* p = reinterpret_cast<const std::uint8_t*>(f.bytes.data());
+    const bool says_png = f.format.find("PNG") != std::string::npos;
+    const bool says_jpeg = f.format.find("JPEG") != std::string::npos;
+    const bool png =
+        says_png || (!says_jpeg && std::string_view(f.bytes).substr(0, 4) == "\x89PNG");
+    return png ? surlens::DecodePng(p, f.bytes.size()) : surlens::DecodeJpeg(p, f.bytes.size());
+}
+
+// Both images of the same size (alpha ignored).
+StillError CompareRgb(const surlens::Image& a, const surlens::Image& b) {
+    std::array<std::uint64_t, 256> worst_hist{};
+    double squares = 0;
+    const std::size_t n = a.PixelCount();
+    for (std::size_t i = 0; i < n; ++i) {
+        const std::uint8_t* p = a.rgba.data() + i * 4;
+        const std::uint8_t* q = b.rgba.data() + i * 4;
+        int worst = 0;
+        for (int c = 0; c < 3; ++c) {
+            const int d = std::abs(static_cast<int>(p[c]) - static_cast<int>(q[c]));
+            squares += static_cast<double>(d * d);
+            worst = std::max(worst, d);
+        }
+        worst_hist[static_cast<std::size_t>(worst)]++;
+    }
+    StillError e;
+    const double mse = squares / (3.0 * static_cast<double>(n));
+    e.psnr_db = mse > 0 ? std::min(kPsnrCapDb, 10 * std::log10(255.0 * 255.0 / mse)) : kPsnrCapDb;
+    const auto rank =
+        static_cast<std::uint64_t>(std::max(1.0, std::ceil(0.99 * static_cast<double>(n))));
+    std::uint64_t seen = 0;
+    for (std::size_t v = 0; v < worst_hist.size(); ++v) {
+        seen += worst_hist[v];
+        if (seen >= rank) {
+            e.p99_error = static_cast<int>(v);
+            break;
+        }
+    }
+    return e;
+}
+
+// The interactive frame brought to the still's size with the renderer's bilinear resize (as a
+// viewer scales it to its pane), then compared. Throws for an image that does not decode.
+StillError InteractiveVsStill(const FrameImage& interactive, const FrameImage& still) {
+    const surlens::Image s = DecodeFrameImage(still);
+    surlens::Image i = DecodeFrameImage(interactive);
+    if (i.width != s.width || i.height != s.height)
+        i = surlens::ResizeBilinear(i, s.width, s.height);
+    return CompareRgb(i, s);
+}
+
+// The worst of the sessions': the lowest PSNR and the highest p99 error (maybe of two sessions).
+void KeepWorst(std::optional<StillError>& worst, const std::optional<StillError>& e) {
+    if (!e) return;
+    if (!worst) {
+        worst = e;
+        return;
+    }
+    worst->psnr_db = std::min(worst->psnr_db, e->psnr_db);
+    worst->p99_error = std::max(worst->p99_error, e->p99_error);
+}
+
+// ---------------------------------------------------------------------------------------------
 // Sessions
 
 class Runner;
@@ -473,6 +569,7 @@ class Session : public std::enable_shared_from_this<Session> {
     void Drive(Clock::time_point t0, const std::string& volume_id, const Geometry& g);
     void Fail(const std::string& why, bool stalled = false);
     void Abort(const std::string& why);  // the run is over: stop without blaming this session
+    void MeasureInteractiveVsStill();    // once the run is over (decoding is not for the loop)
 
     int index;
     State state = State::kConnecting;
@@ -488,6 +585,8 @@ class Session : public std::enable_shared_from_this<Session> {
     std::optional<double> still_ms, preview_ms;
     std::string cookies;  // the cookies the first connection's handshake set ("NAME=VALUE; ...")
     std::vector<Reconnect> reconnects;
+    // The last interactive frame of the pause's camera against the still that ended the pause.
+    std::optional<StillError> interactive_vs_still;
 
   private:
     void Connect();
@@ -497,6 +596,7 @@ class Session : public std::enable_shared_from_this<Session> {
     void OnRead(int conn, beast::error_code ec, std::size_t n);
     void HandleText(const std::string& text);
     void HandleFrame(const std::string& data);
+    void KeepImage(const FrameRow& row, const std::string& format, std::string_view image);
     void SendText(std::string text);
     void SendUpdate(bool same_camera = false);
     void DoWrite();
@@ -537,6 +637,11 @@ class Session : public std::enable_shared_from_this<Session> {
     // The first still (not interactive, not preview) and preview frame of the newest update id.
     std::uint64_t newest_seen_ = 0;
     std::optional<Clock::time_point> newest_still_at_, newest_preview_at_;
+    // The image of the interactive (not preview) frame last received for the newest update sent,
+    // and of the first still of the newest update id; once the still sets still_ms, both are kept
+    // (pause_images_) for interactive_vs_still.
+    FrameImage newest_interactive_, newest_still_image_;
+    std::pair<FrameImage, FrameImage> pause_images_;  // interactive, still
 
     // Reconnecting: the endpoints, the cookie jar, and where the session was when it dropped.
     tcp::resolver::results_type endpoints_;
@@ -867,8 +972,22 @@ void Session::HandleFrame(const std::string& data) {
             if (!newest_still_at_) newest_still_at_ = now;
         }
     }
+    KeepImage(row, JsonStr(f.if_contains("format")), std::string_view(data).substr(8 + h));
     run_.WriteRow(row);
     if (state == State::kPausing) MaybeFinish();
+}
+
+// Only a frame of the newest update id can be the pause's: its interactive frame if it answers the
+// newest update sent (the last one received wins), its first still as for newest_still_at_.
+void Session::KeepImage(const FrameRow& row, const std::string& format, std::string_view image) {
+    if (row.update_id != newest_seen_ || row.update_id == 0 || row.preview) return;
+    if (row.quality == "QUALITY_INTERACTIVE") {
+        if (row.update_id + 1 == next_id_) {
+            newest_interactive_ = {row.update_id, format, std::string(image)};
+        }
+    } else if (newest_still_image_.update_id != row.update_id) {
+        newest_still_image_ = {row.update_id, format, std::string(image)};
+    }
 }
 
 void Session::SendText(std::string text) {
@@ -1015,7 +1134,11 @@ void Session::MaybeFinish() {
     if (newest_seen_ == last_id_) {
         if (newest_preview_at_ && !preview_ms)
             preview_ms = Ms(*newest_preview_at_ - last_send).count();
-        if (newest_still_at_ && !still_ms) still_ms = Ms(*newest_still_at_ - last_send).count();
+        if (newest_still_at_ && !still_ms) {
+            still_ms = Ms(*newest_still_at_ - last_send).count();
+            pause_images_ = {std::exchange(newest_interactive_, {}),
+                             std::exchange(newest_still_image_, {})};
+        }
     }
     if (still_ms && Clock::now() >= pause_end_) {
         state = State::kDone;
@@ -1119,6 +1242,23 @@ void Session::Abort(const std::string& why) {
     retry_.cancel();
     beast::error_code ignored;
     link_->ws.next_layer().next_layer().close(ignored);
+}
+
+// Nothing is recorded unless both images answer the update whose still set still_ms: a still of
+// another camera than the interactive frame kept would give a wrong number.
+void Session::MeasureInteractiveVsStill() {
+    const auto& [interactive, still] = pause_images_;
+    if (!still_ms || last_id_ == 0 || interactive.update_id != last_id_ ||
+        still.update_id != last_id_ || interactive.bytes.empty() || still.bytes.empty()) {
+        return;
+    }
+    try {
+        interactive_vs_still = InteractiveVsStill(interactive, still);
+    } catch (const std::exception& e) {
+        std::cerr << "surlens-loadgen: session " << index
+                  << ": interactive_vs_still not measured: " << e.what() << "\n";
+    }
+    pause_images_ = {};
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -1354,9 +1494,22 @@ json::value Round(double x, double unit = 0.01) {
 
 json::value Opt(const std::optional<double>& x) { return x ? Round(*x) : json::value(nullptr); }
 
+// {"psnr_db": x, "p99_error": y}, or null where not measured.
+json::value StillErrorJson(const std::optional<StillError>& e) {
+    if (!e) return nullptr;
+    return json::object{{"psnr_db", Round(e->psnr_db)}, {"p99_error", e->p99_error}};
+}
+
 std::optional<double> Median(const std::vector<double>& v) {
     if (v.empty()) return std::nullopt;
     return Percentile(v, 0.5);
+}
+
+// For the console's summary line.
+std::string StillErrorNote(const std::optional<StillError>& e) {
+    if (!e) return "interactive vs still not measured";
+    return "interactive vs still " + Pretty(Round(e->psnr_db)) + " dB PSNR (worst session), p99 " +
+           "error " + std::to_string(e->p99_error);
 }
 
 json::object LatencyJson(const std::vector<double>& l) {
@@ -1497,8 +1650,10 @@ void Runner::WriteOutputs() {
     std::vector<double> back_ms;  // drop to the first frame after it, every reconnect
     std::size_t reconnects = 0;
     Split split;
+    std::optional<StillError> vs_still;  // the worst session's
     for (const auto& s : sessions) {
         all.insert(all.end(), s->latencies.begin(), s->latencies.end());
+        KeepWorst(vs_still, s->interactive_vs_still);
         split.Merge(s->split);
         frames += s->frames;
         bytes += s->bytes;
@@ -1542,6 +1697,7 @@ void Runner::WriteOutputs() {
         // behind it), and the reconnects (--reconnect).
         o["cookies"] = s->cookies.empty() ? json::value(nullptr) : json::value(s->cookies);
         o["reconnects"] = std::move(recs);
+        o["interactive_vs_still"] = StillErrorJson(s->interactive_vs_still);
         per.push_back(std::move(o));
     }
     const double d = drag_s > 0 ? drag_s : NAN;
@@ -1568,7 +1724,10 @@ void Runner::WriteOutputs() {
                                                  {"transit_p50", Opt(Median(split.transit))}}},
                        // Every reconnect of every session, and drop to first frame after it.
                        {"reconnects", reconnects},
-                       {"reconnect_ms", LatencyJson(back_ms)}};
+                       {"reconnect_ms", LatencyJson(back_ms)},
+                       // The last interactive frame against the pause's still: the lowest PSNR
+                       // and the highest p99 error of the sessions' (null: none measured).
+                       {"interactive_vs_still", StillErrorJson(vs_still)}};
     json::object config{
         {"url", opt.url},
         {"sessions", opt.sessions},
@@ -1603,7 +1762,11 @@ void Runner::WriteOutputs() {
          "(connection.js); fps and bytes_per_s: frames arriving during the drag over its length; "
          "still_ms / preview_ms: from the last update's send to its first still (not "
          "QUALITY_INTERACTIVE, not preview) / preview frame; total still_ms and preview_ms: the "
-         "slowest session's"}};
+         "slowest session's; interactive_vs_still: the last interactive (not preview) frame of the "
+         "pause's camera, resized bilinearly to the still's size, against the lossless still of "
+         "the same update id: psnr_db over R, G, B (8 bits, 99 when identical) and p99_error, the "
+         "99th percentile of each pixel's max(|dR|, |dG|, |dB|); total: the lowest psnr_db and the "
+         "highest p99_error of the sessions'; null where not measured"}};
     if (opt.reconnect > 0) {
         summary["notes_reconnect"] =
             "per_session reconnects: drop_ms since the drag began; open_ms and first_frame_ms from "
@@ -1623,7 +1786,7 @@ void Runner::WriteOutputs() {
     std::cerr << "surlens-loadgen: " << frames << " frames (" << Pretty(total.at("fps"))
               << " frames/s in total), latency p50 " << Pretty(total.at("latency_ms").at("p50"))
               << " ms, p99 " << Pretty(total.at("latency_ms").at("p99")) << " ms, still "
-              << Pretty(total.at("still_ms")) << " ms; wrote "
+              << Pretty(total.at("still_ms")) << " ms, " << StillErrorNote(vs_still) << "; wrote "
               << (opt.out / "summary.json").string() << "\n";
     if (reconnects > 0) {
         std::cerr << "surlens-loadgen: " << reconnects << " reconnects, drop to first frame p50 "
@@ -1677,6 +1840,7 @@ int Runner::Run() {
     for (int i = 0; i < opt.sessions; ++i) sessions.push_back(std::make_shared<Session>(*this, i));
     for (auto& s : sessions) s->Start(endpoints);
     io.run();
+    for (auto& s : sessions) s->MeasureInteractiveVsStill();
     WriteOutputs();
 
     bool ok = errors.empty() && !deadline_passed;

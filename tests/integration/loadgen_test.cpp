@@ -7,8 +7,10 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <boost/json.hpp>
 #include <boost/json/src.hpp>  // header-only Boost.JSON, compiled once into this test
+#include <cmath>
 #include <fstream>
 #include <iostream>
 #include <sstream>
@@ -83,6 +85,22 @@ std::string Url(const Daemon& d) {
     return "ws://127.0.0.1:" + std::to_string(d.http_port()) + "/ws";
 }
 
+// interactive_vs_still: a finite PSNR over 30 dB (99 at most: the cap for identical images) and a
+// p99 error under 40 levels.
+void ExpectCloseToStill(const json::value& v, const char* where) {
+    ASSERT_TRUE(v.is_object()) << where << ": interactive_vs_still is " << json::serialize(v);
+    const auto& o = v.as_object();
+    ASSERT_TRUE(o.contains("psnr_db") && o.at("psnr_db").is_number()) << json::serialize(o);
+    ASSERT_TRUE(o.contains("p99_error") && o.at("p99_error").is_number()) << json::serialize(o);
+    const double psnr = o.at("psnr_db").to_number<double>();
+    EXPECT_TRUE(std::isfinite(psnr)) << where << ": " << json::serialize(o);
+    EXPECT_GT(psnr, 30) << where << ": " << json::serialize(o);
+    EXPECT_LE(psnr, 99) << where << ": " << json::serialize(o);
+    const int p99 = o.at("p99_error").to_number<int>();
+    EXPECT_GE(p99, 0) << where << ": " << json::serialize(o);
+    EXPECT_LT(p99, 40) << where << ": " << json::serialize(o);
+}
+
 #ifndef SURLENS_LOADGEN_BIN
 #define SKIP_WITHOUT_LOADGEN() GTEST_SKIP() << "surlens-loadgen is not built (no Boost)"
 #else
@@ -90,7 +108,10 @@ std::string Url(const Daemon& d) {
 #endif
 
 // 4 sessions dragging for 5 s at 192x192 on the CPU backend: every session gets frames in order,
-// its still after the pause, and the outputs agree with each other.
+// its still after the pause, and the outputs agree with each other. Each session's last interactive
+// frame (half resolution, the interactive step, JPEG) against the lossless still of the same
+// camera measures 34.8 to 37.7 dB here, p99 error 19 to 23; the drag's first frame instead (the
+// camera 90 degrees away) measured 20.9 to 28.2 dB, p99 55 to 116, which the bounds refuse.
 TEST(Loadgen, FourSessionsDragThenStill) {
     SKIP_WITHOUT_LOADGEN();
     ASSERT_TRUE(fs::exists(DataDir() / kCh2)) << "run scripts/setup.sh for the test data";
@@ -133,6 +154,7 @@ TEST(Loadgen, FourSessionsDragThenStill) {
         }
         EXPECT_LE(lat.at("p50").to_number<double>(), lat.at("p95").to_number<double>());
         EXPECT_LE(lat.at("p99").to_number<double>(), lat.at("max").to_number<double>());
+        ExpectCloseToStill(o.at("interactive_vs_still"), "session");
         frames += n;
     }
     const auto& total = s.at("total").as_object();
@@ -147,6 +169,18 @@ TEST(Loadgen, FourSessionsDragThenStill) {
         EXPECT_GE(split.at(k).to_number<double>(), 0) << k;
     }
     EXPECT_GT(split.at("render_p50").to_number<double>(), 0);
+    // The worst session's: the lowest PSNR and the highest p99 error of the four.
+    const json::value& vs = total.at("interactive_vs_still");
+    ExpectCloseToStill(vs, "total");
+    if (vs.is_object()) {
+        double lowest = 1e9;
+        for (const auto& p : per) {
+            const auto& e = p.at("interactive_vs_still");
+            if (e.is_object()) lowest = std::min(lowest, e.at("psnr_db").to_number<double>());
+        }
+        EXPECT_DOUBLE_EQ(vs.at("psnr_db").to_number<double>(), lowest);
+        std::cout << "interactive vs still (worst session): " << json::serialize(vs) << "\n";
+    }
 
     // frames.csv: a header and one row per frame, each naming one of the 4 sessions.
     std::ifstream csv(out / "frames.csv");
