@@ -25,6 +25,8 @@ struct DeviceMemoryStats {
     int volumes = 0;
     std::uint64_t device_total = 0;
     std::uint64_t device_free = 0;
+    // Where the last upload's time went (host skip grid, device allocation, the copy in slabs).
+    double last_grid_ms = 0, last_alloc_ms = 0, last_copy_ms = 0;
 };
 
 // Where the time of one GPU mesh extraction went.

@@ -1,6 +1,8 @@
 #include "cuda/volume_cache.h"
 
 #include <algorithm>
+#include <chrono>
+#include <cstring>
 #include <string>
 #include <vector>
 
@@ -41,6 +43,54 @@ ChannelInfo ChannelFor(ScalarType t) {
     return {cudaCreateChannelDesc<unsigned char>(), true, true, 255.f, 1};
 }
 
+double MsSince(std::chrono::steady_clock::time_point t0) {
+    return std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+}
+
+// Staging for one slab of whole z-slices.
+constexpr std::size_t kSlabBytes = std::size_t{32} << 20;
+
+// Host voxels to the array in slabs of whole z-slices through two pinned staging buffers, on a
+// stream of its own. One pageable cudaMemcpy3D of a 2 GiB volume, staged by the driver, held the
+// render streams' work back for half a second (docs/BENCHMARKS.md); a slab's DMA takes about a
+// millisecond, and the next slab is filled on the host while it runs. f64 voxels are converted to
+// float slab by slab.
+void CopyInSlabs(const Volume& v, const ChannelInfo& ch, cudaArray_t array) {
+    const auto nx = static_cast<std::size_t>(v.dims[0]), ny = static_cast<std::size_t>(v.dims[1]),
+               nz = static_cast<std::size_t>(v.dims[2]);
+    const std::size_t slice = nx * ny * ch.texel_bytes;  // staged bytes per z-slice
+    const std::size_t per_slab = std::max<std::size_t>(1, kSlabBytes / slice);
+    PinnedBuffer<unsigned char> staging[2];
+    EventHandle done[2] = {MakeEvent("CUDA", cudaEventDisableTiming),
+                           MakeEvent("CUDA", cudaEventDisableTiming)};
+    bool pending[2] = {false, false};
+    const StreamHandle stream = MakeStream("CUDA");
+    for (auto& b : staging) b.Reserve(per_slab * slice, "allocate upload staging");
+    const bool f64 = v.type == ScalarType::kF64;
+    for (std::size_t z0 = 0, k = 0; z0 < nz; z0 += per_slab, ++k) {
+        const std::size_t b = k & 1, n = std::min(per_slab, nz - z0);
+        if (pending[b]) Check(cudaEventSynchronize(done[b].get()), "upload volume");
+        unsigned char* dst = staging[b].get();
+        if (f64) {
+            const double* src = v.As<double>() + z0 * nx * ny;
+            float* out = reinterpret_cast<float*>(dst);
+            for (std::size_t i = 0; i < n * nx * ny; ++i) out[i] = static_cast<float>(src[i]);
+        } else {
+            std::memcpy(dst, v.data.data() + z0 * slice, n * slice);
+        }
+        cudaMemcpy3DParms cp{};
+        cp.srcPtr = make_cudaPitchedPtr(dst, nx * ch.texel_bytes, nx, ny);
+        cp.dstArray = array;
+        cp.dstPos = make_cudaPos(0, 0, z0);
+        cp.extent = make_cudaExtent(nx, ny, n);
+        cp.kind = cudaMemcpyHostToDevice;
+        Check(cudaMemcpy3DAsync(&cp, stream.get()), "upload volume");
+        Check(cudaEventRecord(done[b].get(), stream.get()), "upload volume");
+        pending[b] = true;
+    }
+    Check(cudaStreamSynchronize(stream.get()), "upload volume");
+}
+
 }  // namespace
 
 DeviceVolumeCache::DeviceVolumeCache(std::uint64_t budget, const int max_3d[3]) : budget_(budget) {
@@ -57,6 +107,9 @@ DeviceMemoryStats DeviceVolumeCache::Stats() {
     cudaMemGetInfo(&free, &total);
     s.device_free = free;
     s.device_total = total;
+    s.last_grid_ms = last_upload_.grid_ms;
+    s.last_alloc_ms = last_upload_.alloc_ms;
+    s.last_copy_ms = last_upload_.copy_ms;
     return s;
 }
 
@@ -104,8 +157,9 @@ DeviceVolume* DeviceVolumeCache::Acquire(const std::shared_ptr<const Volume>& v)
     lock.unlock();
 
     DeviceVolume dv;  // its resources are freed if the upload fails
+    UploadTimes times;
     try {
-        UploadInto(*v, &dv);
+        times = UploadInto(*v, &dv);
     } catch (...) {
         lock.lock();
         used_ -= entry->bytes;
@@ -123,6 +177,7 @@ DeviceVolume* DeviceVolumeCache::Acquire(const std::shared_ptr<const Volume>& v)
     entry->grid = std::move(dv.grid);
     entry->minmax = std::move(dv.minmax);
     entry->ready = true;
+    last_upload_ = times;
     lock.unlock();
     uploaded_.notify_all();
     return &*entry;
@@ -177,11 +232,14 @@ void DeviceVolumeCache::MakeRoomLocked(std::uint64_t need) {
     }
 }
 
-void DeviceVolumeCache::UploadInto(const Volume& v, DeviceVolume* dv) {
+DeviceVolumeCache::UploadTimes DeviceVolumeCache::UploadInto(const Volume& v, DeviceVolume* dv) {
+    UploadTimes t;
     const ChannelInfo ch = ChannelFor(v.type);
-    const std::uint64_t texels = v.VoxelCount();
     dv->scale = ch.normalized ? ch.scale : 1.f;
+    auto t0 = std::chrono::steady_clock::now();
     dv->grid = BlockGrid::Build(v);
+    t.grid_ms = MsSince(t0);
+    t0 = std::chrono::steady_clock::now();
     const cudaExtent extent =
         make_cudaExtent(static_cast<size_t>(v.dims[0]), static_cast<size_t>(v.dims[1]),
                         static_cast<size_t>(v.dims[2]));
@@ -191,24 +249,10 @@ void DeviceVolumeCache::UploadInto(const Volume& v, DeviceVolume* dv) {
         Fail(ErrorCode::kResourceExhausted,
              std::string("the GPU could not hold the volume: ") + cudaGetErrorString(e));
     }
-    std::vector<float> converted;
-    const void* src = v.data.data();
-    if (v.type == ScalarType::kF64) {
-        converted.resize(texels);
-        const double* d = v.As<double>();
-        for (std::uint64_t i = 0; i < texels; ++i) converted[i] = static_cast<float>(d[i]);
-        src = converted.data();
-    }
-    // The render streams are non-blocking, so this copy on the default stream does not
-    // serialise with their kernels.
-    cudaMemcpy3DParms cp{};
-    cp.srcPtr =
-        make_cudaPitchedPtr(const_cast<void*>(src), static_cast<size_t>(v.dims[0]) * ch.texel_bytes,
-                            static_cast<size_t>(v.dims[0]), static_cast<size_t>(v.dims[1]));
-    cp.dstArray = dv->array.get();
-    cp.extent = extent;
-    cp.kind = cudaMemcpyHostToDevice;
-    Check(cudaMemcpy3D(&cp), "upload volume");
+    t.alloc_ms = MsSince(t0);
+    t0 = std::chrono::steady_clock::now();
+    CopyInSlabs(v, ch, dv->array.get());
+    t.copy_ms = MsSince(t0);
     if (ch.filterable) dv->linear_tex = MakeTexture(dv->array.get(), true, ch.normalized, "CUDA");
     dv->point_tex = MakeTexture(dv->array.get(), false, ch.normalized, "CUDA");
     const std::size_t n = dv->grid.minmax.size();
@@ -216,6 +260,7 @@ void DeviceVolumeCache::UploadInto(const Volume& v, DeviceVolume* dv) {
     Check(cudaMemcpy(dv->minmax.get(), dv->grid.minmax.data(), n * sizeof(float),
                      cudaMemcpyHostToDevice),
           "upload skip grid");
+    return t;
 }
 
 }  // namespace surlens::cuda

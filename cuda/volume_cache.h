@@ -87,14 +87,18 @@ class DeviceVolumeCache {
                              std::unique_lock<std::mutex>& lock);
     // Under the lock: evicts idle volumes until `need` more bytes fit the budget, or throws.
     void MakeRoomLocked(std::uint64_t need);
+    struct UploadTimes {
+        double grid_ms = 0, alloc_ms = 0, copy_ms = 0;
+    };
     // Uploads `v` into the reserved entry's resources, outside the lock.
-    static void UploadInto(const Volume& v, DeviceVolume* dv);
+    static UploadTimes UploadInto(const Volume& v, DeviceVolume* dv);
 
     std::mutex mutex_;
     std::list<DeviceVolume> cache_;
     std::condition_variable uploaded_;  // an upload was published or dropped
     std::uint64_t budget_ = 0, used_ = 0, clock_ = 0;
     int max_3d_[3] = {0, 0, 0};
+    UploadTimes last_upload_;
 };
 
 }  // namespace surlens::cuda

@@ -490,6 +490,16 @@ TEST(CudaBackend, RendersDoNotWaitBehindAnotherVolumesUpload) {
     small.settings.quality = Quality::kInteractive;
     small.width = small.height = 256;
     gpu->Render(small);  // Colin27 resident, kernels warm
+    std::vector<double> alone;
+    for (int i = 0; i < 50; ++i) {
+        const auto t0 = std::chrono::steady_clock::now();
+        gpu->Render(small);
+        alone.push_back(
+            std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0)
+                .count());
+    }
+    std::sort(alone.begin(), alone.end());
+    const double frame_ms = alone[alone.size() / 2];
     // 1024 x 1024 x 1024 u16 (2 GiB): its skip grid and upload take far longer than a frame.
     auto big = std::make_shared<Volume>();
     big->dims = {1024, 1024, 1024};
@@ -508,7 +518,7 @@ TEST(CudaBackend, RendersDoNotWaitBehindAnotherVolumesUpload) {
     });
     // Frames that finish while the upload is still running; before the lock was narrowed every
     // render waited for the whole upload, so none could.
-    int during = 0;
+    int during = 0, late = 0;
     double worst_ms = 0;
     while (uploading) {
         const auto t0 = std::chrono::steady_clock::now();
@@ -519,14 +529,20 @@ TEST(CudaBackend, RendersDoNotWaitBehindAnotherVolumesUpload) {
         if (uploading) {
             ++during;
             worst_ms = std::max(worst_ms, ms);
+            if (ms > 3 * frame_ms) ++late;  // delayed by more than two frame times
         }
     }
     loader.join();
+    const cuda::DeviceMemoryStats st = gpu->MemoryStats();
     std::printf(
-        "2 GiB upload %.0f ms; %d frames of another volume finished during it, slowest %.1f ms\n",
-        upload_ms, during, worst_ms);
+        "2 GiB upload %.0f ms (skip grid %.0f, allocation %.1f, copy in slabs %.0f); %d frames of "
+        "another volume finished during it (%.2f ms each alone), slowest %.1f ms, %d delayed by "
+        "more than two frame times\n",
+        upload_ms, st.last_grid_ms, st.last_alloc_ms, st.last_copy_ms, during, frame_ms, worst_ms,
+        late);
     EXPECT_GE(during, 3);
-    EXPECT_LT(worst_ms, upload_ms / 2);
+    // The whole-volume pageable copy stalled one frame for 17 % of the upload (481 of 2855 ms).
+    EXPECT_LT(worst_ms, upload_ms / 10);
 
     // Two threads asking for the same new volume at once share one upload.
     auto v = Phantom(ScalarType::kU16, 200);
