@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <chrono>
+#include <optional>
 
 #include "server/frames.h"
 
@@ -296,11 +297,20 @@ void ViewScheduler::Render(ViewRequest request, Quality quality, bool preview,
         std::lock_guard<std::mutex> lock(mutex_);
         fit = FitLocked();
     }
+    // While the view moves, its frames keep the interactive level and the link fit: an error
+    // target (RenderSettings.target_error) governs the still that ends the motion.
+    std::optional<pb::Scene> moving;
+    if (request.scene && quality == Quality::kInteractive && !preview &&
+        request.scene->settings().has_target_error()) {
+        moving = *request.scene;
+        moving->mutable_settings()->clear_target_error();
+    }
     try {
         const CancelScope scope(cancel.get());
         frame = request.scene
-                    ? RenderSceneFrame(core_, *request.scene, quality, request.update_id,
-                                       request.received, preview, fitted ? &fit : nullptr)
+                    ? RenderSceneFrame(core_, moving ? *moving : *request.scene, quality,
+                                       request.update_id, request.received, preview,
+                                       fitted ? &fit : nullptr)
                     : RenderSliceFrame(core_, *request.slice, request.update_id, request.received);
     } catch (const RenderCancelled&) {
         cancelled = true;

@@ -130,6 +130,10 @@ export class Controls {
         check('shade', (on) => { state.shade = on; });
         check('gradient', (on) => { state.gradientOpacity = on; });
         check('stereo', (on) => { state.stereo = on; });
+        $('still-target').addEventListener('change', (e) => {
+            state.stillTarget = Number(e.target.value) || 0;
+            changed();
+        });
         check('hl-on', (on) => { state.highlight.on = on; });
         check('clip-on', (on) => { state.clip.on = on; });
         check('clip-flip', (on) => { state.clip.flip = on; });
@@ -342,6 +346,7 @@ export class Controls {
         $('shade').checked = state.shade ?? presetShade(state.preset);
         $('gradient').checked = state.gradientOpacity;
         $('stereo').checked = state.stereo;
+        $('still-target').value = String(state.stillTarget);
         $('hl-on').checked = state.highlight.on;
         $('hl-lo-out').textContent = fmt(state.highlight.lo);
         $('hl-hi-out').textContent = fmt(state.highlight.hi);

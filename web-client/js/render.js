@@ -342,7 +342,8 @@ export class Renderer {
             }
         }
         const kind = preview ? 'refining' : still ? 'still' : 'interactive';
-        this.status.frame3d(header, latencyMs, bytes, kind, this.layout.view3d.stale);
+        this.status.frame3d(header, latencyMs, bytes, kind, this.layout.view3d.stale,
+            this.store.state.stillTarget);
     }
 
     // A pane whose newest request has waited longer than OVERDUE_MS is marked stale (dimmed, its

@@ -40,6 +40,11 @@ function isFitted(v) {
     return !v || (v.zoom === 1 && v.pan[0] === 0 && v.pan[1] === 0);
 }
 
+// The still accuracies the viewer offers (PSNR dB against the converged reference; 0: the still
+// level). The daemon picks the settings that meet one from its backend's calibration
+// (docs/ACCURACY.md 5c) and says in the frame whether it could.
+export const STILL_TARGETS = [0, 30, 35, 40, 45];
+
 export function defaultState() {
     return {
         volumeId: '',
@@ -55,6 +60,7 @@ export function defaultState() {
         crop: [0, 0, 0, 1, 1, 1],
         clip: { on: false, axis: 'view', offset: 0, flip: false },
         stereo: false,
+        stillTarget: 0,               // PSNR dB the still must reach (targetError); 0: the still level
         layout: '2x2',
         maximized: '3d',              // the pane shown alone in the 1x1 layout
         panes: ['axial', 'coronal', 'sagittal'],
@@ -115,6 +121,7 @@ export function encodeHash(s) {
     if (s.crop.some((x, i) => x !== (i < 3 ? 0 : 1))) compact.cr = s.crop.map((x) => round(x, 4));
     if (s.clip.on) compact.cl = [s.clip.axis, round(s.clip.offset, 4), s.clip.flip ? 1 : 0];
     if (s.stereo) compact.st = 1;
+    if (s.stillTarget) compact.tg = s.stillTarget;
     if (s.centre) compact.ce = roundVec(s.centre);
     if (s.window !== null) compact.wl = [round(s.window), round(s.level)];
     if (s.invert) compact.inv = 1;
@@ -170,6 +177,7 @@ export function decodeHash(hash) {
     if (isNum(c.iso)) s.iso = c.iso;
     if (c.sd === 0 || c.sd === 1) s.shade = c.sd === 1;
     s.gradientOpacity = c.go === 1;
+    if (STILL_TARGETS.includes(c.tg)) s.stillTarget = c.tg;
     if (Array.isArray(c.pts) && c.pts.length >= 2 && c.pts.length <= 256 &&
         c.pts.every((q) => Array.isArray(q) && q.length === 5 && q.every(isNum))) {
         const pts = c.pts.map(([x, a, r, g, b]) => ({ x, a: clamp01(a), r: clamp01(r), g: clamp01(g), b: clamp01(b) }));
@@ -280,6 +288,9 @@ export function sceneMessage(s, info, hist, width, height, quality, fixedPreset 
         stereoAnaglyph: s.stereo,
     };
     if (s.mode === 'BLEND_MODE_ISO' && s.iso !== null) settings.isoValue = s.iso;
+    // The daemon applies it to the still that ends a motion; moving frames keep the interactive
+    // level (docs/PROTOCOL.md).
+    if (s.stillTarget) settings.targetError = { psnrDb: s.stillTarget };
     if (s.crop.some((x, i) => x !== (i < 3 ? 0 : 1))) settings.crop = [...s.crop];
     if (s.clip.on) settings.clipPlanes = [clipPlane(s, info)];
     if (s.highlight.on) {

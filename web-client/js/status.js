@@ -41,8 +41,16 @@ export function toast(text) {
 // What the status line says about a frame's quality. Interactive frames on a link too slow for
 // them come with a lower JPEG quality (and further down a smaller render) and the link the daemon
 // measured (FrameStats.linkMbit, docs/PROTOCOL.md); the still that follows is never reduced.
-function qualityText(kind, stats) {
+// A still of a view that asked for an accuracy (`target`, PSNR dB) says what the daemon's
+// calibration promises for it (FrameStats.estimatedPsnrDb, targetMet).
+function qualityText(kind, stats, target) {
     if (kind === 'refining') return 'refining (full-resolution first pass)';
+    if (kind === 'still' && target > 0) {
+        const est = Number(stats.estimatedPsnrDb ?? 0);
+        const promise = est > 0 ? ` (calibrated ≥ ${est.toFixed(1)} dB)` : '';
+        return stats.targetMet ? `still, ≥ ${target} dB${promise}`
+            : `still, ${target} dB not reachable: most accurate used${promise}`;
+    }
     const mbit = Number(stats.linkMbit ?? 0);
     if (kind !== 'interactive' || !(mbit > 0)) return kind;
     const q = stats.jpegQuality ? `, JPEG quality ${stats.jpegQuality}` : '';
@@ -175,12 +183,13 @@ export class StatusBar {
 
     // A 3-D frame arrived: `kind` 'interactive', 'refining' or 'still'; `stale`: the pane is marked
     // overdue (its badge stays so).
-    frame3d(header, latencyMs, bytes, kind, stale) {
+    // `target`: the still accuracy the view asked for (PSNR dB; 0: none).
+    frame3d(header, latencyMs, bytes, kind, stale, target = 0) {
         this.frameTimes.push(performance.now());
         const s = header.stats ?? {};
         const slowLink = kind === 'interactive' && Number(s.linkMbit ?? 0) > 0;
         if (!stale) this.setBadge(kind, slowLink ? 'interactive (slow link)' : undefined);
-        $('st-quality').textContent = qualityText(kind, s);
+        $('st-quality').textContent = qualityText(kind, s, target);
         $('st-size').textContent = `${header.width}×${header.height}, ${(bytes / 1024).toFixed(1)} KiB`;
         if (s.renderMs !== undefined) $('st-render').textContent = `${Number(s.renderMs).toFixed(0)} ms`;
         if (s.backend) $('st-backend').textContent = s.backend;
