@@ -80,16 +80,8 @@ ErrorEstimate EstimateError(Quality q, BlendMode mode, TfClass tf) {
     for (int pass = 0; pass < 2; ++pass) {
         const TfClass want = pass == 0 ? tf : TfClass::kSmooth;
         for (const Row& r : kTable) {
-            if (r.quality == q && r.mode == mode && r.tf == want) {
-                ErrorEstimate e;
-                e.p99_error = r.p99;
-                e.max_error = r.max;
-                e.mean_error = r.mean;
-                e.psnr_db = r.psnr;
-                e.ssim = r.ssim;
-                e.measured = true;
-                return e;
-            }
+            if (r.quality == q && r.mode == mode && r.tf == want)
+                return ErrorEstimate::Measured(r.p99, r.max, r.mean, r.psnr, r.ssim);
         }
         if (tf == TfClass::kSmooth) break;
     }

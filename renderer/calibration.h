@@ -37,6 +37,10 @@ struct ErrorEstimate {
     double ssim = 0;          // the lowest SSIM measured
     bool measured = false;    // false: no measurement for this combination (the values above
                               // are then the worst possible)
+    // A measured estimate (measured = true) from a calibration row's figures.
+    static ErrorEstimate Measured(double p99, double max, double mean, double psnr, double ssim) {
+        return {p99, max, mean, psnr, ssim, true};
+    }
 };
 
 // The worst measured figures for frames of quality `q` in `mode` with transfer functions of class

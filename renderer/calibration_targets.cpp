@@ -396,12 +396,7 @@ TargetSetting FromRow(const Row& r) {
     s.hardware_trilinear = r.hw;
     s.jpeg_quality = r.jpeg;
     s.relative_cost = r.cost;
-    s.error.p99_error = r.p99;
-    s.error.max_error = r.max;
-    s.error.mean_error = r.mean;
-    s.error.psnr_db = r.psnr;
-    s.error.ssim = r.ssim;
-    s.error.measured = true;
+    s.error = ErrorEstimate::Measured(r.p99, r.max, r.mean, r.psnr, r.ssim);
     return s;
 }
 
