@@ -25,24 +25,6 @@ double MaxDiff(const ImageF& a, const ImageF& b) {
     return m;
 }
 
-double PercentileError(const Image& a, const Image& b, double p) {
-    std::vector<std::uint64_t> hist(256, 0);
-    const std::size_t n = std::min(a.PixelCount(), b.PixelCount());
-    for (std::size_t i = 0; i < n; ++i) {
-        int m = 0;
-        for (int c = 0; c < 3; ++c)
-            m = std::max(m, std::abs(a.rgba[i * 4 + c] - b.rgba[i * 4 + c]));
-        ++hist[static_cast<std::size_t>(m)];
-    }
-    const double target = p * static_cast<double>(n);
-    double acc = 0;
-    for (int e = 0; e < 256; ++e) {
-        acc += static_cast<double>(hist[static_cast<std::size_t>(e)]);
-        if (acc >= target) return e;
-    }
-    return 255;
-}
-
 double SphereCheck(const Scene& s, const ImageF& f, const bench::Case& c) {
     const double R = c.sphere_radius_mm, sigma = c.sphere_sigma;
     const double px = 2 * s.camera.parallel_scale / s.height;

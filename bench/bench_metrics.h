@@ -17,9 +17,6 @@ double Median(const std::vector<double>& v);
 // Max |a - b| over R, G, B in 8-bit levels, unrounded.
 double MaxDiff(const ImageF& a, const ImageF& b);
 
-// Percentile of the per-pixel error max(|dR|, |dG|, |dB|) in 8-bit levels.
-double PercentileError(const Image& a, const Image& b, double p);
-
 // Max |alpha - closed form| of the sphere phantom's reference `f` of scene `s`, away from the rim.
 double SphereCheck(const Scene& s, const ImageF& f, const bench::Case& c);
 

@@ -14,7 +14,6 @@
 // It speaks the documented wire protocol only (JSON via Boost.JSON, "SLF1" binary frames); it links
 // neither the server library nor the protos, only the renderer library for its PNG/JPEG decoders
 // and bilinear resize. One thread, one io_context, every session async.
-#include <array>
 #include <boost/asio/connect.hpp>
 #include <boost/asio/ip/tcp.hpp>
 #include <boost/asio/steady_timer.hpp>
@@ -455,7 +454,8 @@ struct FrameImage {
 };
 
 // PSNR over R, G, B (8 bits, capped at kPsnrCapDb) and the 99th percentile (nearest rank) of each
-// pixel's max(|dR|, |dG|, |dB|).
+// pixel's max(|dR|, |dG|, |dB|) (surlens::PercentileError). Not CompareImages: its SSIM would
+// cost about a second per 1080p frame for every session.
 struct StillError {
     double psnr_db = 0;
     int p99_error = 0;
@@ -473,33 +473,17 @@ surlens::Image DecodeFrameImage(const FrameImage& f) {
 
 // Both images of the same size (alpha ignored).
 StillError CompareRgb(const surlens::Image& a, const surlens::Image& b) {
-    std::array<std::uint64_t, 256> worst_hist{};
     double squares = 0;
     const std::size_t n = a.PixelCount();
-    for (std::size_t i = 0; i < n; ++i) {
-        const std::uint8_t* p = a.rgba.data() + i * 4;
-        const std::uint8_t* q = b.rgba.data() + i * 4;
-        int worst = 0;
-        for (int c = 0; c < 3; ++c) {
-            const int d = std::abs(static_cast<int>(p[c]) - static_cast<int>(q[c]));
-            squares += static_cast<double>(d * d);
-            worst = std::max(worst, d);
-        }
-        worst_hist[static_cast<std::size_t>(worst)]++;
+    for (std::size_t i = 0; i < n * 4; ++i) {
+        if (i % 4 == 3) continue;  // alpha
+        const int d = static_cast<int>(a.rgba[i]) - static_cast<int>(b.rgba[i]);
+        squares += static_cast<double>(d * d);
     }
     StillError e;
     const double mse = squares / (3.0 * static_cast<double>(n));
     e.psnr_db = mse > 0 ? std::min(kPsnrCapDb, 10 * std::log10(255.0 * 255.0 / mse)) : kPsnrCapDb;
-    const auto rank =
-        static_cast<std::uint64_t>(std::max(1.0, std::ceil(0.99 * static_cast<double>(n))));
-    std::uint64_t seen = 0;
-    for (std::size_t v = 0; v < worst_hist.size(); ++v) {
-        seen += worst_hist[v];
-        if (seen >= rank) {
-            e.p99_error = static_cast<int>(v);
-            break;
-        }
-    }
+    e.p99_error = static_cast<int>(surlens::PercentileError(a, b, 0.99));
     return e;
 }
 

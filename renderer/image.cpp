@@ -727,4 +727,22 @@ ImageDiff CompareImagesF(const ImageF& a, const ImageF& b) {
     return Compare(a.width, a.height, row_rgb, true);
 }
 
+double PercentileError(const Image& a, const Image& b, double p) {
+    std::vector<std::uint64_t> hist(256, 0);
+    const std::size_t n = std::min(a.PixelCount(), b.PixelCount());
+    for (std::size_t i = 0; i < n; ++i) {
+        int m = 0;
+        for (int c = 0; c < 3; ++c)
+            m = std::max(m, std::abs(a.rgba[i * 4 + c] - b.rgba[i * 4 + c]));
+        ++hist[static_cast<std::size_t>(m)];
+    }
+    const double target = p * static_cast<double>(n);
+    double acc = 0;
+    for (int e = 0; e < 256; ++e) {
+        acc += static_cast<double>(hist[static_cast<std::size_t>(e)]);
+        if (acc >= target) return e;
+    }
+    return 255;
+}
+
 }  // namespace surlens

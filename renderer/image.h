@@ -116,4 +116,8 @@ ImageDiff CompareImages(const Image& a, const Image& b);
 // with kInvalidArgument.
 ImageDiff CompareImagesF(const ImageF& a, const ImageF& b);
 
+// Nearest-rank percentile (p in 0..1) of the per-pixel error max(|dR|, |dG|, |dB|) in 8-bit levels,
+// over the pixels both images have.
+double PercentileError(const Image& a, const Image& b, double p);
+
 }  // namespace surlens
