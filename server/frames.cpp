@@ -64,14 +64,12 @@ pb::Frame RenderSceneFrame(DaemonContext& core, const pb::Scene& scene, Quality 
         enc.jpeg_quality = std::min(enc.jpeg_quality, fit->max_jpeg_quality);
     }
     const auto entry = core.store.Find(scene.volume_id());
-    // An error target replaces the level's knobs, except where the link fit or a preview has
-    // chosen the resolution (the calibration is of full frames at their own resolution scale).
+    // An error target replaces the level's knobs (a streamed view's moving frames and previews
+    // come without one: ViewScheduler::Render).
     std::optional<TargetChoice> target;
     if (s.settings.target_error && entry) {
-        const bool fitted = fit && (fit->resolution_scale > 0 || enc.jpeg_quality < 85);
-        target = fitted || preview ? TargetChoice{}
-                                   : ApplyTargetError(&s, core.renderer->Kind(), entry->value_range,
-                                                      enc.png ? 0 : enc.jpeg_quality);
+        target = ApplyTargetError(&s, core.renderer->Kind(), entry->value_range,
+                                  enc.png ? 0 : enc.jpeg_quality);
     }
     RenderStats stats;
     const EncodedFrame ef = core.renderer->RenderEncoded(s, {enc.png, enc.jpeg_quality}, &stats);

@@ -297,18 +297,19 @@ void ViewScheduler::Render(ViewRequest request, Quality quality, bool preview,
         std::lock_guard<std::mutex> lock(mutex_);
         fit = FitLocked();
     }
-    // While the view moves, its frames keep the interactive level and the link fit: an error
-    // target (RenderSettings.target_error) governs the still that ends the motion.
-    std::optional<pb::Scene> moving;
-    if (request.scene && quality == Quality::kInteractive && !preview &&
+    // While the view moves, its frames keep the interactive level and the link fit, and a
+    // progressive still's first pass its interactive step: an error target
+    // (RenderSettings.target_error) governs the refined still that ends the motion.
+    std::optional<pb::Scene> untargeted;
+    if (request.scene && (quality == Quality::kInteractive || preview) &&
         request.scene->settings().has_target_error()) {
-        moving = *request.scene;
-        moving->mutable_settings()->clear_target_error();
+        untargeted = *request.scene;
+        untargeted->mutable_settings()->clear_target_error();
     }
     try {
         const CancelScope scope(cancel.get());
         frame = request.scene
-                    ? RenderSceneFrame(core_, moving ? *moving : *request.scene, quality,
+                    ? RenderSceneFrame(core_, untargeted ? *untargeted : *request.scene, quality,
                                        request.update_id, request.received, preview,
                                        fitted ? &fit : nullptr)
                     : RenderSliceFrame(core_, *request.slice, request.update_id, request.received);
