@@ -78,6 +78,17 @@ void AddSweeps(const bench::Case& c, bool quick, std::vector<Setting>* out) {
         out);
 }
 
+// The still level as the daemon uses it (PNG; `cuda`: hardware trilinear filtering).
+Setting StillLevel(bool cuda) {
+    Setting t;
+    t.knob = "level";
+    t.quality = Quality::kStill;
+    t.step_vox = t.et = t.res = 0;
+    t.hw_trilinear = cuda;
+    t.label = "still";
+    return t;
+}
+
 // The quality levels as the daemon uses them: interactive frames go out as JPEG 85.
 void AddLevels(const bench::Case& c, bool cuda, std::vector<Setting>* out) {
     Setting s;
@@ -88,12 +99,7 @@ void AddLevels(const bench::Case& c, bool cuda, std::vector<Setting>* out) {
     s.hw_trilinear = cuda;
     s.label = "interactive";
     out->push_back(s);
-    Setting t;
-    t.knob = "level";
-    t.quality = Quality::kStill;
-    t.step_vox = t.et = t.res = 0;
-    t.hw_trilinear = cuda;
-    t.label = "still";
+    const Setting t = StillLevel(cuda);
     out->push_back(t);
     // DVR: both levels with pre-integration forced off and on (auto picks it for sharp
     // TFs): the remedy against plain post-classification.
@@ -165,13 +171,7 @@ void AddGrid(const bench::Case& c, bool quick, std::vector<Setting>* out) {
 }  // namespace
 
 std::vector<Setting> TargetSettings(const bench::Case& c, TfClass tf, bool cuda) {
-    std::vector<Setting> out;
-    Setting still;
-    still.knob = "level";
-    still.step_vox = still.et = still.res = 0;
-    still.hw_trilinear = cuda;
-    still.label = "still";
-    out.push_back(still);
+    std::vector<Setting> out{StillLevel(cuda)};
     struct T {
         ErrorMetric metric;
         double value;
