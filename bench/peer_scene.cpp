@@ -69,7 +69,8 @@ int main(int argc, char** argv) {
     std::string volume_path = "data/mricron/ch2better.nii.gz";
     std::vector<double> sizes = {512, 1024}, steps = {1, 0.5, 0.25};
     int threads = 0, frames = 10;
-    double reference_step = 0.05;
+    double reference_step = 0.05, early_termination = 0;
+    Preintegration preintegration = Preintegration::kAuto;
     for (int i = 1; i + 1 < argc; i += 2) {
         const std::string k = argv[i];
         if (k == "--volume")
@@ -84,10 +85,15 @@ int main(int argc, char** argv) {
             frames = std::stoi(argv[i + 1]);
         else if (k == "--reference-step")
             reference_step = std::stod(argv[i + 1]);
+        else if (k == "--early-termination")
+            early_termination = std::stod(argv[i + 1]);
+        else if (k == "--preintegration" && ParsePreintegration(argv[i + 1], &preintegration))
+            continue;
         else {
             std::fprintf(stderr,
                          "usage: %s [--volume PATH] [--sizes 512,1024] [--steps 1,0.5,0.25] "
-                         "[--threads N] [--frames N]\n",
+                         "[--threads N] [--frames N] [--reference-step MM] [--early-termination A] "
+                         "[--preintegration auto|on|off]\n",
                          argv[0]);
             return 2;
         }
@@ -122,6 +128,8 @@ int main(int argc, char** argv) {
             for (double step : steps) {
                 Scene s = PeerScene(v, static_cast<int>(size));
                 s.settings.step_mm = step;
+                s.settings.early_termination = early_termination;
+                s.settings.preintegration = preintegration;
                 RenderStats st;
                 const Image warm = renderer.Render(s, &st);
                 const ImageDiff d = CompareImages(warm, reference);

@@ -281,6 +281,74 @@ SURLENS_HD SURLENS_INLINE bool SkipBlockAhead(const SkipGridView& g, V3<T> o, V3
     return true;
 }
 
+// SkipBlockAhead for predicates that can hold only in invisible blocks (composite, isosurface):
+// a visible block, once found, is not looked up again for the samples before it ends. Sample k
+// is looked up only from *visible_until on (the ray's first sample past the last visible block
+// found; 0 at the start of a ray).
+template <typename T, class Pred>
+SURLENS_HD SURLENS_INLINE bool SkipInvisibleAhead(const SkipGridView& g, V3<T> o, V3<T> d, V3<T> p,
+                                                  T t0, T step, T jitter, int count,
+                                                  Pred skip_block, int* k, std::uint32_t* skipped,
+                                                  int* visible_until) {
+    if (*k < *visible_until) return false;
+    int bx, by, bz;
+    const int b = SkipBlock(g, p, &bx, &by, &bz);
+    if (g.visible[b]) {
+        const T te = BlockExit(g, o, d, bx, by, bz);
+        *visible_until = static_cast<int>(Ceil((te - t0) / step - jitter));
+        return false;
+    }
+    if (!skip_block(b)) return false;
+    // Walk the blocks the ray crosses (3-D DDA) while skip_block holds; the run ends where the
+    // last of them is left (exactly as BlockExit computes it), or with the ray where it leaves
+    // the grid.
+    const T bs = static_cast<T>(g.block);
+    const T oo[3] = {o.x, o.y, o.z}, dd[3] = {d.x, d.y, d.z};
+    const int n[3] = {g.bx, g.by, g.bz};
+    int c[3] = {bx, by, bz}, dir[3] = {0, 0, 0};
+    T tmax[3] = {T(1e30), T(1e30), T(1e30)}, tdelta[3] = {T(1e30), T(1e30), T(1e30)};
+    for (int a = 0; a < 3; ++a) {
+        if (dd[a] > T(1e-12)) {
+            dir[a] = 1;
+            tmax[a] = (static_cast<T>(c[a] + 1) * bs - oo[a]) / dd[a];
+            tdelta[a] = bs / dd[a];
+        } else if (dd[a] < T(-1e-12)) {
+            dir[a] = -1;
+            tmax[a] = (static_cast<T>(c[a]) * bs - oo[a]) / dd[a];
+            tdelta[a] = -bs / dd[a];
+        }
+    }
+    int last[3] = {c[0], c[1], c[2]};
+    bool leaves = false;
+    for (;;) {
+        const int a =
+            tmax[0] <= tmax[1] ? (tmax[0] <= tmax[2] ? 0 : 2) : (tmax[1] <= tmax[2] ? 1 : 2);
+        if (dir[a] == 0) {
+            leaves = true;  // parallel to every axis left: cannot happen for a real ray
+            break;
+        }
+        c[a] += dir[a];
+        if (c[a] < 0 || c[a] >= n[a]) {
+            leaves = true;
+            break;
+        }
+        if (!skip_block(c[0] + g.bx * (c[1] + g.by * c[2]))) break;
+        last[0] = c[0];
+        last[1] = c[1];
+        last[2] = c[2];
+        tmax[a] += tdelta[a];
+    }
+    int nk = count;
+    if (!leaves) {
+        const T te = BlockExit(g, o, d, last[0], last[1], last[2]);
+        const int next = static_cast<int>(Ceil((te - t0) / step - jitter));
+        nk = next > *k + 1 ? next : *k + 1;
+    }
+    *skipped += static_cast<std::uint32_t>(Min(nk, count) - *k);
+    *k = nk - 1;
+    return true;
+}
+
 // ---- pre-integrated classification (composite) -------------------------------------------------
 //
 // Between two samples the value is taken to vary linearly, and the TF (extinction
@@ -432,6 +500,13 @@ struct RaySpan {
                                              std::uint32_t* skipped) const {
         return SkipBlockAhead(g, o, d, p, t0, step, jitter, count, pred, k, skipped);
     }
+    // The same for predicates that hold only in invisible blocks (see SkipInvisibleAhead).
+    template <class Pred>
+    SURLENS_HD SURLENS_INLINE bool SkipInvisible(const SkipGridView& g, V3<T> p, Pred pred, int* k,
+                                                 std::uint32_t* skipped, int* visible_until) const {
+        return SkipInvisibleAhead(g, o, d, p, t0, step, jitter, count, pred, k, skipped,
+                                  visible_until);
+    }
 };
 
 // Emission-absorption with pre-integrated segments. Sample k closes the segment from sample k-1
@@ -463,6 +538,7 @@ SURLENS_HD SURLENS_INLINE void MarchPreintegrated(const FrameParams<T>& P, const
     // is invisible and the segment adds nothing. The segment out of a skipped run is
     // integrated from the sample before it, taken again.
     bool have_prev = false, prev_nan = false, prev_invisible = false, done = false;
+    int visible_until = 0;
     for (int k = 0; k < count && !done; ++k) {
         const T t = r.At(k);
         const V3<T> p = o + d * t;
@@ -472,7 +548,7 @@ SURLENS_HD SURLENS_INLINE void MarchPreintegrated(const FrameParams<T>& P, const
                 here_invisible = !P.skip.visible[b];
                 return here_invisible && (!have_prev || prev_invisible);
             };
-            if (r.SkipAhead(P.skip, p, skip_here, &k, &out->skipped)) {
+            if (r.SkipInvisible(P.skip, p, skip_here, &k, &out->skipped, &visible_until)) {
                 have_prev = false;
                 continue;
             }
@@ -553,10 +629,12 @@ SURLENS_HD SURLENS_INLINE void MarchComposite(const FrameParams<T>& P, const S& 
     const auto invisible = [&P](int b) { return !P.skip.visible[b]; };
     V3<T> acc{T(0), T(0), T(0)};
     T alpha = T(0);
+    int visible_until = 0;
     for (int k = 0; k < r.count; ++k) {
         const T t = r.At(k);
         const V3<T> p = r.o + r.d * t;
-        if (r.skipping && r.SkipAhead(P.skip, p, invisible, &k, &out->skipped)) continue;
+        if (r.skipping && r.SkipInvisible(P.skip, p, invisible, &k, &out->skipped, &visible_until))
+            continue;
         const T s = vol.Sample(p);
         ++out->samples;
         if (!(s == s)) continue;  // NaN voxels are transparent
@@ -607,10 +685,12 @@ SURLENS_HD SURLENS_INLINE void MarchIso(const FrameParams<T>& P, const S& vol, c
     const T step = r.step;
     T prev = T(0);
     bool have_prev = false;
+    int visible_until = 0;
     for (int k = 0; k < r.count; ++k) {
         const T t = r.At(k);
         const V3<T> p = o + d * t;
-        if (r.skipping && r.SkipAhead(P.skip, p, invisible, &k, &out->skipped)) {
+        if (r.skipping &&
+            r.SkipInvisible(P.skip, p, invisible, &k, &out->skipped, &visible_until)) {
             have_prev = false;
             continue;
         }
