@@ -187,13 +187,26 @@ SURLENS_HD SURLENS_INLINE T PowSpecular(T x, T p) {
     return Pow(x, p);
 }
 
+// A ray's lighting directions (unit vectors, world space).
+template <typename T>
+struct RayLight {
+    V3<T> to_light, to_eye;
+    V3<T> half;  // Normalize(to_light + to_eye), once per ray
+};
+
+template <typename T>
+SURLENS_HD SURLENS_INLINE RayLight<T> MakeRayLight(V3<T> to_light, V3<T> to_eye) {
+    return {to_light, to_eye, Normalize(to_light + to_eye)};
+}
+
 // Blinn-Phong with a headlight, two-sided: colour * (ka + kd N.L) + ks (N.H)^p.
 // Returns the unshaded colour where |gradient| <= flat (no direction worth shading: near-flat
 // noise; FrameParams.flat_gradient) or where it is not finite, and fades the shading in between
 // flat and 2 flat so that no edge appears where the gradient crosses the threshold.
 template <typename T>
-SURLENS_HD SURLENS_INLINE V3<T> Shade(V3<T> colour, V3<T> grad, V3<T> to_light, V3<T> to_eye,
+SURLENS_HD SURLENS_INLINE V3<T> Shade(V3<T> colour, V3<T> grad, const RayLight<T>& light,
                                       const Material<T>& m, T flat) {
+    const V3<T> to_light = light.to_light, to_eye = light.to_eye;
     T len = Length(grad), unit = len;
     if (!IsFinite(len) || len < T(1e-18)) {
         // |g|^2 overflowed (values beyond ~1e19 in float) or underflowed: scale by the largest
@@ -211,8 +224,7 @@ SURLENS_HD SURLENS_INLINE V3<T> Shade(V3<T> colour, V3<T> grad, V3<T> to_light, 
     const T diffuse = ndl > T(0) ? ndl : T(0);
     T spec = T(0);
     if (ndl > T(0) && m.specular > T(0)) {
-        const V3<T> hv = Normalize(to_light + to_eye);
-        const T ndh = Dot(n, hv);
+        const T ndh = Dot(n, light.half);
         if (ndh > T(0)) spec = m.specular * PowSpecular(ndh, m.power);
     }
     T k = m.ambient + m.diffuse * diffuse;
@@ -492,7 +504,7 @@ struct RaySpan {
     T t0, t1, step, jitter;
     int count;
     bool skipping;  // the empty-space grid is on
-    V3<T> to_eye, to_light;
+    RayLight<T> light;
     SURLENS_HD SURLENS_INLINE T At(int k) const { return t0 + (static_cast<T>(k) + jitter) * step; }
     // Skips ahead past blocks for which `pred` holds (see SkipBlockAhead).
     template <class Pred>
@@ -609,7 +621,7 @@ SURLENS_HD SURLENS_INLINE void MarchPreintegrated(const FrameParams<T>& P, const
             if (P.label_mode == kLabelsOverlay) rgb = OverlayLabel(P, labels, at, rgb);
             if (P.shade) {
                 if (!P.grad_opacity.a) g = Gradient(vol, P.geom.world_to_index, at);
-                rgb = Shade(rgb, g, r.to_light, r.to_eye, P.material, P.flat_gradient);
+                rgb = Shade(rgb, g, r.light, P.material, P.flat_gradient);
             }
             const T w = (T(1) - alpha) * as;
             acc = acc + rgb * w;
@@ -650,7 +662,7 @@ SURLENS_HD SURLENS_INLINE void MarchComposite(const FrameParams<T>& P, const S& 
                 a *= IsFinite(gm) ? LookupGradOpacity(P.grad_opacity, gm) : T(0);
                 if (!(a > T(0))) continue;
             }
-            if (P.shade) rgb = Shade(rgb, g, r.to_light, r.to_eye, P.material, P.flat_gradient);
+            if (P.shade) rgb = Shade(rgb, g, r.light, P.material, P.flat_gradient);
         }
         // Each sample stands for the segment around it; the first and last segments reach
         // the entry and exit points, so a constant medium integrates exactly at any step.
@@ -723,8 +735,8 @@ SURLENS_HD SURLENS_INLINE void MarchIso(const FrameParams<T>& P, const S& vol, c
             const V4<T> c = LookupTf(P.tf, P.iso_value);
             V3<T> rgb{c.x, c.y, c.z};
             if (P.shade)
-                rgb = Shade(rgb, Gradient(vol, P.geom.world_to_index, ph), r.to_light, r.to_eye,
-                            P.material, P.flat_gradient);
+                rgb = Shade(rgb, Gradient(vol, P.geom.world_to_index, ph), r.light, P.material,
+                            P.flat_gradient);
             out->rgba = {rgb.x, rgb.y, rgb.z, T(1)};
             out->depth = (ta + tb) * T(0.5);
             return;
@@ -812,8 +824,7 @@ SURLENS_HD RayResult<T> MarchRay(const FrameParams<T>& P, const S& vol, const L&
         r.count = static_cast<int>(Floor(span)) + 1;
     }
     r.skipping = P.skip.visible != nullptr;
-    r.to_eye = -rd;
-    r.to_light = -P.camera.forward;  // headlight
+    r.light = MakeRayLight(-P.camera.forward, -rd);  // headlight
 
     switch (P.blend) {
         case kBlendComposite:
