@@ -57,6 +57,27 @@ struct GridSampler {
         const int j = Min(static_cast<int>(y), Max(ny - 2, 0));
         const int k = Min(static_cast<int>(z), Max(nz - 2, 0));
         const T fx = x - static_cast<T>(i), fy = y - static_cast<T>(j), fz = z - static_cast<T>(k);
+        const T wx[2] = {T(1) - fx, fx}, wy[2] = {T(1) - fy, fy}, wz[2] = {T(1) - fz, fz};
+        if (i >= 1 && j >= 1 && k >= 1 && i + 2 < nx && j + 2 < ny && k + 2 < nz) {
+            // Inside: no clamping, fixed strides from the cell's first voxel.
+            const std::int64_t sy = nx, sz = static_cast<std::int64_t>(nx) * ny;
+            const S* c0 = data + i + sy * j + sz * k;
+            V3<T> g{T(0), T(0), T(0)};
+            for (int c = 0; c < 2; ++c) {
+                for (int b = 0; b < 2; ++b) {
+                    const S* row = c0 + sy * b + sz * c;
+                    const T wyz = wy[b] * wz[c];
+                    for (int a = 0; a < 2; ++a) {
+                        const S* e = row + a;
+                        const T w = wx[a] * wyz;
+                        g.x += w * (static_cast<T>(e[1]) - static_cast<T>(e[-1]));
+                        g.y += w * (static_cast<T>(e[sy]) - static_cast<T>(e[-sy]));
+                        g.z += w * (static_cast<T>(e[sz]) - static_cast<T>(e[-sz]));
+                    }
+                }
+            }
+            return g * T(0.5);
+        }
         // Clamped coordinates -1, 0, +1, +2 around the cell on each axis.
         const int xs[4] = {Max(i - 1, 0), i, Min(i + 1, nx - 1), Min(i + 2, nx - 1)};
         const int ys[4] = {Max(j - 1, 0), j, Min(j + 1, ny - 1), Min(j + 2, ny - 1)};
@@ -65,7 +86,6 @@ struct GridSampler {
         auto at = [&](int a, int b, int c) {
             return static_cast<T>(data[xs[a] + sy * ys[b] + sz * zs[c]]);
         };
-        const T wx[2] = {T(1) - fx, fx}, wy[2] = {T(1) - fy, fy}, wz[2] = {T(1) - fz, fz};
         V3<T> g{T(0), T(0), T(0)};
         for (int c = 0; c < 2; ++c) {
             for (int b = 0; b < 2; ++b) {
