@@ -302,6 +302,12 @@ SURLENS_HD SURLENS_INLINE bool SkipInvisibleAhead(const SkipGridView& g, V3<T> o
                                                   T t0, T step, T jitter, int count,
                                                   Pred skip_block, int* k, std::uint32_t* skipped,
                                                   int* visible_until) {
+#if defined(__CUDA_ARCH__)
+    // On the GPU the walk costs more than it saves (its state and loop slowed shaded 512^3 frames
+    // by about a quarter on an H200; docs/BENCHMARKS.md): one block per call there.
+    (void)visible_until;
+    return SkipBlockAhead(g, o, d, p, t0, step, jitter, count, skip_block, k, skipped);
+#else
     if (*k < *visible_until) return false;
     int bx, by, bz;
     const int b = SkipBlock(g, p, &bx, &by, &bz);
@@ -359,6 +365,7 @@ SURLENS_HD SURLENS_INLINE bool SkipInvisibleAhead(const SkipGridView& g, V3<T> o
     *skipped += static_cast<std::uint32_t>(Min(nk, count) - *k);
     *k = nk - 1;
     return true;
+#endif
 }
 
 // ---- pre-integrated classification (composite) -------------------------------------------------
