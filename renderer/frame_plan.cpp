@@ -1,8 +1,11 @@
 #include "renderer/frame_plan.h"
 
 #include <algorithm>
+#include <atomic>
 #include <cmath>
 #include <limits>
+#include <system_error>
+#include <thread>
 #include <type_traits>
 
 #include "renderer/calibration.h"
@@ -12,48 +15,46 @@ namespace surlens {
 
 namespace {
 
-// One linear pass over the voxels: each row segment updates the blocks whose support holds it
-// (block b covers voxels [b*B, (b+1)*B] on each axis, so a boundary voxel belongs to two blocks).
-// Non-finite voxels are left out (they are transparent).
+// Each row segment updates the blocks whose support holds it (block b covers voxels [b*B,
+// (b+1)*B] on each axis, so a boundary voxel belongs to two blocks). The layers of blocks along z
+// are independent (a boundary slice is read once for each of its two layers) and run on all
+// cores: a 2 GiB volume's grid took a second on one. Non-finite voxels are left out (they are
+// transparent).
 template <typename S>
 void BlockMinMax(const Volume& v, BlockGrid* g) {
     const S* p = v.As<S>();
     const std::int64_t nx = v.dims[0], ny = v.dims[1], nz = v.dims[2];
     const int B = g->block;
-    std::vector<float> lo(static_cast<std::size_t>(g->bx) * g->by * g->bz,
-                          std::numeric_limits<float>::infinity());
+    const std::size_t layer = static_cast<std::size_t>(g->bx) * g->by;
+    std::vector<float> lo(layer * g->bz, std::numeric_limits<float>::infinity());
     std::vector<float> hi(lo.size(), -std::numeric_limits<float>::infinity());
-    std::vector<float> row_lo(static_cast<std::size_t>(g->bx)),
-        row_hi(static_cast<std::size_t>(g->bx));
-    for (std::int64_t k = 0; k < nz; ++k) {
-        for (std::int64_t j = 0; j < ny; ++j) {
-            const S* row = p + nx * (j + ny * k);
-            for (int bx = 0; bx < g->bx; ++bx) {
-                const std::int64_t i0 = static_cast<std::int64_t>(bx) * B;
-                const std::int64_t i1 = std::min<std::int64_t>(i0 + B, nx - 1);
-                float mn = std::numeric_limits<float>::infinity(), mx = -mn;
-                for (std::int64_t i = i0; i <= i1; ++i) {
-                    const float x = static_cast<float>(row[i]);
-                    if constexpr (std::is_floating_point_v<S>) {
-                        if (!std::isfinite(x)) continue;
+    const auto one_layer = [&](int bk, std::vector<float>& row_lo, std::vector<float>& row_hi) {
+        const std::int64_t k0 = static_cast<std::int64_t>(bk) * B;
+        const std::int64_t k1 = std::min<std::int64_t>(k0 + B, nz - 1);
+        for (std::int64_t k = k0; k <= k1; ++k) {
+            for (std::int64_t j = 0; j < ny; ++j) {
+                const S* row = p + nx * (j + ny * k);
+                for (int bx = 0; bx < g->bx; ++bx) {
+                    const std::int64_t i0 = static_cast<std::int64_t>(bx) * B;
+                    const std::int64_t i1 = std::min<std::int64_t>(i0 + B, nx - 1);
+                    float mn = std::numeric_limits<float>::infinity(), mx = -mn;
+                    for (std::int64_t i = i0; i <= i1; ++i) {
+                        const float x = static_cast<float>(row[i]);
+                        if constexpr (std::is_floating_point_v<S>) {
+                            if (!std::isfinite(x)) continue;
+                        }
+                        mn = x < mn ? x : mn;
+                        mx = x > mx ? x : mx;
                     }
-                    mn = x < mn ? x : mn;
-                    mx = x > mx ? x : mx;
+                    row_lo[static_cast<std::size_t>(bx)] = mn;
+                    row_hi[static_cast<std::size_t>(bx)] = mx;
                 }
-                row_lo[static_cast<std::size_t>(bx)] = mn;
-                row_hi[static_cast<std::size_t>(bx)] = mx;
-            }
-            // Blocks along j and k whose support holds this row.
-            const int bj1 = std::min(static_cast<int>(j / B), g->by - 1);
-            const int bj0 = (j % B == 0 && j > 0) ? bj1 - 1 : bj1;
-            const int bk1 = std::min(static_cast<int>(k / B), g->bz - 1);
-            const int bk0 = (k % B == 0 && k > 0) ? bk1 - 1 : bk1;
-            for (int bk = std::max(bk0, 0); bk <= bk1; ++bk) {
+                // Blocks along j whose support holds this row.
+                const int bj1 = std::min(static_cast<int>(j / B), g->by - 1);
+                const int bj0 = (j % B == 0 && j > 0) ? bj1 - 1 : bj1;
                 for (int bj = std::max(bj0, 0); bj <= bj1; ++bj) {
-                    float* l = lo.data() + static_cast<std::size_t>(g->bx) *
-                                               (bj + static_cast<std::size_t>(g->by) * bk);
-                    float* h = hi.data() + static_cast<std::size_t>(g->bx) *
-                                               (bj + static_cast<std::size_t>(g->by) * bk);
+                    float* l = lo.data() + layer * bk + static_cast<std::size_t>(g->bx) * bj;
+                    float* h = hi.data() + layer * bk + static_cast<std::size_t>(g->bx) * bj;
                     for (int bx = 0; bx < g->bx; ++bx) {
                         l[bx] = std::min(l[bx], row_lo[static_cast<std::size_t>(bx)]);
                         h[bx] = std::max(h[bx], row_hi[static_cast<std::size_t>(bx)]);
@@ -61,7 +62,28 @@ void BlockMinMax(const Volume& v, BlockGrid* g) {
                 }
             }
         }
+    };
+    std::atomic<int> next{0};
+    const auto worker = [&] {
+        std::vector<float> row_lo(static_cast<std::size_t>(g->bx)),
+            row_hi(static_cast<std::size_t>(g->bx));
+        for (int bk = next++; bk < g->bz; bk = next++) one_layer(bk, row_lo, row_hi);
+    };
+    // Small volumes on this thread; otherwise every core, at least a few layers each.
+    const int threads = static_cast<int>(std::min<std::int64_t>(
+        {static_cast<std::int64_t>(std::max(1u, std::thread::hardware_concurrency())),
+         std::max<std::int64_t>(1, g->bz / 4),
+         static_cast<std::int64_t>(v.VoxelCount() >> 22) + 1}));
+    std::vector<std::thread> pool;
+    for (int t = 1; t < threads; ++t) {
+        try {
+            pool.emplace_back(worker);
+        } catch (const std::system_error&) {
+            break;  // no thread to be had: the ones started (and this one) do all the layers
+        }
     }
+    worker();
+    for (std::thread& t : pool) t.join();
     g->finite_min = std::numeric_limits<double>::infinity();
     g->finite_max = -std::numeric_limits<double>::infinity();
     for (std::size_t b = 0; b < lo.size(); ++b) {
