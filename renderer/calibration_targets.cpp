@@ -43,7 +43,8 @@ constexpr BlendMode kComposite = BlendMode::kComposite, kMip = BlendMode::kMip,
 constexpr TfClass kSmooth = TfClass::kSmooth, kSharp = TfClass::kSharp;
 
 constexpr const char* kCpuSource =
-    "surlens-bench --quick --size 512 (CPU backend, 2 threads, AMD EPYC, 2026-12-22), "
+    "surlens-bench --quick --size 512 (CPU backend, 2 threads, AMD EPYC, 2026-12-22, after the "
+    "DDA walk), "
     "bench/target_table.py";
 constexpr const char* kCudaSource =
     "surlens-bench --backend cuda --size 512 (NVIDIA H100 80GB HBM3, 2026-12-12; "
@@ -51,7 +52,7 @@ constexpr const char* kCudaSource =
 
 // clang-format off
 constexpr Margin kMargins[] = {
-    // CPU: surlens-bench --quick --size 512, 2 threads, 2026-12-22
+    // CPU: surlens-bench --quick --size 512, 2 threads, 2026-12-22, after the DDA walk
     // margins (leave-one-out): {backend, mode, PSNR dB, p99 factor}
     {kCpu, kAverage, 9.37, 2.83},  // one case: the largest of any mode
     {kCpu, kComposite, 9.37, 2.83},
@@ -68,135 +69,140 @@ constexpr Margin kMargins[] = {
 };
 
 constexpr Row kRows[] = {
-    // settings: CPU: surlens-bench --quick --size 512, 2 threads, 2026-12-22
+    // settings: CPU: surlens-bench --quick --size 512, 2 threads, 2026-12-22, after the DDA walk
     // average, smooth, PNG: colin1mm
-    {kCpu, kAverage, kSmooth, 0, 2, 0.95, 0.5, false, false, 0.049, 41.54, 6, 191, 0.542, 0.9949},
-    {kCpu, kAverage, kSmooth, 0, 2, 0.99, 1, false, false, 0.074, 44.64, 5, 85, 0.506, 0.9933},
-    {kCpu, kAverage, kSmooth, 0, 2, 0.95, 0.75, false, false, 0.102, 43.11, 4, 174, 0.414, 0.9959},
-    {kCpu, kAverage, kSmooth, 0, 1, 0.99, 1, false, false, 0.133, 50.16, 3, 45, 0.252, 0.9979},
-    {kCpu, kAverage, kSmooth, 0, 0.5, 0.99, 1, false, false, 0.257, 55.28, 1, 18, 0.125, 0.9992},
-    {kCpu, kAverage, kSmooth, 0, 0.25, 0.99, 1, false, false, 0.495, 59.31, 1, 10, 0.064, 0.9996},
-    {kCpu, kAverage, kSmooth, 0, 0.125, 0.99, 1, false, false, 0.990, 62.44, 1, 4, 0.035, 0.9998},
+    {kCpu, kAverage, kSmooth, 0, 2, 0.95, 0.5, false, false, 0.046, 41.54, 6, 191, 0.542, 0.9949},
+    {kCpu, kAverage, kSmooth, 0, 1, 0.95, 0.5, false, false, 0.076, 42.39, 5, 191, 0.437, 0.9965},
+    {kCpu, kAverage, kSmooth, 0, 2, 0.95, 0.75, false, false, 0.090, 43.11, 4, 174, 0.414, 0.9959},
+    {kCpu, kAverage, kSmooth, 0, 2, 0.99, 1, false, false, 0.150, 44.64, 5, 85, 0.506, 0.9933},
+    {kCpu, kAverage, kSmooth, 0, 1, 0.95, 0.75, false, false, 0.158, 44.38, 3, 174, 0.274, 0.9979},
+    {kCpu, kAverage, kSmooth, 0, 1, 0.99, 1, false, false, 0.266, 50.16, 3, 45, 0.252, 0.9979},
+    {kCpu, kAverage, kSmooth, 0, 0.5, 0.99, 0.75, false, false, 0.305, 44.75, 2, 174, 0.221, 0.9984},
+    {kCpu, kAverage, kSmooth, 0, 0.5, 0.99, 1, false, false, 0.512, 55.28, 1, 18, 0.125, 0.9992},
+    {kCpu, kAverage, kSmooth, 0, 0.25, 0.99, 1, false, false, 0.996, 59.31, 1, 10, 0.064, 0.9996},
+    {kCpu, kAverage, kSmooth, 0, 0.125, 0.99, 1, false, false, 1.969, 62.44, 1, 4, 0.035, 0.9998},
     // average, smooth, JPEG 50: colin1mm
-    {kCpu, kAverage, kSmooth, 50, 0.5, 0.99, 1, false, false, 0.254, 45.16, 5, 66, 0.617, 0.9908},
+    {kCpu, kAverage, kSmooth, 50, 0.5, 0.99, 1, false, false, 0.506, 45.16, 5, 66, 0.617, 0.9908},
     // average, smooth, JPEG 75: colin1mm
-    {kCpu, kAverage, kSmooth, 75, 0.5, 0.99, 1, false, false, 0.255, 48.44, 3, 32, 0.412, 0.9952},
+    {kCpu, kAverage, kSmooth, 75, 0.5, 0.99, 1, false, false, 0.506, 48.44, 3, 32, 0.412, 0.9952},
     // average, smooth, JPEG 85: colin1mm
-    {kCpu, kAverage, kSmooth, 85, 2, 0.95, 0.5, false, false, 0.042, 41.33, 6, 194, 0.610, 0.9932},
-    {kCpu, kAverage, kSmooth, 85, 1, 0.99, 0.5, false, false, 0.079, 42.10, 5, 194, 0.526, 0.9947},
-    {kCpu, kAverage, kSmooth, 85, 0.5, 0.95, 0.5, false, false, 0.141, 42.25, 5, 194, 0.506, 0.9949},
+    {kCpu, kAverage, kSmooth, 85, 2, 0.95, 0.5, false, false, 0.040, 41.33, 6, 194, 0.610, 0.9932},
+    {kCpu, kAverage, kSmooth, 85, 1, 0.99, 0.5, false, false, 0.074, 42.10, 5, 194, 0.526, 0.9947},
+    {kCpu, kAverage, kSmooth, 85, 0.5, 0.95, 0.5, false, false, 0.131, 42.25, 5, 194, 0.506, 0.9949},
     {kCpu, kAverage, kSmooth, 85, 1, 0.95, 0.75, false, false, 0.151, 43.79, 3, 177, 0.395, 0.9961},
-    {kCpu, kAverage, kSmooth, 85, 0.5, 0.99, 1, false, false, 0.254, 50.60, 3, 22, 0.312, 0.9970},
+    {kCpu, kAverage, kSmooth, 85, 0.5, 0.99, 1, false, false, 0.506, 50.60, 3, 22, 0.312, 0.9970},
     // average, smooth, JPEG 95: colin1mm
-    {kCpu, kAverage, kSmooth, 95, 0.5, 0.99, 1, false, false, 0.254, 52.59, 2, 19, 0.229, 0.9982},
+    {kCpu, kAverage, kSmooth, 95, 0.5, 0.99, 1, false, false, 0.506, 52.59, 2, 19, 0.229, 0.9982},
     // dvr, sharp, PNG: ct-soft
-    {kCpu, kComposite, kSharp, 0, 1, 0.95, 0.5, true, false, 0.228, 31.45, 16, 206, 2.793, 0.9435},
-    {kCpu, kComposite, kSharp, 0, 0.5, 0.99, 0.5, true, false, 0.421, 34.32, 12, 200, 1.273, 0.9617},
-    {kCpu, kComposite, kSharp, 0, 0.5, 0.95, 1, true, false, 0.647, 37.18, 9, 148, 1.841, 0.9833},
-    {kCpu, kComposite, kSharp, 0, 0.5, 0.99, 1, true, false, 0.678, 41.05, 5, 145, 0.617, 0.9885},
-    {kCpu, kComposite, kSharp, 0, 0.25, 0.99, 1, true, false, 0.968, 47.61, 3, 76, 0.360, 0.9962},
-    {kCpu, kComposite, kSharp, 0, 0.25, 0.999, 1, true, false, 1.002, 48.36, 2, 76, 0.261, 0.9964},
-    {kCpu, kComposite, kSharp, 0, 0.125, 0.99, 1, true, false, 1.520, 51.29, 2, 28, 0.315, 0.9977},
+    {kCpu, kComposite, kSharp, 0, 2, 0.95, 0.5, true, false, 0.158, 26.21, 42, 210, 4.741, 0.9110},
+    {kCpu, kComposite, kSharp, 0, 1, 0.95, 0.5, true, false, 0.162, 31.45, 16, 206, 2.793, 0.9435},
+    {kCpu, kComposite, kSharp, 0, 0.5, 0.99, 0.5, true, false, 0.203, 34.32, 12, 200, 1.273, 0.9617},
+    {kCpu, kComposite, kSharp, 0, 0.5, 0.99, 0.75, true, false, 0.397, 37.15, 7, 170, 0.956, 0.9765},
+    {kCpu, kComposite, kSharp, 0, 0.5, 0.95, 1, true, false, 0.630, 37.18, 9, 148, 1.841, 0.9833},
+    {kCpu, kComposite, kSharp, 0, 0.5, 0.99, 1, true, false, 0.656, 41.05, 5, 145, 0.617, 0.9885},
+    {kCpu, kComposite, kSharp, 0, 0.5, 0.999, 1, true, false, 0.698, 41.45, 4, 144, 0.470, 0.9889},
+    {kCpu, kComposite, kSharp, 0, 0.25, 0.99, 1, true, false, 0.942, 47.61, 3, 76, 0.360, 0.9962},
+    {kCpu, kComposite, kSharp, 0, 0.25, 0.999, 1, true, false, 1.000, 48.36, 2, 76, 0.261, 0.9964},
+    {kCpu, kComposite, kSharp, 0, 0.125, 0.99, 1, true, false, 1.544, 51.29, 2, 28, 0.315, 0.9977},
     // dvr, sharp, JPEG 50: ct-soft
-    {kCpu, kComposite, kSharp, 50, 0.5, 0.99, 1, true, false, 0.653, 38.60, 9, 134, 1.167, 0.9597},
+    {kCpu, kComposite, kSharp, 50, 0.5, 0.99, 1, true, false, 0.627, 38.60, 9, 134, 1.167, 0.9597},
     // dvr, sharp, JPEG 75: ct-soft
-    {kCpu, kComposite, kSharp, 75, 0.5, 0.99, 1, true, false, 0.652, 39.63, 7, 156, 0.998, 0.9701},
+    {kCpu, kComposite, kSharp, 75, 0.5, 0.99, 1, true, false, 0.627, 39.63, 7, 156, 0.998, 0.9701},
     // dvr, sharp, JPEG 85: ct-soft
-    {kCpu, kComposite, kSharp, 85, 1, 0.99, 0.5, false, false, 0.101, 10.75, 198, 234, 43.758, 0.5657},
-    {kCpu, kComposite, kSharp, 85, 2, 0.95, 0.5, true, false, 0.260, 26.20, 42, 215, 4.761, 0.9085},
-    {kCpu, kComposite, kSharp, 85, 1, 0.99, 0.5, true, false, 0.289, 32.39, 16, 202, 1.859, 0.9446},
-    {kCpu, kComposite, kSharp, 85, 0.5, 0.95, 0.5, true, false, 0.338, 33.07, 13, 198, 2.245, 0.9531},
-    {kCpu, kComposite, kSharp, 85, 0.5, 0.99, 1, true, false, 0.653, 40.02, 6, 146, 0.903, 0.9758},
+    {kCpu, kComposite, kSharp, 85, 1, 0.99, 0.5, false, false, 0.086, 10.75, 198, 234, 43.758, 0.5657},
+    {kCpu, kComposite, kSharp, 85, 2, 0.95, 0.5, true, false, 0.130, 26.20, 42, 215, 4.761, 0.9085},
+    {kCpu, kComposite, kSharp, 85, 1, 0.99, 0.5, true, false, 0.146, 32.39, 16, 202, 1.859, 0.9446},
+    {kCpu, kComposite, kSharp, 85, 0.5, 0.95, 0.5, true, false, 0.167, 33.07, 13, 198, 2.245, 0.9531},
+    {kCpu, kComposite, kSharp, 85, 0.5, 0.99, 1, true, false, 0.627, 40.02, 6, 146, 0.903, 0.9758},
     // dvr, sharp, JPEG 95: ct-soft
-    {kCpu, kComposite, kSharp, 95, 0.5, 0.99, 1, true, false, 0.655, 40.61, 5, 151, 0.769, 0.9826},
+    {kCpu, kComposite, kSharp, 95, 0.5, 0.99, 1, true, false, 0.630, 40.61, 5, 151, 0.769, 0.9826},
     // dvr, smooth, PNG: big512, colin05mm, colin1mm, ct-bone, sphere, vessel
-    {kCpu, kComposite, kSmooth, 0, 2, 0.95, 0.5, false, false, 0.083, 29.13, 46, 164, 3.966, 0.8357},
-    {kCpu, kComposite, kSmooth, 0, 1, 0.95, 0.5, false, false, 0.105, 32.24, 30, 114, 2.914, 0.8992},
-    {kCpu, kComposite, kSmooth, 0, 0.5, 0.99, 0.5, false, false, 0.165, 35.17, 22, 98, 1.989, 0.9384},
-    {kCpu, kComposite, kSmooth, 0, 0.5, 0.99, 0.75, false, false, 0.319, 38.17, 15, 104, 1.389, 0.9659},
-    {kCpu, kComposite, kSmooth, 0, 0.5, 0.99, 1, false, false, 0.572, 38.45, 16, 74, 1.283, 0.9612},
-    {kCpu, kComposite, kSmooth, 0, 0.5, 0.999, 1, false, false, 0.642, 38.62, 15, 73, 1.282, 0.9613},
-    {kCpu, kComposite, kSmooth, 0, 0.25, 0.99, 1, false, false, 0.909, 45.37, 7, 26, 0.588, 0.9923},
+    {kCpu, kComposite, kSmooth, 0, 2, 0.95, 0.5, false, false, 0.078, 29.13, 46, 164, 3.966, 0.8357},
+    {kCpu, kComposite, kSmooth, 0, 1, 0.95, 0.5, false, false, 0.098, 32.24, 30, 114, 2.914, 0.8992},
+    {kCpu, kComposite, kSmooth, 0, 0.5, 0.99, 0.5, false, false, 0.153, 35.17, 22, 98, 1.989, 0.9384},
+    {kCpu, kComposite, kSmooth, 0, 0.5, 0.99, 0.75, false, false, 0.305, 38.17, 15, 104, 1.389, 0.9659},
+    {kCpu, kComposite, kSmooth, 0, 0.5, 0.99, 1, false, false, 0.516, 38.45, 16, 74, 1.283, 0.9612},
+    {kCpu, kComposite, kSmooth, 0, 0.5, 0.999, 1, false, false, 0.584, 38.62, 15, 73, 1.282, 0.9613},
+    {kCpu, kComposite, kSmooth, 0, 0.25, 0.99, 1, false, false, 0.851, 45.37, 7, 26, 0.588, 0.9923},
     {kCpu, kComposite, kSmooth, 0, 0.25, 0.999, 1, false, false, 1.000, 46.57, 6, 26, 0.475, 0.9925},
-    {kCpu, kComposite, kSmooth, 0, 0.125, 0.99, 1, false, false, 1.674, 49.30, 4, 13, 0.437, 0.9987},
+    {kCpu, kComposite, kSmooth, 0, 0.125, 0.99, 1, false, false, 1.542, 49.30, 4, 13, 0.437, 0.9987},
     // dvr, smooth, JPEG 50: big512, colin05mm, colin1mm, ct-bone, sphere, vessel
-    {kCpu, kComposite, kSmooth, 50, 0.5, 0.99, 1, false, false, 0.562, 36.20, 18, 64, 1.990, 0.9517},
+    {kCpu, kComposite, kSmooth, 50, 0.5, 0.99, 1, false, false, 0.502, 36.20, 18, 64, 1.990, 0.9517},
     // dvr, smooth, JPEG 75: big512, colin05mm, colin1mm, ct-bone, sphere, vessel
-    {kCpu, kComposite, kSmooth, 75, 0.5, 0.99, 1, false, false, 0.562, 36.92, 17, 72, 1.805, 0.9586},
+    {kCpu, kComposite, kSmooth, 75, 0.5, 0.99, 1, false, false, 0.502, 36.92, 17, 72, 1.805, 0.9586},
     // dvr, smooth, JPEG 85: big512, colin05mm, colin1mm, ct-bone, sphere, vessel
-    {kCpu, kComposite, kSmooth, 85, 2, 0.95, 0.5, false, false, 0.073, 28.99, 42, 153, 4.169, 0.8315},
-    {kCpu, kComposite, kSmooth, 85, 1, 0.99, 0.5, false, false, 0.107, 32.61, 28, 115, 2.830, 0.8960},
-    {kCpu, kComposite, kSmooth, 85, 1, 0.99, 0.5, true, false, 0.126, 32.77, 28, 116, 2.728, 0.9037},
-    {kCpu, kComposite, kSmooth, 85, 0.5, 0.95, 0.5, false, false, 0.134, 33.15, 25, 102, 2.827, 0.9308},
-    {kCpu, kComposite, kSmooth, 85, 0.5, 0.99, 1, false, false, 0.562, 36.77, 17, 71, 1.799, 0.9560},
+    {kCpu, kComposite, kSmooth, 85, 2, 0.95, 0.5, false, false, 0.064, 28.99, 42, 153, 4.169, 0.8315},
+    {kCpu, kComposite, kSmooth, 85, 1, 0.99, 0.5, false, false, 0.092, 32.61, 28, 115, 2.830, 0.8960},
+    {kCpu, kComposite, kSmooth, 85, 0.5, 0.95, 0.5, false, false, 0.121, 33.15, 25, 102, 2.827, 0.9308},
+    {kCpu, kComposite, kSmooth, 85, 0.5, 0.99, 1, false, false, 0.502, 36.77, 17, 71, 1.799, 0.9560},
     // dvr, smooth, JPEG 95: big512, colin05mm, colin1mm, ct-bone, sphere, vessel
-    {kCpu, kComposite, kSmooth, 95, 0.5, 0.99, 1, false, false, 0.563, 37.35, 15, 67, 1.628, 0.9541},
+    {kCpu, kComposite, kSmooth, 95, 0.5, 0.99, 1, false, false, 0.504, 37.35, 15, 67, 1.628, 0.9541},
     // iso, smooth, PNG: colin1mm
-    {kCpu, kIsosurface, kSmooth, 0, 2, 0.95, 0.5, false, false, 0.215, 34.02, 27, 189, 1.202, 0.9433},
-    {kCpu, kIsosurface, kSmooth, 0, 1, 0.95, 0.5, false, false, 0.230, 34.75, 26, 160, 1.121, 0.9480},
-    {kCpu, kIsosurface, kSmooth, 0, 0.5, 0.99, 0.5, false, false, 0.261, 34.92, 25, 160, 1.108, 0.9492},
-    {kCpu, kIsosurface, kSmooth, 0, 2, 0.95, 0.75, false, false, 0.392, 34.64, 22, 190, 0.879, 0.9580},
-    {kCpu, kIsosurface, kSmooth, 0, 1, 0.95, 0.75, false, false, 0.439, 36.02, 19, 187, 0.761, 0.9656},
-    {kCpu, kIsosurface, kSmooth, 0, 0.5, 0.99, 0.75, false, false, 0.497, 36.59, 18, 162, 0.728, 0.9685},
-    {kCpu, kIsosurface, kSmooth, 0, 2, 0.99, 1, false, false, 0.629, 34.40, 12, 190, 0.388, 0.9684},
-    {kCpu, kIsosurface, kSmooth, 0, 1, 0.99, 1, false, false, 0.704, 37.11, 2, 190, 0.199, 0.9819},
-    {kCpu, kIsosurface, kSmooth, 0, 0.5, 0.99, 1, false, false, 0.817, 39.43, 0, 188, 0.105, 0.9893},
-    {kCpu, kIsosurface, kSmooth, 0, 0.25, 0.999, 1, false, false, 1.000, 42.38, 0, 188, 0.053, 0.9944},
-    {kCpu, kIsosurface, kSmooth, 0, 0.125, 0.99, 1, false, false, 1.415, 45.33, 0, 186, 0.028, 0.9970},
+    {kCpu, kIsosurface, kSmooth, 0, 2, 0.95, 0.5, false, false, 0.226, 34.02, 27, 189, 1.202, 0.9433},
+    {kCpu, kIsosurface, kSmooth, 0, 1, 0.95, 0.5, false, false, 0.241, 34.75, 26, 160, 1.121, 0.9480},
+    {kCpu, kIsosurface, kSmooth, 0, 0.5, 0.99, 0.5, false, false, 0.268, 34.92, 25, 160, 1.108, 0.9492},
+    {kCpu, kIsosurface, kSmooth, 0, 2, 0.95, 0.75, false, false, 0.410, 34.64, 22, 190, 0.879, 0.9580},
+    {kCpu, kIsosurface, kSmooth, 0, 1, 0.95, 0.75, false, false, 0.440, 36.02, 19, 187, 0.761, 0.9656},
+    {kCpu, kIsosurface, kSmooth, 0, 0.5, 0.99, 0.75, false, false, 0.498, 36.59, 18, 162, 0.728, 0.9685},
+    {kCpu, kIsosurface, kSmooth, 0, 2, 0.99, 1, false, false, 0.635, 34.40, 12, 190, 0.388, 0.9684},
+    {kCpu, kIsosurface, kSmooth, 0, 1, 0.99, 1, false, false, 0.691, 37.11, 2, 190, 0.199, 0.9819},
+    {kCpu, kIsosurface, kSmooth, 0, 0.5, 0.99, 1, false, false, 0.793, 39.43, 0, 188, 0.105, 0.9893},
+    {kCpu, kIsosurface, kSmooth, 0, 0.25, 0.99, 1, false, false, 0.998, 42.38, 0, 188, 0.053, 0.9944},
+    {kCpu, kIsosurface, kSmooth, 0, 0.125, 0.99, 1, false, false, 1.419, 45.33, 0, 186, 0.028, 0.9970},
     // iso, smooth, JPEG 50: colin1mm
-    {kCpu, kIsosurface, kSmooth, 50, 0.5, 0.99, 1, false, false, 0.768, 35.77, 21, 174, 1.488, 0.9496},
+    {kCpu, kIsosurface, kSmooth, 50, 0.5, 0.99, 1, false, false, 0.734, 35.77, 21, 174, 1.488, 0.9496},
     // iso, smooth, JPEG 75: colin1mm
-    {kCpu, kIsosurface, kSmooth, 75, 0.5, 0.99, 1, false, false, 0.768, 36.62, 18, 177, 1.231, 0.9634},
+    {kCpu, kIsosurface, kSmooth, 75, 0.5, 0.99, 1, false, false, 0.735, 36.62, 18, 177, 1.231, 0.9634},
     // iso, smooth, JPEG 85: colin1mm
     {kCpu, kIsosurface, kSmooth, 85, 2, 0.95, 0.5, false, false, 0.170, 33.74, 28, 183, 1.470, 0.9373},
-    {kCpu, kIsosurface, kSmooth, 85, 1, 0.99, 0.5, false, false, 0.188, 34.39, 27, 154, 1.394, 0.9417},
-    {kCpu, kIsosurface, kSmooth, 85, 0.5, 0.95, 0.5, false, false, 0.212, 34.54, 27, 152, 1.387, 0.9427},
-    {kCpu, kIsosurface, kSmooth, 85, 1, 0.95, 0.75, false, false, 0.393, 35.38, 22, 167, 1.202, 0.9567},
-    {kCpu, kIsosurface, kSmooth, 85, 0.5, 0.99, 1, false, false, 0.768, 37.27, 15, 176, 1.059, 0.9720},
+    {kCpu, kIsosurface, kSmooth, 85, 1, 0.99, 0.5, false, false, 0.185, 34.39, 27, 154, 1.394, 0.9417},
+    {kCpu, kIsosurface, kSmooth, 85, 0.5, 0.95, 0.5, false, false, 0.211, 34.54, 27, 152, 1.387, 0.9427},
+    {kCpu, kIsosurface, kSmooth, 85, 1, 0.95, 0.75, false, false, 0.382, 35.38, 22, 167, 1.202, 0.9567},
+    {kCpu, kIsosurface, kSmooth, 85, 0.5, 0.99, 1, false, false, 0.735, 37.27, 15, 176, 1.059, 0.9720},
     // iso, smooth, JPEG 95: colin1mm
-    {kCpu, kIsosurface, kSmooth, 95, 0.5, 0.99, 1, false, false, 0.773, 38.57, 8, 188, 0.687, 0.9830},
+    {kCpu, kIsosurface, kSmooth, 95, 0.5, 0.99, 1, false, false, 0.741, 38.57, 8, 188, 0.687, 0.9830},
     // minip, smooth, PNG: colin1mm
-    {kCpu, kMinip, kSmooth, 0, 2, 0.95, 0.5, false, false, 0.133, 34.61, 17, 155, 0.797, 0.9840},
-    {kCpu, kMinip, kSmooth, 0, 1, 0.95, 0.5, false, false, 0.157, 35.55, 11, 160, 0.579, 0.9877},
-    {kCpu, kMinip, kSmooth, 0, 2, 0.95, 0.75, false, false, 0.221, 35.74, 14, 173, 0.676, 0.9883},
-    {kCpu, kMinip, kSmooth, 0, 1, 0.95, 0.75, false, false, 0.275, 37.20, 8, 173, 0.423, 0.9929},
-    {kCpu, kMinip, kSmooth, 0, 2, 0.99, 1, false, false, 0.327, 38.94, 13, 86, 0.521, 0.9900},
-    {kCpu, kMinip, kSmooth, 0, 0.5, 0.99, 0.75, false, false, 0.564, 37.61, 6, 173, 0.330, 0.9942},
-    {kCpu, kMinip, kSmooth, 0, 1, 0.99, 1, false, false, 0.600, 44.99, 5, 55, 0.231, 0.9972},
-    {kCpu, kMinip, kSmooth, 0, 0.5, 0.99, 1, false, false, 0.619, 51.08, 3, 30, 0.104, 0.9992},
-    {kCpu, kMinip, kSmooth, 0, 0.25, 0.999, 1, false, false, 1.000, 56.78, 1, 15, 0.048, 0.9998},
-    {kCpu, kMinip, kSmooth, 0, 0.125, 0.99, 1, false, false, 1.829, 62.53, 1, 8, 0.021, 0.9999},
+    {kCpu, kMinip, kSmooth, 0, 2, 0.95, 0.5, false, false, 0.180, 34.61, 17, 155, 0.797, 0.9840},
+    {kCpu, kMinip, kSmooth, 0, 1, 0.95, 0.5, false, false, 0.202, 35.55, 11, 160, 0.579, 0.9877},
+    {kCpu, kMinip, kSmooth, 0, 0.5, 0.99, 0.5, false, false, 0.249, 35.79, 9, 163, 0.512, 0.9887},
+    {kCpu, kMinip, kSmooth, 0, 1, 0.95, 0.75, false, false, 0.323, 37.20, 8, 173, 0.423, 0.9929},
+    {kCpu, kMinip, kSmooth, 0, 2, 0.99, 1, false, false, 0.344, 38.94, 13, 86, 0.521, 0.9900},
+    {kCpu, kMinip, kSmooth, 0, 0.5, 0.99, 0.75, false, false, 0.426, 37.61, 6, 173, 0.330, 0.9942},
+    {kCpu, kMinip, kSmooth, 0, 1, 0.99, 1, false, false, 0.441, 44.99, 5, 55, 0.231, 0.9972},
+    {kCpu, kMinip, kSmooth, 0, 0.5, 0.99, 1, false, false, 0.622, 51.08, 3, 30, 0.104, 0.9992},
+    {kCpu, kMinip, kSmooth, 0, 0.25, 0.99, 1, false, false, 0.994, 56.78, 1, 15, 0.048, 0.9998},
+    {kCpu, kMinip, kSmooth, 0, 0.125, 0.99, 1, false, false, 1.725, 62.53, 1, 8, 0.021, 0.9999},
     // minip, smooth, JPEG 50: colin1mm
-    {kCpu, kMinip, kSmooth, 50, 0.5, 0.99, 1, false, false, 0.589, 43.11, 8, 72, 0.375, 0.9921},
+    {kCpu, kMinip, kSmooth, 50, 0.5, 0.99, 1, false, false, 0.566, 43.11, 8, 72, 0.375, 0.9921},
     // minip, smooth, JPEG 75: colin1mm
-    {kCpu, kMinip, kSmooth, 75, 0.5, 0.99, 1, false, false, 0.588, 45.82, 6, 42, 0.285, 0.9949},
+    {kCpu, kMinip, kSmooth, 75, 0.5, 0.99, 1, false, false, 0.566, 45.82, 6, 42, 0.285, 0.9949},
     // minip, smooth, JPEG 85: colin1mm
-    {kCpu, kMinip, kSmooth, 85, 2, 0.95, 0.5, false, false, 0.103, 34.57, 17, 155, 0.817, 0.9830},
-    {kCpu, kMinip, kSmooth, 85, 1, 0.99, 0.5, false, false, 0.132, 35.51, 11, 159, 0.605, 0.9867},
-    {kCpu, kMinip, kSmooth, 85, 0.5, 0.95, 0.5, false, false, 0.182, 35.75, 9, 163, 0.541, 0.9877},
-    {kCpu, kMinip, kSmooth, 85, 1, 0.95, 0.75, false, false, 0.246, 37.09, 9, 175, 0.468, 0.9915},
-    {kCpu, kMinip, kSmooth, 85, 0.5, 0.99, 1, false, false, 0.588, 47.58, 5, 26, 0.237, 0.9966},
+    {kCpu, kMinip, kSmooth, 85, 2, 0.95, 0.5, false, false, 0.124, 34.57, 17, 155, 0.817, 0.9830},
+    {kCpu, kMinip, kSmooth, 85, 1, 0.99, 0.5, false, false, 0.148, 35.51, 11, 159, 0.605, 0.9867},
+    {kCpu, kMinip, kSmooth, 85, 0.5, 0.95, 0.5, false, false, 0.194, 35.75, 9, 163, 0.541, 0.9877},
+    {kCpu, kMinip, kSmooth, 85, 1, 0.95, 0.75, false, false, 0.265, 37.09, 9, 175, 0.468, 0.9915},
+    {kCpu, kMinip, kSmooth, 85, 0.5, 0.99, 1, false, false, 0.566, 47.58, 5, 26, 0.237, 0.9966},
     // minip, smooth, JPEG 95: colin1mm
-    {kCpu, kMinip, kSmooth, 95, 0.5, 0.99, 1, false, false, 0.628, 49.43, 4, 34, 0.179, 0.9982},
+    {kCpu, kMinip, kSmooth, 95, 0.5, 0.99, 1, false, false, 0.575, 49.43, 4, 34, 0.179, 0.9982},
     // mip, smooth, PNG: colin1mm, vessel
-    {kCpu, kMip, kSmooth, 0, 2, 0.95, 0.5, false, false, 0.097, 29.27, 34, 196, 4.020, 0.9146},
-    {kCpu, kMip, kSmooth, 0, 1, 0.95, 0.5, false, false, 0.116, 34.55, 18, 145, 2.119, 0.9511},
-    {kCpu, kMip, kSmooth, 0, 0.5, 0.99, 0.5, false, false, 0.153, 36.77, 14, 111, 1.645, 0.9592},
-    {kCpu, kMip, kSmooth, 0, 0.5, 0.99, 0.75, false, false, 0.327, 39.82, 10, 94, 1.102, 0.9802},
-    {kCpu, kMip, kSmooth, 0, 0.5, 0.99, 1, false, false, 0.561, 43.08, 8, 66, 0.600, 0.9939},
-    {kCpu, kMip, kSmooth, 0, 0.25, 0.99, 1, false, false, 0.997, 49.75, 3, 36, 0.249, 0.9985},
-    {kCpu, kMip, kSmooth, 0, 0.125, 0.99, 1, false, false, 1.806, 56.42, 2, 14, 0.100, 0.9993},
+    {kCpu, kMip, kSmooth, 0, 2, 0.95, 0.5, false, false, 0.089, 29.27, 34, 196, 4.020, 0.9146},
+    {kCpu, kMip, kSmooth, 0, 1, 0.95, 0.5, false, false, 0.115, 34.55, 18, 145, 2.119, 0.9511},
+    {kCpu, kMip, kSmooth, 0, 0.5, 0.99, 0.5, false, false, 0.166, 36.77, 14, 111, 1.645, 0.9592},
+    {kCpu, kMip, kSmooth, 0, 0.5, 0.99, 0.75, false, false, 0.350, 39.82, 10, 94, 1.102, 0.9802},
+    {kCpu, kMip, kSmooth, 0, 0.5, 0.99, 1, false, false, 0.596, 43.08, 8, 66, 0.600, 0.9939},
+    {kCpu, kMip, kSmooth, 0, 0.25, 0.99, 1, false, false, 1.000, 49.75, 3, 36, 0.249, 0.9985},
+    {kCpu, kMip, kSmooth, 0, 0.125, 0.99, 1, false, false, 1.805, 56.42, 2, 14, 0.100, 0.9993},
     // mip, smooth, JPEG 50: colin1mm, vessel
-    {kCpu, kMip, kSmooth, 50, 0.5, 0.99, 1, false, false, 0.548, 38.61, 11, 88, 1.428, 0.9674},
+    {kCpu, kMip, kSmooth, 50, 0.5, 0.99, 1, false, false, 0.580, 38.61, 11, 88, 1.428, 0.9674},
     // mip, smooth, JPEG 75: colin1mm, vessel
-    {kCpu, kMip, kSmooth, 75, 0.5, 0.99, 1, false, false, 0.548, 40.08, 9, 70, 1.175, 0.9788},
+    {kCpu, kMip, kSmooth, 75, 0.5, 0.99, 1, false, false, 0.580, 40.08, 9, 70, 1.175, 0.9788},
     // mip, smooth, JPEG 85: colin1mm, vessel
-    {kCpu, kMip, kSmooth, 85, 2, 0.95, 0.5, false, false, 0.086, 29.25, 34, 190, 4.054, 0.9127},
-    {kCpu, kMip, kSmooth, 85, 1, 0.99, 0.5, false, false, 0.116, 34.48, 18, 144, 2.169, 0.9477},
-    {kCpu, kMip, kSmooth, 85, 0.5, 0.95, 0.5, false, false, 0.162, 36.55, 14, 115, 1.710, 0.9553},
-    {kCpu, kMip, kSmooth, 85, 0.5, 0.99, 1, false, false, 0.548, 40.99, 9, 68, 1.029, 0.9844},
+    {kCpu, kMip, kSmooth, 85, 2, 0.95, 0.5, false, false, 0.075, 29.25, 34, 190, 4.054, 0.9127},
+    {kCpu, kMip, kSmooth, 85, 1, 0.99, 0.5, false, false, 0.102, 34.48, 18, 144, 2.169, 0.9477},
+    {kCpu, kMip, kSmooth, 85, 0.5, 0.95, 0.5, false, false, 0.153, 36.55, 14, 115, 1.710, 0.9553},
+    {kCpu, kMip, kSmooth, 85, 0.5, 0.99, 1, false, false, 0.580, 40.99, 9, 68, 1.029, 0.9844},
     // mip, smooth, JPEG 95: colin1mm, vessel
-    {kCpu, kMip, kSmooth, 95, 0.5, 0.99, 1, false, false, 0.549, 42.13, 8, 64, 0.829, 0.9903},
+    {kCpu, kMip, kSmooth, 95, 0.5, 0.99, 1, false, false, 0.581, 42.13, 8, 64, 0.829, 0.9903},
     // settings: CUDA: docs/bench-gpu/results.csv, H100, 2026-12-12
     // average, smooth, PNG: colin1mm
     {kCuda, kAverage, kSmooth, 0, 2, 0.95, 0.25, false, false, 0.898, 35.14, 15, 255, 1.245, 0.9811},
