@@ -276,14 +276,18 @@ SURLENS_HD SURLENS_INLINE T BlockExit(const SkipGridView& g, V3<T> o, V3<T> d, i
 }
 
 // If the skip-grid block holding p is one `skip_block(b)` rejects, moves *k to the last sample
-// before the first one past that block (the loop's ++k lands there), counts the skipped samples
-// and returns true.
+// before the first one past the run of such blocks along the ray (the loop's ++k lands there),
+// counts the skipped samples and returns true. On the host the run is walked block by block (3-D
+// DDA); on the GPU only the block holding p is skipped, as the walk was slower there (its state
+// and loop slowed shaded 512^3 frames by about a quarter on an H200; docs/BENCHMARKS.md, "After
+// the DDA walk"). Both skip only samples in rejected blocks.
 template <typename T, class Pred>
 SURLENS_HD SURLENS_INLINE bool SkipBlockAhead(const SkipGridView& g, V3<T> o, V3<T> d, V3<T> p,
                                               T t0, T step, T jitter, int count, Pred skip_block,
                                               int* k, std::uint32_t* skipped) {
     int bx, by, bz;
     const int b = SkipBlock(g, p, &bx, &by, &bz);
+#if defined(__CUDA_ARCH__)
     if (!skip_block(b)) return false;
     const T te = BlockExit(g, o, d, bx, by, bz);
     const int next = static_cast<int>(Ceil((te - t0) / step - jitter));
@@ -291,31 +295,7 @@ SURLENS_HD SURLENS_INLINE bool SkipBlockAhead(const SkipGridView& g, V3<T> o, V3
     *skipped += static_cast<std::uint32_t>(Min(nk, count) - *k);
     *k = nk - 1;
     return true;
-}
-
-// SkipBlockAhead for predicates that can hold only in invisible blocks (composite, isosurface):
-// a visible block, once found, is not looked up again for the samples before it ends. Sample k
-// is looked up only from *visible_until on (the ray's first sample past the last visible block
-// found; 0 at the start of a ray).
-template <typename T, class Pred>
-SURLENS_HD SURLENS_INLINE bool SkipInvisibleAhead(const SkipGridView& g, V3<T> o, V3<T> d, V3<T> p,
-                                                  T t0, T step, T jitter, int count,
-                                                  Pred skip_block, int* k, std::uint32_t* skipped,
-                                                  int* visible_until) {
-#if defined(__CUDA_ARCH__)
-    // On the GPU the walk costs more than it saves (its state and loop slowed shaded 512^3 frames
-    // by about a quarter on an H200; docs/BENCHMARKS.md): one block per call there.
-    (void)visible_until;
-    return SkipBlockAhead(g, o, d, p, t0, step, jitter, count, skip_block, k, skipped);
 #else
-    if (*k < *visible_until) return false;
-    int bx, by, bz;
-    const int b = SkipBlock(g, p, &bx, &by, &bz);
-    if (g.visible[b]) {
-        const T te = BlockExit(g, o, d, bx, by, bz);
-        *visible_until = static_cast<int>(Ceil((te - t0) / step - jitter));
-        return false;
-    }
     if (!skip_block(b)) return false;
     // Walk the blocks the ray crosses (3-D DDA) while skip_block holds; the run ends where the
     // last of them is left (exactly as BlockExit computes it), or with the ray where it leaves
@@ -366,6 +346,30 @@ SURLENS_HD SURLENS_INLINE bool SkipInvisibleAhead(const SkipGridView& g, V3<T> o
     *k = nk - 1;
     return true;
 #endif
+}
+
+// SkipBlockAhead for predicates that can hold only in invisible blocks (composite, isosurface):
+// on the host a visible block, once found, is not looked up again for the samples before it
+// ends. Sample k is looked up only from *visible_until on (the ray's first sample past the last
+// visible block found; 0 at the start of a ray).
+template <typename T, class Pred>
+SURLENS_HD SURLENS_INLINE bool SkipInvisibleAhead(const SkipGridView& g, V3<T> o, V3<T> d, V3<T> p,
+                                                  T t0, T step, T jitter, int count,
+                                                  Pred skip_block, int* k, std::uint32_t* skipped,
+                                                  int* visible_until) {
+#if !defined(__CUDA_ARCH__)
+    if (*k < *visible_until) return false;
+    int bx, by, bz;
+    const int b = SkipBlock(g, p, &bx, &by, &bz);
+    if (g.visible[b]) {
+        const T te = BlockExit(g, o, d, bx, by, bz);
+        *visible_until = static_cast<int>(Ceil((te - t0) / step - jitter));
+        return false;
+    }
+#else
+    (void)visible_until;
+#endif
+    return SkipBlockAhead(g, o, d, p, t0, step, jitter, count, skip_block, k, skipped);
 }
 
 // ---- pre-integrated classification (composite) -------------------------------------------------

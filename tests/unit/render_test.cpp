@@ -280,6 +280,63 @@ TEST(EmptySpaceSkipping, SameImageFewerSamples) {
     EXPECT_LT(with.samples, without.samples);
 }
 
+TEST(EmptySpaceSkipping, SameImageAlongAnAxisFromInsideAndOnAnisotropicVoxels) {
+    // The walk over runs of skipped blocks (SkipBlockAhead) must skip only samples a lookup per
+    // sample would skip: rays along an axis (two direction components zero), a camera inside the
+    // volume, voxels of 0.7 x 1 x 2.5 mm; composite (with and without pre-integration and
+    // shading), isosurface and MIP.
+    auto v = test::SphereVolume(64, 9, {0.7, 1.0, 2.5});
+    TransferFunction tf;
+    tf.colour = {{0, 0.9, 0.5, 0.3}, {1, 1, 1, 1}};
+    tf.opacity = {{0, 0}, {0.3, 0}, {1, 0.6}};
+    tf.shade = true;
+    Camera along_y = OrthoAlongY(*v, 30);
+    Camera along_z = along_y;
+    along_z.position = {along_z.focal_point[0], along_z.focal_point[1],
+                        along_z.focal_point[2] + 500};
+    along_z.view_up = {0, 1, 0};
+    Camera inside = DefaultCamera(*v);
+    inside.position = {2, -16, 5};  // in the box (+-22 x +-31.5 x +-79 mm), outside the sphere
+    inside.focal_point = {0, 0, 0};
+    inside.view_up = {0, 0, 1};
+    inside.near_mm = 0;
+    inside.view_angle_deg = 70;
+    Camera oblique = DefaultCamera(*v);
+    Azimuth(oblique, 27);
+    Elevation(oblique, 19);
+    const std::pair<const char*, Camera> cameras[] = {
+        {"along y", along_y}, {"along z", along_z}, {"inside", inside}, {"oblique", oblique}};
+    struct Mode {
+        BlendMode mode;
+        Preintegration preint;
+        bool shade;
+    };
+    const Mode modes[] = {{BlendMode::kComposite, Preintegration::kOff, true},
+                          {BlendMode::kComposite, Preintegration::kOn, true},
+                          {BlendMode::kComposite, Preintegration::kOff, false},
+                          {BlendMode::kIsosurface, Preintegration::kOff, true},
+                          {BlendMode::kMip, Preintegration::kOff, false}};
+    CpuRenderer r(2);
+    for (const auto& [name, camera] : cameras) {
+        for (const Mode& m : modes) {
+            Scene s = BaseScene(v, tf, 48);
+            s.camera = camera;
+            s.settings.mode = m.mode;
+            s.settings.preintegration = m.preint;
+            s.settings.shade = m.shade;
+            RenderStats with, without;
+            const Image a = r.Render(s, &with);
+            s.settings.empty_space_skipping = false;
+            const Image b = r.Render(s, &without);
+            EXPECT_EQ(a.rgba, b.rgba)
+                << name << ", mode " << static_cast<int>(m.mode)
+                << (m.preint == Preintegration::kOn ? ", pre-integrated" : "");
+            EXPECT_GT(with.skipped, 0u) << name;
+            EXPECT_LT(with.samples, without.samples) << name;
+        }
+    }
+}
+
 TEST(Robustness, FlatRegionsAndNonFiniteVoxelsGiveNoNan) {
     auto v = MakeVolume(24);
     for (int k = 0; k < 24; ++k)
