@@ -1,8 +1,8 @@
 // An H.264 video in an MP4 file, in memory, from RGBA frames: libavcodec's libx264 encoder and
 // libavformat's MP4 muxer (Debian's FFmpeg), colour converted to BT.709 limited-range 4:2:0 by
 // libswscale, the way players, browsers and slide software expect an .mp4 to be.
-// FFmpeg is loaded at run time (dlopen) by the first writer: a daemon without it starts and serves,
-// and a movie request gets kUnavailable naming the packages to install.
+// The encoder is server/x264.h's, FFmpeg loaded at run time: a daemon without it starts and
+// serves, and a movie request gets kUnavailable naming the packages to install.
 #pragma once
 
 #include <cstdint>
