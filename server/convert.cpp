@@ -285,6 +285,10 @@ Encoding EncodingFor(const pb::RenderSettings& s, Quality quality) {
         case pb::IMAGE_FORMAT_JPEG:
             e.png = false;
             break;
+        case pb::IMAGE_FORMAT_H264:
+            e.h264 = quality == Quality::kInteractive;
+            e.png = !e.h264;
+            break;
         default:
             e.png = quality != Quality::kInteractive;
             break;
@@ -301,7 +305,7 @@ Encoding EncodingFor(const pb::RenderSettings& s, Quality quality) {
 }
 
 pb::ImageFormat ToProto(const Encoding& e) {
-    return e.png ? pb::IMAGE_FORMAT_PNG : pb::IMAGE_FORMAT_JPEG;
+    return e.h264 ? pb::IMAGE_FORMAT_H264 : e.png ? pb::IMAGE_FORMAT_PNG : pb::IMAGE_FORMAT_JPEG;
 }
 
 std::string EnumNames(const google::protobuf::EnumDescriptor& e) {
@@ -461,7 +465,7 @@ void ToProto(const EncodedFrame& ef, const Encoding& enc, RenderStats stats, con
     if (stats.backend.empty()) stats.backend = backend;
     ToProto(stats, ef.encode_ms, total_ms, out->mutable_stats());
     out->mutable_stats()->set_encoder(ef.encoder);
-    if (!enc.png) out->mutable_stats()->set_jpeg_quality(enc.jpeg_quality);
+    if (!enc.png && !enc.h264) out->mutable_stats()->set_jpeg_quality(enc.jpeg_quality);
     pb::FrameStats* st = out->mutable_stats();
     if (target && target->calibrated) {
         // The chosen setting's worst measured error over the calibration scenes.

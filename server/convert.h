@@ -50,7 +50,8 @@ pb::Quality ToProto(Quality q);
 // the settings name a format; jpeg_quality 0 means 85.
 struct Encoding {
     bool png = true;
-    int jpeg_quality = 85;
+    bool h264 = false;      // a streamed view's moving frame (server/h264_stream.h)
+    int jpeg_quality = 85;  // H.264: the rate factor follows it (H264CrfForJpegQuality)
 };
 Encoding EncodingFor(const pb::RenderSettings& s, Quality quality);
 pb::ImageFormat ToProto(const Encoding& e);

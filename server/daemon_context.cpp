@@ -5,6 +5,8 @@
 #include <algorithm>
 #include <boost/asio/ip/address.hpp>
 
+#include "server/x264.h"
+
 namespace surlens::server {
 
 namespace {
@@ -17,6 +19,11 @@ ReadLimits LimitsFor(const Config& c) {
 
 std::unique_ptr<Renderer> MakeRenderer(Backend b, std::string* why) {
     return CreateRenderer(b, why);
+}
+
+std::string H264Problem() {
+    std::string why;
+    return X264Available(&why) ? std::string() : why;
 }
 
 }  // namespace
@@ -37,6 +44,7 @@ DaemonContext::DaemonContext(Config c)
       roots(config.data_roots, &root_problems),
       store(config.state_dir, config.cache_bytes, LimitsFor(config)),
       dicom_archive(config.state_dir, store, config.max_volume_bytes, config.dicom_quota_bytes),
+      h264_problem(H264Problem()),
       renderer(MakeRenderer(config.backend, &backend_line)),
       render_pool("render", config.render_workers,
                   static_cast<std::size_t>(config.max_sessions) * 4 + 64,

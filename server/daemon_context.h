@@ -45,6 +45,10 @@ class DaemonContext {
     VolumeStore store;
     DicomArchive dicom_archive;  // received and retrieved DICOM instances (opened with the store)
     std::string backend_line;    // CreateRenderer's `why`
+    // Why streamed views cannot have H.264 frames (server/x264.h: FFmpeg is loaded at start for
+    // this); empty when they can.
+    const std::string h264_problem;
+    bool H264() const { return h264_problem.empty(); }
     std::unique_ptr<Renderer> renderer;
     Metrics metrics;
 

@@ -5,9 +5,11 @@
 #include <optional>
 
 #include "renderer/calibration.h"
+#include "renderer/frame_plan.h"
 #include "renderer/image.h"
 #include "renderer/pick.h"
 #include "renderer/slice.h"
+#include "server/h264_stream.h"
 #include "server/resolve.h"
 
 namespace surlens::server {
@@ -16,6 +18,35 @@ namespace {
 
 double MsSince(Clock::time_point t) {
     return std::chrono::duration<double, std::milli>(Clock::now() - t).count();
+}
+
+// An H.264 frame's size: the render's own (the viewer scales frames to its pane), in even numbers
+// for 4:2:0. False when the viewport is too small for the encoder (the frame goes as JPEG).
+bool SizeForH264(Scene* s, const LinkFit* fit) {
+    const double scale = fit && fit->resolution_scale > 0 ? fit->resolution_scale
+                                                          : ResolveQuality(*s).resolution_scale;
+    const auto even = [scale](int n) {
+        return static_cast<int>(std::lround(n * std::min(scale, 1.0))) & ~1;
+    };
+    const int w = even(s->width), h = even(s->height);
+    if (w < 16 || h < 16) return false;
+    s->width = w;
+    s->height = h;
+    s->settings.resolution_scale = 1;
+    return true;
+}
+
+EncodedFrame EncodeH264(H264Stream& video, const Image& img, int jpeg_quality,
+                        H264Stream::Packet* packet) {
+    *packet = video.Encode(img, H264CrfForJpegQuality(jpeg_quality));
+    EncodedFrame ef;
+    ef.bytes.assign(packet->bytes.begin(), packet->bytes.end());
+    ef.width = img.width;
+    ef.height = img.height;
+    ef.png = false;
+    ef.encode_ms = packet->encode_ms;
+    ef.encoder = "h264 (libx264 veryfast)";
+    return ef;
 }
 
 }  // namespace
@@ -49,11 +80,18 @@ pb::PickReply PickScene(DaemonContext& core, const pb::PickRequest& req) {
 
 pb::Frame RenderSceneFrame(DaemonContext& core, const pb::Scene& scene, Quality quality,
                            std::uint64_t update_id, Clock::time_point since, bool preview,
-                           const LinkFit* fit) {
+                           const LinkFit* fit, H264Stream* video) {
     if (preview) quality = Quality::kInteractive;
     Scene s = SceneFromProto(scene, core.store, core.limits, quality);
     if (preview && !(s.settings.resolution_scale > 0)) s.settings.resolution_scale = 1;
     Encoding enc = EncodingFor(scene.settings(), quality);
+    if (preview) enc.h264 = false;  // a still's first pass: JPEG, not part of the stream
+    if (enc.h264 && !video) {
+        Fail(ErrorCode::kInvalidArgument,
+             "settings.format: IMAGE_FORMAT_H264 is for the moving frames of a streamed view "
+             "(Stream, "
+             "the WebSocket); ask a single Render for PNG or JPEG.");
+    }
     if (fit) {
         // Sent at the render's own size: the viewer scales frames to its pane.
         if (fit->resolution_scale > 0) {
@@ -62,6 +100,12 @@ pb::Frame RenderSceneFrame(DaemonContext& core, const pb::Scene& scene, Quality 
             s.settings.resolution_scale = 1;
         }
         enc.jpeg_quality = std::min(enc.jpeg_quality, fit->max_jpeg_quality);
+    }
+    // Without libx264 (ServerHello.video_codecs says so), or in a viewport too small for it, the
+    // moving frames go as JPEG.
+    if (enc.h264 && (!core.H264() || !SizeForH264(&s, fit))) {
+        enc.h264 = false;
+        enc.png = false;
     }
     const auto entry = core.store.Find(scene.volume_id());
     // An error target replaces the level's knobs (a streamed view's moving frames and previews
@@ -72,13 +116,21 @@ pb::Frame RenderSceneFrame(DaemonContext& core, const pb::Scene& scene, Quality 
                                   enc.png ? 0 : enc.jpeg_quality);
     }
     RenderStats stats;
-    const EncodedFrame ef = core.renderer->RenderEncoded(s, {enc.png, enc.jpeg_quality}, &stats);
+    H264Stream::Packet packet;
+    const EncodedFrame ef =
+        enc.h264 ? EncodeH264(*video, core.renderer->Render(s, &stats), enc.jpeg_quality, &packet)
+                 : core.renderer->RenderEncoded(s, {enc.png, enc.jpeg_quality}, &stats);
     stats.quality = quality;
     pb::Frame f;
     f.set_update_id(update_id);
     ToProto(ef, enc, stats, s, entry ? &entry->value_range : nullptr, target ? &*target : nullptr,
             MsSince(since), core.renderer->Name(), &f);
     if (fit) f.mutable_stats()->set_link_mbit(fit->link_mbit);
+    if (enc.h264) {
+        f.set_key_frame(packet.key);
+        f.set_codec(packet.codec);
+        f.mutable_stats()->set_h264_crf(packet.crf);
+    }
     if (preview) {
         f.mutable_stats()->set_preview(true);
         core.metrics.StillPreview();

@@ -9,6 +9,8 @@
 
 namespace surlens::server {
 
+class H264Stream;
+
 // `since`: when the request (or the update it answers) arrived; FrameStats.total_ms counts from
 // there to the encoded frame. `preview`: the first pass of a progressive still
 // (server/view_scheduler.h): the interactive step and encoding at full resolution (unless the
@@ -21,9 +23,12 @@ struct LinkFit {
     double resolution_scale = 0;
     double link_mbit = 0;
 };
+// `video`: the view's H.264 stream (server/h264_stream.h), for a streamed view's moving frames
+// when the scene asks for IMAGE_FORMAT_H264; without it such a frame is refused
+// (kInvalidArgument). H.264 frames are sent at the render's size, rounded down to even numbers.
 pb::Frame RenderSceneFrame(DaemonContext& core, const pb::Scene& scene, Quality quality,
                            std::uint64_t update_id, Clock::time_point since, bool preview = false,
-                           const LinkFit* fit = nullptr);
+                           const LinkFit* fit = nullptr, H264Stream* video = nullptr);
 
 // Slices are always lossless PNG. The frame's pane is the request's pane, or the orientation's
 // name ("axial", "coronal", "sagittal", "oblique") when empty.

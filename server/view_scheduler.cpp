@@ -306,13 +306,16 @@ void ViewScheduler::Render(ViewRequest request, Quality quality, bool preview,
         untargeted = *request.scene;
         untargeted->mutable_settings()->clear_target_error();
     }
+    const bool moving = request.scene && quality == Quality::kInteractive && !preview;
     try {
         const CancelScope scope(cancel.get());
         frame = request.scene
                     ? RenderSceneFrame(core_, untargeted ? *untargeted : *request.scene, quality,
                                        request.update_id, request.received, preview,
-                                       fitted ? &fit : nullptr)
+                                       fitted ? &fit : nullptr, moving ? &video_ : nullptr)
                     : RenderSliceFrame(core_, *request.slice, request.update_id, request.received);
+        // A moving frame in another format: the client's decoder starts again at a key frame.
+        if (moving && frame.format() != pb::IMAGE_FORMAT_H264) video_.Reset();
     } catch (const RenderCancelled&) {
         cancelled = true;
     } catch (...) {

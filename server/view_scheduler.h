@@ -17,7 +17,10 @@
 //     frame would wait; where that is over 1/link_target_fps the next interactive frames step
 //     down a ladder (lower JPEG quality, then a smaller render), and after a few frames with the
 //     socket nearly empty they step back up. Stills and previews are never reduced. FrameStats
-//     carries the JPEG quality used and the measured link.
+//     carries the JPEG quality used and the measured link;
+//   - H.264 (RenderSettings.format IMAGE_FORMAT_H264): the view's moving frames are one stream
+//     (server/h264_stream.h), encoded in the order they are delivered, one at a time; a moving
+//     frame sent in another format ends it, so the next H.264 frame is a key frame.
 // Renders run on the core's render pool; timers on its io_context.
 #pragma once
 
@@ -32,6 +35,7 @@
 #include "renderer/cancel.h"
 #include "server/daemon_context.h"
 #include "server/frames.h"
+#include "server/h264_stream.h"
 
 namespace surlens::server {
 
@@ -133,6 +137,8 @@ class ViewScheduler : public std::enable_shared_from_this<ViewScheduler> {
     int link_calm_ = 0;  // frames in a row with the socket nearly empty
     double link_bytes_per_s_ = 0;
     bool link_limited_ = false;  // the last sample found the link holding frames back
+    // The moving frames' H.264 stream: used by one render at a time (busy_), never under mutex_.
+    H264Stream video_;
 };
 
 }  // namespace surlens::server

@@ -470,6 +470,7 @@ std::shared_ptr<ViewScheduler> WebSocketSession<Stream>::SchedulerFor(const std:
         auto self = std::static_pointer_cast<WebSocketSession>(base);
         f.set_sequence(++self->sequence_);
         Out out;
+        out.replaceable = f.format() != pb::IMAGE_FORMAT_H264;
         out.data = EncodeFrameMessage(std::move(f));  // on the render worker, not the strand
         out.binary = true;
         out.pane = pane;
@@ -773,16 +774,17 @@ void WebSocketSession<Stream>::SendHello() {
     h->set_token_required(core_.TokenRequired());
     h->set_authenticated(authed_);
     h->set_still_delay_ms(core_.config.still_delay_ms);
+    if (core_.H264()) h->add_video_codecs("h264");
     SendMessage(m);
 }
 
 template <class Stream>
 void WebSocketSession<Stream>::Enqueue(Out out) {
     if (ended_ || closing_) return;
-    if (out.binary) {
+    if (out.binary && out.replaceable) {
         // Newest frame per pane: replace one still waiting (never the one being written).
         for (std::size_t i = writing_ ? 1 : 0; i < queue_.size(); ++i) {
-            if (queue_[i].binary && queue_[i].pane == out.pane) {
+            if (queue_[i].binary && queue_[i].replaceable && queue_[i].pane == out.pane) {
                 queue_[i].data = std::move(out.data);
                 return;
             }

@@ -49,6 +49,9 @@ class WebSocketSession final : public WsSessionBase {
         bool binary = false;
         std::string pane;        // frames: the pane whose scheduler waits for this write
         bool done_hook = false;  // call that scheduler's WriteDone after writing
+        // A newer frame of the pane may take its place while it waits; never an H.264 frame,
+        // which the client's decoder needs for the frames after it.
+        bool replaceable = true;
     };
 
     std::shared_ptr<WebSocketSession> Self();

@@ -208,7 +208,8 @@ TEST(ReadingTools, GrpcExportMovieStreamsProgressThenAnMp4OfTheStillFrames) {
 
 TEST(ReadingTools, WithoutFfmpegAMovieIsUnavailableAndTheDaemonServes) {
     ASSERT_TRUE(test::Have({test::kUnshare}));
-    // libavcodec hidden in a private mount namespace: the daemon loads FFmpeg only for movies.
+    // libavcodec hidden in a private mount namespace: the daemon has no movies and no H.264
+    // frames, and says so.
     const auto lib = Shell("ldconfig -p | awk '$1 == \"libavcodec.so.59\" {print $NF; exit}'");
     ASSERT_TRUE(lib && !lib->empty()) << "libavcodec59 (Debian's FFmpeg) is not installed";
     const std::string path = lib->substr(0, lib->find('\n'));
@@ -236,6 +237,24 @@ TEST(ReadingTools, WithoutFfmpegAMovieIsUnavailableAndTheDaemonServes) {
     pb::Frame f;
     const grpc::Status rs = d.Renders()->Render(Ctx().get(), still, &f);
     EXPECT_TRUE(rs.ok()) << rs.error_message();
+    EXPECT_NE(d.Log().find("video: no H.264"), std::string::npos) << d.Log();
+    // A stream that asks for H.264 gets JPEG moving frames, as the frames' format says.
+    auto sctx = Ctx(60s);
+    auto stream = d.Renders()->Stream(sctx.get());
+    pb::SceneUpdate u;
+    u.set_update_id(1);
+    *u.mutable_scene() = req.scene();
+    u.mutable_scene()->mutable_settings()->set_format(pb::IMAGE_FORMAT_H264);
+    u.mutable_scene()->mutable_settings()->set_quality(pb::QUALITY_INTERACTIVE);
+    ASSERT_TRUE(stream->Write(u));
+    pb::Frame moving;
+    ASSERT_TRUE(stream->Read(&moving));
+    EXPECT_EQ(moving.stats().quality(), pb::QUALITY_INTERACTIVE);
+    EXPECT_EQ(moving.format(), pb::IMAGE_FORMAT_JPEG);
+    stream->WritesDone();
+    while (stream->Read(&moving)) {
+    }
+    EXPECT_TRUE(stream->Finish().ok());
 }
 
 TEST(ReadingTools, GrpcRoiStatsCountTheVoxelsOfTheFile) {
