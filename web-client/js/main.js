@@ -176,6 +176,7 @@ conn.on('hello', ({ hello, reconnected }) => {
     controls.presetPicker();
     // Nothing asked on the old connection will be answered; the daemon may have restarted.
     render.reset();
+    void render.video.hello(hello);
     volumes.reset();
     measureUi.reset();
     hideError('connection');

@@ -13,6 +13,7 @@ import { slabLabel, slicePosition, sliceRequest } from './slices.js';
 import { showError } from './status.js';
 import { fmt } from './tf_editor.js';
 import { frameLabel } from './volume_info.js';
+import { H264Frames } from './video.js';
 import { windowPresetOf } from './windows.js';
 
 const UPDATE_INTERVAL_MS = 16;     // at most one scene update per display frame
@@ -53,6 +54,7 @@ export class Renderer {
         this.bitmaps = {};             // pane -> last decoded frame
         this.bitmapSeq = {};           // pane -> sequence of that frame
         this.lastStill = null;         // {image, width, height, sequence} of the last still 3-D frame
+        this.video = new H264Frames(); // the 3-D view's moving frames as H.264 (video.js)
         store.onSceneChanged(() => this.sceneChanged());
         store.onSlicesChanged((force) => this.slicesChanged(force));
         conn.on('frame', (f) => { void this.frameArrived(f); });
@@ -96,6 +98,8 @@ export class Renderer {
         this.lastSceneSent = performance.now();
         const c = this.layout.view3d.canvas;
         const scene = this.sceneOf(c.width, c.height, 'QUALITY_INTERACTIVE');
+        const format = this.video.formatForUpdate();
+        if (format) scene.settings.format = format;
         const id = this.conn.sendUpdate(scene);
         if (id) {
             // The camera goes with the request: the orientation marker turns with the frame shown.
@@ -249,6 +253,7 @@ export class Renderer {
 
     // A new connection: nothing is waited for, and every pane's request goes out again.
     reset() {
+        this.video.reset();
         this.lastSeq.clear();
         for (const k of Object.keys(this.waiting)) delete this.waiting[k];
         for (const k of Object.keys(this.bitmapSeq)) delete this.bitmapSeq[k];
@@ -284,6 +289,10 @@ export class Renderer {
         const name = header.pane || '3d';
         const pane = this.layout.pane(name);
         if (!pane) return;
+        if (header.format === 'IMAGE_FORMAT_H264') {
+            await this.videoFrameArrived(frame, name, pane);
+            return;
+        }
         const seq = Number(header.sequence ?? 0);
         if (seq < (this.lastSeq.get(name) ?? -1)) return;   // an older frame overtaken by a newer one
         // The request this frame answers says what it shows. A frame of another volume than the
@@ -311,6 +320,34 @@ export class Renderer {
         if (seq !== this.lastSeq.get(name)) {
             bitmap.close();
             return;   // a newer frame arrived while this one decoded
+        }
+        this.bitmaps[name] = bitmap;
+        this.bitmapSeq[name] = seq;
+        pane.show(bitmap, shown);
+        this.checkOverdue();
+    }
+
+    // An H.264 moving frame: decoded whatever happens to it (the next one predicts from it), drawn
+    // under the same rules as any frame.
+    async videoFrameArrived(frame, name, pane) {
+        const { header } = frame;
+        const seq = Number(header.sequence ?? 0);
+        const updateId = String(header.updateId ?? '');
+        const shown = this.answers.get(updateId);
+        const draw = seq >= (this.lastSeq.get(name) ?? -1) && shown?.pane === name &&
+            shown.volumeId === this.store.state.volumeId;
+        if (draw) {
+            this.lastSeq.set(name, seq);
+            this.noteAnswer(name, updateId);
+            this.noteFrame(name, seq, frame, 'video/h264');
+        } else {
+            debug.dropped = (debug.dropped ?? 0) + 1;
+        }
+        const bitmap = await this.video.decode(frame);
+        if (!bitmap) return;
+        if (!draw || seq !== this.lastSeq.get(name)) {
+            bitmap.close();
+            return;   // not this page's, or a newer frame arrived while this one decoded
         }
         this.bitmaps[name] = bitmap;
         this.bitmapSeq[name] = seq;

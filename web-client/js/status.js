@@ -52,8 +52,9 @@ function qualityText(kind, stats, target) {
             : `still, ${target} dB not reachable: most accurate used${promise}`;
     }
     const mbit = Number(stats.linkMbit ?? 0);
-    if (kind !== 'interactive' || !(mbit > 0)) return kind;
-    const q = stats.jpegQuality ? `, JPEG quality ${stats.jpegQuality}` : '';
+    const video = kind === 'interactive' && stats.h264Crf ? ', H.264' : '';
+    if (kind !== 'interactive' || !(mbit > 0)) return `${kind}${video}`;
+    const q = stats.jpegQuality ? `, JPEG quality ${stats.jpegQuality}` : stats.h264Crf ? `, H.264 CRF ${stats.h264Crf}` : '';
     return `interactive, fitted to a ${mbit.toFixed(1)} Mbit/s link${q}`;
 }
 
