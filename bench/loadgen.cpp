@@ -14,6 +14,8 @@
 // It speaks the documented wire protocol only (JSON via Boost.JSON, "SLF1" binary frames); it links
 // neither the server library nor the protos, only the renderer library for its PNG/JPEG decoders
 // and bilinear resize. One thread, one io_context, every session async.
+#include <unistd.h>
+
 #include <boost/asio/connect.hpp>
 #include <boost/asio/ip/tcp.hpp>
 #include <boost/asio/steady_timer.hpp>
@@ -35,6 +37,7 @@
 #include <numbers>
 #include <optional>
 #include <sstream>
+#include <stdexcept>
 #include <string>
 #include <string_view>
 #include <utility>
@@ -80,6 +83,9 @@ Options:
   --rate HZ               scene updates per second per session while dragging (default 120)
   --turn-deg-per-s D      how fast the camera turns about the volume (default 90)
   --bandwidth-mbit M      cap each session's reading to M Mbit/s (token bucket; a slow link)
+  --format jpeg|h264      the moving frames' format asked for (default jpeg; h264: one H.264
+                          stream per session, docs/PROTOCOL.md "H.264 frames", decoded with
+                          ffmpeg for interactive_vs_still where ffmpeg is installed)
   --volume PATH           load PATH (relative to the daemon's data root); default: the first
                           volume of listVolumes
   --pause-ms MS           quiet time after the drag; the still frame must arrive (default 1000)
@@ -122,6 +128,7 @@ struct Options {
     double rate = 120;
     double turn_deg_per_s = 90;
     double bandwidth_mbit = 0;  // 0: no cap
+    bool h264 = false;          // --format h264
     std::string volume;
     int pause_ms = 1000;
     int stall_ms = 10000;
@@ -241,6 +248,11 @@ Options ParseArgs(int argc, char** argv) {
             o.turn_deg_per_s = ParseNumber(a, value, 0, 3600);
         } else if (a == "bandwidth-mbit") {
             o.bandwidth_mbit = ParseNumber(a, value, 0.01, 100000);
+        } else if (a == "format") {
+            if (value != "jpeg" && value != "h264") {
+                throw UsageError{"--format: '" + value + "' is neither jpeg nor h264."};
+            }
+            o.h264 = value == "h264";
         } else if (a == "volume") {
             o.volume = value;
         } else if (a == "pause-ms") {
@@ -449,9 +461,47 @@ constexpr double kPsnrCapDb = 99;  // identical images (MSE 0), or nearly
 // A frame's image as it came, and the update it answers.
 struct FrameImage {
     std::uint64_t update_id = 0;
-    std::string format;  // the header's "format": IMAGE_FORMAT_PNG or IMAGE_FORMAT_JPEG
-    std::string bytes;
+    std::string format;  // the header's "format": IMAGE_FORMAT_PNG, _JPEG or _H264
+    std::string bytes;   // H.264: the session's stream from its last key frame to this frame
+    int width = 0, height = 0;
 };
+
+// The last frame of an Annex B H.264 stream, decoded by ffmpeg's command-line tool (this tool
+// links no decoder, so that it runs where FFmpeg is not installed).
+surlens::Image DecodeLastH264Frame(const FrameImage& f) {
+    if (f.width < 2 || f.height < 2) throw std::runtime_error("an H.264 frame without a size");
+    const fs::path file = fs::temp_directory_path() /
+                          ("surlens-loadgen-" + std::to_string(::getpid()) + "-" +
+                           std::to_string(reinterpret_cast<std::uintptr_t>(&f)) + ".h264");
+    {
+        std::ofstream out(file, std::ios::binary);
+        out.write(f.bytes.data(), static_cast<std::streamsize>(f.bytes.size()));
+    }
+    const std::string cmd = "ffmpeg -v error -f h264 -i '" + file.string() +
+                            "' -f rawvideo -pix_fmt rgb24 - 2>/dev/null";
+    FILE* p = popen(cmd.c_str(), "r");
+    std::string rgb;
+    if (p) {
+        char buf[1 << 16];
+        std::size_t n = 0;
+        while ((n = fread(buf, 1, sizeof buf, p)) > 0) rgb.append(buf, n);
+    }
+    const int status = p ? pclose(p) : -1;
+    fs::remove(file);
+    const std::size_t size = static_cast<std::size_t>(f.width) * static_cast<std::size_t>(f.height);
+    if (status != 0 || rgb.size() < size * 3 || rgb.size() % (size * 3) != 0) {
+        throw std::runtime_error("ffmpeg could not decode the H.264 stream (is it installed?)");
+    }
+    surlens::Image img(f.width, f.height);
+    const std::size_t at = rgb.size() - size * 3;  // the last frame
+    for (std::size_t i = 0; i < size; ++i) {
+        for (std::size_t c = 0; c < 3; ++c) {
+            img.rgba[i * 4 + c] = static_cast<std::uint8_t>(rgb[at + i * 3 + c]);
+        }
+        img.rgba[i * 4 + 3] = 255;
+    }
+    return img;
+}
 
 // PSNR over R, G, B (8 bits, capped at kPsnrCapDb) and the 99th percentile (nearest rank) of each
 // pixel's max(|dR|, |dG|, |dB|) (surlens::PercentileError). Not CompareImages: its SSIM would
@@ -463,6 +513,7 @@ struct StillError {
 
 // PNG or JPEG as the header says; by the signature where it says neither.
 surlens::Image DecodeFrameImage(const FrameImage& f) {
+    if (f.format.find("H264") != std::string::npos) return DecodeLastH264Frame(f);
     const auto* p = reinterpret_cast<const std::uint8_t*>(f.bytes.data());
     const bool says_png = f.format.find("PNG") != std::string::npos;
     const bool says_jpeg = f.format.find("JPEG") != std::string::npos;
@@ -565,6 +616,7 @@ class Session : public std::enable_shared_from_this<Session> {
     Split split;  // interactive frames during the drag
     std::uint64_t frames = 0, bytes = 0, out_of_order = 0, updates_sent = 0;
     std::uint64_t drag_frames = 0, drag_bytes = 0;
+    std::uint64_t h264_frames = 0, key_frames = 0;  // --format h264
     double drag_s = 0;
     std::optional<double> still_ms, preview_ms;
     std::string cookies;  // the cookies the first connection's handshake set ("NAME=VALUE; ...")
@@ -580,7 +632,8 @@ class Session : public std::enable_shared_from_this<Session> {
     void OnRead(int conn, beast::error_code ec, std::size_t n);
     void HandleText(const std::string& text);
     void HandleFrame(const std::string& data);
-    void KeepImage(const FrameRow& row, const std::string& format, std::string_view image);
+    void KeepImage(const FrameRow& row, const std::string& format, std::string_view image,
+                   int width, int height);
     void SendText(std::string text);
     void SendUpdate(bool same_camera = false);
     void DoWrite();
@@ -626,6 +679,10 @@ class Session : public std::enable_shared_from_this<Session> {
     // (pause_images_) for interactive_vs_still.
     FrameImage newest_interactive_, newest_still_image_;
     std::pair<FrameImage, FrameImage> pause_images_;  // interactive, still
+    // --format h264: the stream since its last key frame, and where in it the newest interactive
+    // frame kept ends (copied out only when the pause's images are kept).
+    std::string h264_stream_;
+    std::size_t newest_interactive_end_ = 0;
 
     // Reconnecting: the endpoints, the cookie jar, and where the session was when it dropped.
     tcp::resolver::results_type endpoints_;
@@ -956,18 +1013,35 @@ void Session::HandleFrame(const std::string& data) {
             if (!newest_still_at_) newest_still_at_ = now;
         }
     }
-    KeepImage(row, JsonStr(f.if_contains("format")), std::string_view(data).substr(8 + h));
+    const std::string format = JsonStr(f.if_contains("format"));
+    const std::string_view image = std::string_view(data).substr(8 + h);
+    if (format == "IMAGE_FORMAT_H264") {
+        // Every H.264 frame is part of the stream, whatever it answers.
+        const auto* key = f.if_contains("keyFrame");
+        if (key && key->is_bool() && key->as_bool()) {
+            h264_stream_.clear();
+            ++key_frames;
+        }
+        h264_stream_.append(image);
+        ++h264_frames;
+    }
+    KeepImage(row, format, image, static_cast<int>(JsonNum(f.if_contains("width"), 0)),
+              static_cast<int>(JsonNum(f.if_contains("height"), 0)));
     run_.WriteRow(row);
     if (state == State::kPausing) MaybeFinish();
 }
 
 // Only a frame of the newest update id can be the pause's: its interactive frame if it answers the
 // newest update sent (the last one received wins), its first still as for newest_still_at_.
-void Session::KeepImage(const FrameRow& row, const std::string& format, std::string_view image) {
+void Session::KeepImage(const FrameRow& row, const std::string& format, std::string_view image,
+                        int width, int height) {
     if (row.update_id != newest_seen_ || row.update_id == 0 || row.preview) return;
     if (row.quality == "QUALITY_INTERACTIVE") {
         if (row.update_id + 1 == next_id_) {
-            newest_interactive_ = {row.update_id, format, std::string(image)};
+            const bool h264 = format == "IMAGE_FORMAT_H264";
+            newest_interactive_ = {row.update_id, format, h264 ? std::string() : std::string(image),
+                                   width, height};
+            newest_interactive_end_ = h264 ? h264_stream_.size() : 0;
         }
     } else if (newest_still_image_.update_id != row.update_id) {
         newest_still_image_ = {row.update_id, format, std::string(image)};
@@ -998,7 +1072,9 @@ void Session::SendUpdate(bool same_camera) {
                                 {"focalPoint", json::object{{"x", g.cx}, {"y", g.cy}, {"z", g.cz}}},
                                 {"viewUp", json::object{{"x", 0}, {"y", 0}, {"z", 1}}},
                                 {"viewAngleDeg", 30}}},
-        {"settings", json::object{{"quality", "QUALITY_INTERACTIVE"}}},
+        {"settings", run_.opt.h264 ? json::object{{"quality", "QUALITY_INTERACTIVE"},
+                                                  {"format", "IMAGE_FORMAT_H264"}}
+                                   : json::object{{"quality", "QUALITY_INTERACTIVE"}}},
         {"width", run_.opt.width},
         {"height", run_.opt.height}};
     json::object msg{{"update", json::object{{"updateId", std::to_string(id)}, {"scene", scene}}}};
@@ -1122,6 +1198,11 @@ void Session::MaybeFinish() {
             still_ms = Ms(*newest_still_at_ - last_send).count();
             pause_images_ = {std::exchange(newest_interactive_, {}),
                              std::exchange(newest_still_image_, {})};
+            FrameImage& moving = pause_images_.first;
+            if (moving.format == "IMAGE_FORMAT_H264" &&
+                newest_interactive_end_ <= h264_stream_.size()) {
+                moving.bytes = h264_stream_.substr(0, newest_interactive_end_);
+            }
         }
     }
     if (still_ms && Clock::now() >= pause_end_) {
@@ -1672,6 +1753,8 @@ void Runner::WriteOutputs() {
                        {"updates_sent", s->updates_sent},
                        {"update_rate", Round(static_cast<double>(s->updates_sent) / d, 0.1)},
                        {"out_of_order", s->out_of_order},
+                       {"h264_frames", s->h264_frames},
+                       {"key_frames", s->key_frames},
                        {"still_ms", Opt(s->still_ms)},
                        {"preview_ms", Opt(s->preview_ms)},
                        {"latency_ms", LatencyJson(s->latencies)},
@@ -1720,6 +1803,7 @@ void Runner::WriteOutputs() {
         {"rate", opt.rate},
         {"turn_deg_per_s", opt.turn_deg_per_s},
         {"bandwidth_mbit", opt.bandwidth_mbit > 0 ? json::value(opt.bandwidth_mbit) : nullptr},
+        {"format", opt.h264 ? "h264" : "jpeg"},
         {"volume", opt.volume.empty() ? json::value(nullptr) : json::value(opt.volume)},
         {"pause_ms", opt.pause_ms},
         {"stall_ms", opt.stall_ms},
