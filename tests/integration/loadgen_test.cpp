@@ -264,6 +264,31 @@ TEST(Loadgen, BandwidthCapHolds) {
         << json::serialize(total);
 }
 
+// --format h264: every moving frame of each session is H.264 (one key frame, nothing out of
+// order), and the last one, decoded from the session's stream, is measured against the still.
+TEST(Loadgen, H264SessionsMeasureTheirStreamAgainstTheStill) {
+    SKIP_WITHOUT_LOADGEN();
+    const fs::path dir = Scratch("loadgen_h264");
+    Daemon d("loadgen_h264_daemon", CpuDaemon());
+    const ToolResult r =
+        RunLoadgen({"--url", Url(d), "--sessions", "2", "--seconds", "3", "--size", "256x192",
+                    "--volume", kCh2, "--format", "h264", "--out", (dir / "out").string()},
+                   dir / "h264.log", 60s);
+    ASSERT_EQ(r.status, 0) << r.output;
+    boost::system::error_code ec;
+    const json::value v = json::parse(ReadFile(dir / "out" / "summary.json"), ec);
+    ASSERT_FALSE(ec) << r.output;
+    EXPECT_EQ(v.at("config").at("format").as_string(), "h264");
+    for (const auto& s : v.at("per_session").as_array()) {
+        EXPECT_GE(s.at("h264_frames").to_number<int>(), 3) << json::serialize(s);
+        EXPECT_EQ(s.at("key_frames").to_number<int>(), 1) << json::serialize(s);
+        EXPECT_EQ(s.at("out_of_order").to_number<int>(), 0);
+        const auto& e = s.at("interactive_vs_still");
+        ASSERT_TRUE(e.is_object()) << "measured from the decoded stream: " << r.output;
+        EXPECT_GT(e.at("psnr_db").to_number<double>(), 30) << json::serialize(e);
+    }
+}
+
 // Frames sized to the link (--link-target-fps): at 0.5 Mbit/s the daemon lowers the interactive
 // frames' JPEG quality and then their render size, measures the link, and so delivers more
 // frames per second than the same link gets with the adaptation off; the still is never reduced.
