@@ -72,7 +72,11 @@ describe('H.264 moving frames', { timeout: 150000 }, () => {
         const still = await stillDigest(page);
         const s = await sampled(page);
         const v = await page.evaluate(() => window.__surlens.debug.video);
-        t.diagnostic(`formats shown: ${JSON.stringify(s.formats)}; video ${JSON.stringify(v)}`);
+        const ms = [...v.decodeMs].sort((a, b) => a - b);
+        const frame = await page.evaluate(() => window.__surlens.debug.frames['3d']);
+        t.diagnostic(`formats shown: ${JSON.stringify(s.formats)}; decoded ${v.decoded}, key frames ` +
+            `${v.keyFrames}, ${v.codec}; chunk to bitmap p50 ${ms[Math.floor(ms.length / 2)]?.toFixed(2)} ms, ` +
+            `max ${ms.at(-1)?.toFixed(2)} ms; view ${frame.width}x${frame.height}`);
         assert.ok((s.formats.IMAGE_FORMAT_H264 ?? 0) > 0, 'moving frames were shown as H.264');
         assert.equal(s.formats.IMAGE_FORMAT_JPEG ?? 0, 0, 'no moving frame came as JPEG');
         assert.equal(v.errors, 0, `decoder errors: ${v.lastError}`);

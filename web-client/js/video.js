@@ -10,6 +10,7 @@ import { debug } from './hook.js';
 
 const PROBE_CODEC = 'avc1.64001f';  // High profile, level 3.1: what the daemon's frames use
 const MAX_ERRORS = 3;
+const DECODE_SAMPLES = 200;
 
 // Whether this browser decodes H.264 through WebCodecs.
 export async function h264Decodable() {
@@ -33,8 +34,9 @@ export class H264Frames {
         this.decoder = null;
         this.config = '';          // codec and size the decoder is configured for
         this.needKey = true;       // nothing to decode until a key frame
-        this.waiting = new Map();  // chunk timestamp (the frame's sequence) -> resolve(bitmap|null)
-        debug.video = { decoded: 0, keyFrames: 0, errors: 0, dropped: 0, codec: '' };
+        this.waiting = new Map();  // chunk timestamp (the frame's sequence) -> {resolve, at}
+        // decodeMs: the last DECODE_SAMPLES chunk-to-bitmap times (decode and conversion).
+        debug.video = { decoded: 0, keyFrames: 0, errors: 0, dropped: 0, codec: '', decodeMs: [] };
     }
 
     // The daemon's hello on a (new) connection: its stream starts again with a key frame.
@@ -56,7 +58,7 @@ export class H264Frames {
     }
 
     reset() {
-        for (const resolve of this.waiting.values()) resolve(null);
+        for (const { resolve } of this.waiting.values()) resolve(null);
         this.waiting.clear();
         if (this.decoder && this.decoder.state !== 'closed') this.decoder.close();
         this.decoder = null;
@@ -79,7 +81,7 @@ export class H264Frames {
         this.needKey = false;
         const timestamp = Number(header.sequence ?? 0);
         return new Promise((resolve) => {
-            this.waiting.set(timestamp, resolve);
+            this.waiting.set(timestamp, { resolve, at: performance.now() });
             try {
                 this.decoder.decode(new EncodedVideoChunk({ type: key ? 'key' : 'delta', timestamp, data: image }));
             } catch (e) {
@@ -106,7 +108,7 @@ export class H264Frames {
     }
 
     async output(frame) {
-        const resolve = this.waiting.get(frame.timestamp);
+        const asked = this.waiting.get(frame.timestamp);
         this.waiting.delete(frame.timestamp);
         let bitmap = null;
         try {
@@ -116,8 +118,14 @@ export class H264Frames {
         }
         frame.close();
         debug.video.decoded += 1;
-        if (resolve) resolve(bitmap);
-        else bitmap?.close();
+        if (!asked) {
+            bitmap?.close();
+            return;
+        }
+        const ms = debug.video.decodeMs;
+        ms.push(performance.now() - asked.at);
+        if (ms.length > DECODE_SAMPLES) ms.shift();
+        asked.resolve(bitmap);
     }
 
     failed(e) {
