@@ -130,6 +130,7 @@ pb::Frame RenderSceneFrame(DaemonContext& core, const pb::Scene& scene, Quality 
         f.set_key_frame(packet.key);
         f.set_codec(packet.codec);
         f.mutable_stats()->set_h264_crf(packet.crf);
+        core.metrics.H264Frame(packet.key);
     }
     if (preview) {
         f.mutable_stats()->set_preview(true);

@@ -20,10 +20,11 @@ constexpr int kGop = 300;
 
 }  // namespace
 
-H264Stream::H264Stream() = default;
-H264Stream::~H264Stream() = default;
+H264Stream::H264Stream(Metrics* metrics) : metrics_(metrics) {}
+H264Stream::~H264Stream() { Reset(); }
 
 void H264Stream::Reset() {
+    if (encoder_ && metrics_) metrics_->H264EncoderClosed();
     encoder_.reset();
     codec_.clear();
 }
@@ -66,6 +67,7 @@ H264Stream::Packet H264Stream::Encode(const Image& frame, int crf) {
             o.zero_latency = true;
             o.gop = kGop;
             encoder_ = std::make_unique<X264Encoder>(kWho, o);
+            if (metrics_) metrics_->H264EncoderOpened();
             if (!packet_) packet_ = X264Encoder::NewPacket();
             pts_ = 0;
         }

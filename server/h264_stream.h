@@ -13,6 +13,7 @@
 #include <string>
 
 #include "renderer/image.h"
+#include "server/metrics.h"
 #include "server/x264.h"
 
 namespace surlens::server {
@@ -27,7 +28,8 @@ class H264Stream {
         int crf = 0;
     };
 
-    H264Stream();
+    // `metrics` (optional) counts the encoders open (surlens_h264_encoders).
+    explicit H264Stream(Metrics* metrics = nullptr);
     ~H264Stream();
     H264Stream(const H264Stream&) = delete;
     H264Stream& operator=(const H264Stream&) = delete;
@@ -45,6 +47,7 @@ class H264Stream {
     static std::string CodecString(const std::string& annex_b);
 
   private:
+    Metrics* metrics_;
     std::unique_ptr<X264Encoder> encoder_;
     std::unique_ptr<AVPacket, X264Encoder::PacketFree> packet_;
     std::int64_t pts_ = 0;

@@ -109,6 +109,19 @@ std::string Metrics::Render(const Gauges& g) const {
          "# TYPE surlens_stills_cancelled_total counter\n"
          "surlens_stills_cancelled_total "
       << stills_cancelled_.load() << "\n";
+    o << "# HELP surlens_h264_frames_total Moving frames sent as H.264, and of those key frames.\n"
+         "# TYPE surlens_h264_frames_total counter\n"
+         "surlens_h264_frames_total "
+      << h264_frames_.load() << "\n"
+      << "# HELP surlens_h264_key_frames_total H.264 key frames (IDR) sent.\n"
+         "# TYPE surlens_h264_key_frames_total counter\n"
+         "surlens_h264_key_frames_total "
+      << h264_key_frames_.load() << "\n"
+      << "# HELP surlens_h264_encoders H.264 encoders the views hold now (about 6 MB each at "
+         "480x270).\n"
+         "# TYPE surlens_h264_encoders gauge\n"
+         "surlens_h264_encoders "
+      << h264_encoders_.load() << "\n";
     o << "# HELP surlens_mesh_jobs_total Mesh jobs that ran, by API and outcome.\n"
          "# TYPE surlens_mesh_jobs_total counter\n";
     for (std::size_t i = 0; i < mesh_jobs_.size(); ++i) {

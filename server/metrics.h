@@ -26,6 +26,14 @@ class Metrics {
     // update before they were done.
     void StillPreview() { ++still_previews_; }
     void StillCancelled() { ++stills_cancelled_; }
+    // H.264 moving frames (server/h264_stream.h): frames and key frames sent, and the encoders
+    // the views hold now (each holds its reference frames: memory).
+    void H264Frame(bool key) {
+        ++h264_frames_;
+        if (key) ++h264_key_frames_;
+    }
+    void H264EncoderOpened() { ++h264_encoders_; }
+    void H264EncoderClosed() { --h264_encoders_; }
     // A mesh job that ran (refusals before it was queued count as errors only), from the HTTP
     // route or gRPC; `ms` from the start of the job to the file written.
     void MeshDone(bool http, bool ok, double ms, std::uint64_t triangles);
@@ -65,6 +73,8 @@ class Metrics {
     std::atomic<std::uint64_t> bytes_sent_{0};
     std::atomic<std::uint64_t> still_previews_{0};
     std::atomic<std::uint64_t> stills_cancelled_{0};
+    std::atomic<std::uint64_t> h264_frames_{0}, h264_key_frames_{0};
+    std::atomic<std::int64_t> h264_encoders_{0};
     std::atomic<std::int64_t> sessions_{0};
     std::atomic<std::uint64_t> updates_{0};
     std::atomic<std::uint64_t> coalesced_{0};

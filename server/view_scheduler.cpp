@@ -30,7 +30,11 @@ constexpr int kLinkCalmFrames = 3;
 }  // namespace
 
 ViewScheduler::ViewScheduler(DaemonContext& core, Options options, Hooks hooks)
-    : core_(core), options_(options), hooks_(std::move(hooks)), timer_(core.io) {}
+    : core_(core),
+      options_(options),
+      hooks_(std::move(hooks)),
+      timer_(core.io),
+      video_(&core.metrics) {}
 
 std::shared_ptr<ViewScheduler> ViewScheduler::Create(DaemonContext& core, Options options,
                                                      Hooks hooks) {

@@ -130,10 +130,38 @@ TEST(H264, WebSocketMovingFramesAreOneStreamAndTheStillIsPng) {
     ASSERT_GE(again.size(), 2u);
     EXPECT_EQ(again.front().header.format(), pb::IMAGE_FORMAT_H264);
     EXPECT_TRUE(again.front().header.key_frame());
+
+    // The operator's view: frames and key frames counted, one encoder held while the view lives.
+    const auto metric = [&](const char* name) {
+        return MetricValue(HttpRequest(d.http_port(), "/metrics")->body, name).value_or(-1);
+    };
+    EXPECT_GE(metric("surlens_h264_frames_total"), moving + 2);
+    EXPECT_EQ(metric("surlens_h264_key_frames_total"), 2);
+    EXPECT_EQ(metric("surlens_h264_encoders"), 1);
 }
 
 // Every still in two passes (--progressive-still-ms 0): the first pass is a JPEG outside the
 // stream, and the stream goes on after it.
+TEST(H264, AClosedSessionReleasesItsEncoder) {
+    Daemon d(TestName());
+    const pb::VolumeInfo info = LoadOrDie(*d.Volumes(), kCh2);
+    const auto metric = [&](const char* name) {
+        return MetricValue(HttpRequest(d.http_port(), "/metrics")->body, name).value_or(-1);
+    };
+    {
+        WsClient ws;
+        ASSERT_TRUE(ws.Connect(d.http_port()));
+        ASSERT_TRUE(ws.Read());  // hello
+        ASSERT_GE(Burst(ws, info.id(), 1, 3, pb::IMAGE_FORMAT_H264).size(), 2u);
+        EXPECT_EQ(metric("surlens_h264_encoders"), 1);
+    }
+    const auto deadline = std::chrono::steady_clock::now() + 10s;
+    while (metric("surlens_h264_encoders") != 0 && std::chrono::steady_clock::now() < deadline) {
+        std::this_thread::sleep_for(50ms);
+    }
+    EXPECT_EQ(metric("surlens_h264_encoders"), 0) << "the view and its encoder are gone";
+}
+
 TEST(H264, GrpcStreamGetsItAndASingleRenderRefusesIt) {
     DaemonOptions o;
     o.args = {"--progressive-still-ms", "0"};
