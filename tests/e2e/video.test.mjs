@@ -103,6 +103,23 @@ describe('H.264 moving frames', { timeout: 150000 }, () => {
         assert.ok(meanAbsDiff(before.digest, still.digest) > 1, 'the reset changed the view');
     });
 
+    it('recover from a decoder error through one JPEG frame and a new key frame', async () => {
+        await stillDigest(page);
+        const v0 = await page.evaluate(() => ({ ...window.__surlens.debug.video }));
+        await page.evaluate(() => window.__surlens.breakVideoDecoder());
+        await startSampling(page, 0);
+        await drag(page, 30);
+        const still = await stillDigest(page);
+        const s = await sampled(page);
+        const v1 = await page.evaluate(() => ({ ...window.__surlens.debug.video }));
+        assert.equal(v1.errors, v0.errors + 1);
+        assert.ok((s.formats.IMAGE_FORMAT_JPEG ?? 0) >= 1, `no JPEG frame to start over: ${JSON.stringify(s.formats)}`);
+        assert.ok((s.formats.IMAGE_FORMAT_H264 ?? 0) > 0, `no H.264 after it: ${JSON.stringify(s.formats)}`);
+        assert.equal(v1.keyFrames, v0.keyFrames + 1, 'the daemon started its stream again');
+        assert.equal(v1.dropped, v0.dropped, 'nothing waited for a key frame');
+        assert.equal(still.frame.format, 'IMAGE_FORMAT_PNG');
+    });
+
     it('stay JPEG with ?video=jpeg', async () => {
         const other = await viewer.browser.context.newPage();
         try {

@@ -138,6 +138,8 @@ export function installHook(parts) {
         shown3dDigest: () => bitmapDigest(layout.view3d.bitmap),
         shown3dLabels: () => layout.view3d.shown?.left ?? [],
         decodedSeq: (name) => render.bitmapSeq[name] ?? -1,
+        // As if the H.264 decoder had failed (video.js): the page recovers through one JPEG frame.
+        breakVideoDecoder: () => render.video.failed(new Error('broken by the test hook')),
         paneView: (name) => {
             const pane = layout.pane(name);
             return pane ? paneView(pane) : null;

@@ -11,6 +11,7 @@ import { debug } from './hook.js';
 const PROBE_CODEC = 'avc1.64001f';  // High profile, level 3.1: what the daemon's frames use
 const MAX_ERRORS = 3;
 const DECODE_SAMPLES = 200;
+const MAX_WAITING = 16;     // chunks without a picture yet: more means the decoder is stuck
 
 // Whether this browser decodes H.264 through WebCodecs.
 export async function h264Decodable() {
@@ -79,6 +80,10 @@ export class H264Frames {
             return Promise.resolve(null);
         }
         this.needKey = false;
+        if (this.waiting.size >= MAX_WAITING) {
+            this.failed(new Error(`${this.waiting.size} H.264 frames sent to the decoder came back as no picture`));
+            return Promise.resolve(null);
+        }
         const timestamp = Number(header.sequence ?? 0);
         return new Promise((resolve) => {
             this.waiting.set(timestamp, { resolve, at: performance.now() });
