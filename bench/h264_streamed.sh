@@ -6,6 +6,8 @@
 # encode time and the last interactive frame against the still; docs/BENCHMARKS.md ("H.264 frames
 # through the daemon") has the figures.
 # Usage: bench/h264_streamed.sh [OUT_DIR] [WxH (default 1920x1080)] [MBIT... (default 0 20 5; 0: no cap)]
+# (On a 2-core CPU a 1080p render is the limit, not the link; `bench/h264_streamed.sh DIR 640x360
+# 0 2 1 0.5` shows the link's side.)
 # Environment: LG, SRV (the binaries), BACKEND (cpu), DATA (the data root, data).
 set -u
 cd "$(dirname "$0")/.."
@@ -32,7 +34,9 @@ for mbit in $links; do
     [ "$mbit" != 0 ] && cap=(--bandwidth-mbit "$mbit")
     $LG --url ws://127.0.0.1:18781/ws --sessions 1 --seconds 10 --size "$size" "${cap[@]}" --format "$format" \
       --volume mricron/ch2better.nii.gz --stall-ms 60000 --out "$run" > "$run.txt" 2>&1
-    echo "$format, ${mbit/#0/no cap} Mbit/s: loadgen exit $?"
+    rc=$?
+    if [ "$mbit" = 0 ]; then link="no cap"; else link="$mbit Mbit/s"; fi
+    echo "$format, $link: loadgen exit $rc"
     /usr/bin/python3 - "$run" <<'PY'
 import csv, json, statistics, sys
 run = sys.argv[1]
