@@ -21,10 +21,10 @@ double MsSince(Clock::time_point t) {
 }
 
 // An H.264 frame's size: the render's own (the viewer scales frames to its pane), in even numbers
-// for 4:2:0. False when the viewport is too small for the encoder (the frame goes as JPEG).
-bool SizeForH264(Scene* s, const LinkFit* fit) {
-    const double scale = fit && fit->resolution_scale > 0 ? fit->resolution_scale
-                                                          : ResolveQuality(*s).resolution_scale;
+// for 4:2:0. False when the viewport is too small for the encoder (the frame goes as JPEG). A
+// link fit has already set the scene to its render size (resolution_scale 1).
+bool SizeForH264(Scene* s) {
+    const double scale = ResolveQuality(*s).resolution_scale;
     const auto even = [scale](int n) {
         return static_cast<int>(std::lround(n * std::min(scale, 1.0))) & ~1;
     };
@@ -89,8 +89,7 @@ pb::Frame RenderSceneFrame(DaemonContext& core, const pb::Scene& scene, Quality 
     if (enc.h264 && !video) {
         Fail(ErrorCode::kInvalidArgument,
              "settings.format: IMAGE_FORMAT_H264 is for the moving frames of a streamed view "
-             "(Stream, "
-             "the WebSocket); ask a single Render for PNG or JPEG.");
+             "(Stream, the WebSocket); ask a single Render for PNG or JPEG.");
     }
     if (fit) {
         // Sent at the render's own size: the viewer scales frames to its pane.
@@ -103,7 +102,7 @@ pb::Frame RenderSceneFrame(DaemonContext& core, const pb::Scene& scene, Quality 
     }
     // Without libx264 (ServerHello.video_codecs says so), or in a viewport too small for it, the
     // moving frames go as JPEG.
-    if (enc.h264 && (!core.H264() || !SizeForH264(&s, fit))) {
+    if (enc.h264 && (!core.H264() || !SizeForH264(&s))) {
         enc.h264 = false;
         enc.png = false;
     }

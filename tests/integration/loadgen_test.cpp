@@ -289,6 +289,40 @@ TEST(Loadgen, H264SessionsMeasureTheirStreamAgainstTheStill) {
     }
 }
 
+// H.264 frames on a slow link step down the same ladder: smaller renders (never below its last
+// rung, a quarter of the viewport), in even sizes, every frame still one stream.
+TEST(Loadgen, H264FramesFitASlowLink) {
+    SKIP_WITHOUT_LOADGEN();
+    const fs::path dir = Scratch("loadgen_h264_slow");
+    Daemon d("loadgen_h264_slow_daemon", CpuDaemon());
+    const ToolResult r =
+        RunLoadgen({"--url", Url(d), "--sessions", "1", "--seconds", "5", "--size", "384x384",
+                    "--volume", kCh2, "--format", "h264", "--bandwidth-mbit", "0.1", "--stall-ms",
+                    "30000", "--out", (dir / "out").string()},
+                   dir / "run.log", 90s);
+    ASSERT_EQ(r.status, 0) << r.output;
+    std::ifstream csv(dir / "out" / "frames.csv");
+    std::string line;
+    std::getline(csv, line);  // header
+    int moving = 0, smaller = 0, odd = 0, below = 0;
+    while (std::getline(csv, line)) {
+        std::vector<std::string> f;
+        std::stringstream ss(line);
+        for (std::string c; std::getline(ss, c, ',');) f.push_back(c);
+        ASSERT_GE(f.size(), 14u) << line;
+        if (f[3] != "QUALITY_INTERACTIVE" || f[4] != "0") continue;
+        const int width = std::stoi(f[12]);
+        ++moving;
+        if (width < 192) ++smaller;  // below the interactive level's half
+        if (width % 2) ++odd;
+        if (width < 96) ++below;  // the ladder's last rung: 0.25 x 384
+    }
+    EXPECT_GT(moving, 3) << r.output;
+    EXPECT_GT(smaller, 0) << "the ladder stepped down";
+    EXPECT_EQ(odd, 0);
+    EXPECT_EQ(below, 0) << "no frame smaller than the ladder allows";
+}
+
 // Frames sized to the link (--link-target-fps): at 0.5 Mbit/s the daemon lowers the interactive
 // frames' JPEG quality and then their render size, measures the link, and so delivers more
 // frames per second than the same link gets with the adaptation off; the still is never reduced.
