@@ -81,6 +81,9 @@ const std::vector<Flag>& Flags() {
          "two passes: first at full resolution with the interactive step, then the refined still; "
          "a new update cancels a still in flight either way (default 20; 0: always two passes; "
          "off: one pass)"},
+        {"no-h264", nullptr,
+         "never send H.264 moving frames: the hello does not offer them, views that ask get "
+         "JPEG, and FFmpeg is not loaded at start (movies still load it)"},
         {"link-target-fps", "FPS",
          "interactive frames per second a view's link should carry: where writing a frame takes "
          "longer, the next frames get a lower JPEG quality and then a smaller render, and they "
@@ -239,6 +242,8 @@ void Apply(const std::string& name, const std::string& value, Config* c) {
         c->token_file = value;
     } else if (name == "no-demo") {
         c->demo = false;
+    } else if (name == "no-h264") {
+        c->h264 = false;
     } else if (name == "demo") {
         c->demo_path = value;
     } else if (name == "backend") {

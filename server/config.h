@@ -48,6 +48,7 @@ struct Config {
     // Interactive frames a view's link should carry per second; slower links get cheaper frames
     // (server/view_scheduler.h). 0: off.
     double link_target_fps = 24;
+    bool h264 = true;  // --no-h264: streamed views never get H.264 frames
     int render_workers = 2;
     // Frames of more pixels are large: at most render_workers - 1 (at least 1) render at once.
     std::int64_t large_frame_pixels = 2097152;

@@ -21,7 +21,8 @@ std::unique_ptr<Renderer> MakeRenderer(Backend b, std::string* why) {
     return CreateRenderer(b, why);
 }
 
-std::string H264Problem() {
+std::string H264Problem(const Config& c) {
+    if (!c.h264) return "turned off by --no-h264";
     std::string why;
     return X264Available(&why) ? std::string() : why;
 }
@@ -44,7 +45,7 @@ DaemonContext::DaemonContext(Config c)
       roots(config.data_roots, &root_problems),
       store(config.state_dir, config.cache_bytes, LimitsFor(config)),
       dicom_archive(config.state_dir, store, config.max_volume_bytes, config.dicom_quota_bytes),
-      h264_problem(H264Problem()),
+      h264_problem(H264Problem(config)),
       renderer(MakeRenderer(config.backend, &backend_line)),
       render_pool("render", config.render_workers,
                   static_cast<std::size_t>(config.max_sessions) * 4 + 64,

@@ -142,6 +142,27 @@ TEST(H264, WebSocketMovingFramesAreOneStreamAndTheStillIsPng) {
 
 // Every still in two passes (--progressive-still-ms 0): the first pass is a JPEG outside the
 // stream, and the stream goes on after it.
+// An operator can turn it off: the hello offers nothing, and a view that asks gets JPEG.
+TEST(H264, NoH264TurnsItOff) {
+    DaemonOptions o;
+    o.args = {"--no-h264"};
+    Daemon d(TestName(), o);
+    EXPECT_NE(d.Log().find("video: no H.264 (turned off by --no-h264)"), std::string::npos)
+        << d.Log();
+    const pb::VolumeInfo info = LoadOrDie(*d.Volumes(), kCh2);
+    WsClient ws;
+    ASSERT_TRUE(ws.Connect(d.http_port()));
+    const auto hello = ws.Read();
+    ASSERT_TRUE(hello);
+    const auto h = ParseServerMessage(hello->data);
+    ASSERT_TRUE(h && h->has_hello());
+    EXPECT_EQ(h->hello().video_codecs_size(), 0) << hello->data;
+    const auto frames = Burst(ws, info.id(), 1, 2, pb::IMAGE_FORMAT_H264);
+    ASSERT_GE(frames.size(), 2u);
+    EXPECT_EQ(frames.front().header.format(), pb::IMAGE_FORMAT_JPEG);
+    EXPECT_EQ(frames.back().header.format(), pb::IMAGE_FORMAT_PNG);
+}
+
 TEST(H264, AClosedSessionReleasesItsEncoder) {
     Daemon d(TestName());
     const pb::VolumeInfo info = LoadOrDie(*d.Volumes(), kCh2);
