@@ -1,7 +1,8 @@
 // H.264 moving frames in Debian's headless Chromium against the real daemon (web-client/js/video.js,
-// docs/PROTOCOL.md "H.264 frames"): the daemon offers them, the page asks for them, WebCodecs
-// decodes every one, what it shows is the scene the still then shows losslessly, and `?video=jpeg`
-// keeps the page on JPEG.
+// docs/PROTOCOL.md "H.264 frames"): the daemon offers them, the page (with ?video=h264) asks for
+// them, WebCodecs decodes every one, what it shows is the scene the still then shows losslessly, a
+// decoder error is recovered from; by default the page asks for them only once the daemon reports
+// the link holding frames back, and `?video=jpeg` keeps it on JPEG.
 
 import assert from 'node:assert/strict';
 import { after, before, describe, it } from 'node:test';
@@ -54,7 +55,7 @@ async function drag(target, moves = 40) {
 
 describe('H.264 moving frames', { timeout: 150000 }, () => {
     before(async () => {
-        viewer = await openViewer({ name: 'video' });
+        viewer = await openViewer({ name: 'video', query: '?video=h264' });
         ({ page } = viewer);
     });
 
@@ -120,21 +121,40 @@ describe('H.264 moving frames', { timeout: 150000 }, () => {
         assert.equal(still.frame.format, 'IMAGE_FORMAT_PNG');
     });
 
-    it('stay JPEG with ?video=jpeg', async () => {
+    // A second page on the same daemon: drags, then is told the link is slow, then drags again.
+    async function dragTwice(query) {
         const other = await viewer.browser.context.newPage();
         try {
-            await other.goto(`${viewer.daemon.url}?video=jpeg`);
+            await other.goto(`${viewer.daemon.url}${query}`);
             await waitFor(other, () => window.__surlens.info?.histogram?.counts?.length > 0, undefined, 60000,
                 'the demo volume');
             await stillDigest(other);
             await startSampling(other, 0);
             await drag(other, 20);
+            const first = await stillDigest(other);
+            const fast = await sampled(other);
+            await other.evaluate(() => window.__surlens.noteSlowLink(3));
+            await startSampling(other, first.frame.sequence);
+            await drag(other, 20);
             await stillDigest(other);
-            const s = await sampled(other);
-            assert.ok((s.formats.IMAGE_FORMAT_JPEG ?? 0) > 0, JSON.stringify(s.formats));
-            assert.equal(s.formats.IMAGE_FORMAT_H264 ?? 0, 0);
+            const slow = await sampled(other);
+            return { fast: fast.formats, slow: slow.formats };
         } finally {
             await other.close();
         }
+    }
+
+    it('by default: JPEG while the link keeps up, H.264 once the daemon says it does not', async () => {
+        const { fast, slow } = await dragTwice('');
+        assert.ok((fast.IMAGE_FORMAT_JPEG ?? 0) > 0, JSON.stringify(fast));
+        assert.equal(fast.IMAGE_FORMAT_H264 ?? 0, 0, JSON.stringify(fast));
+        assert.ok((slow.IMAGE_FORMAT_H264 ?? 0) > 0, JSON.stringify(slow));
+    });
+
+    it('stay JPEG with ?video=jpeg, even on a slow link', async () => {
+        const { fast, slow } = await dragTwice('?video=jpeg');
+        assert.ok((fast.IMAGE_FORMAT_JPEG ?? 0) > 0, JSON.stringify(fast));
+        assert.equal((fast.IMAGE_FORMAT_H264 ?? 0) + (slow.IMAGE_FORMAT_H264 ?? 0), 0);
+        assert.ok((slow.IMAGE_FORMAT_JPEG ?? 0) > 0, JSON.stringify(slow));
     });
 });

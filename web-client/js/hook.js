@@ -140,6 +140,8 @@ export function installHook(parts) {
         decodedSeq: (name) => render.bitmapSeq[name] ?? -1,
         // As if the H.264 decoder had failed (video.js): the page recovers through one JPEG frame.
         breakVideoDecoder: () => render.video.failed(new Error('broken by the test hook')),
+        // As if the daemon had reported a moving frame held back by the link (video.js).
+        noteSlowLink: (mbit) => render.video.noteLink({ quality: 'QUALITY_INTERACTIVE', linkMbit: mbit }),
         paneView: (name) => {
             const pane = layout.pane(name);
             return pane ? paneView(pane) : null;

@@ -289,6 +289,7 @@ export class Renderer {
         const name = header.pane || '3d';
         const pane = this.layout.pane(name);
         if (!pane) return;
+        if (name === '3d') this.video.noteLink(header.stats);
         if (header.format === 'IMAGE_FORMAT_H264') {
             await this.videoFrameArrived(frame, name, pane);
             return;

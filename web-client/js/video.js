@@ -1,10 +1,14 @@
-// H.264 moving frames (docs/PROTOCOL.md, "H.264 frames"): when the daemon offers "h264" in its
-// hello and this browser's WebCodecs can decode it, the 3-D view's moving frames come as one H.264
-// stream (about a third of JPEG's bytes at the same PSNR) and the still that ends a motion stays
-// lossless PNG. Every H.264 frame must reach the decoder in order, drawn or not: each predicts
-// from the one before. After a decoder error the next moving frames are asked for as JPEG once,
-// which makes the daemon start its stream again at a key frame; after three errors the page keeps
-// JPEG. `?video=jpeg` in the page's address turns H.264 off.
+// H.264 moving frames (docs/PROTOCOL.md, "H.264 frames"). When the daemon offers "h264" in its
+// hello and this browser's WebCodecs can decode it, the 3-D view's moving frames can come as one
+// H.264 stream: about a quarter of JPEG's bytes, but encoded on the daemon's CPU where JPEG may
+// be the GPU's (nvJPEG). So the page asks for it once the link is what limits the view, that is
+// once the daemon reports a moving frame held back by the link (FrameStats.linkMbit > 0), and
+// keeps it for the rest of the connection; on a link that keeps up it stays on JPEG. The still
+// that ends a motion stays lossless PNG either way. Every H.264 frame must reach the decoder in
+// order, drawn or not: each predicts from the one before. After a decoder error the next moving
+// frames are asked for as JPEG once, which makes the daemon start its stream again at a key
+// frame; after three errors the page keeps JPEG. `?video=jpeg` in the page's address turns H.264
+// off, `?video=h264` asks for it from the first frame.
 
 import { debug } from './hook.js';
 
@@ -26,7 +30,10 @@ export async function h264Decodable() {
 
 export class H264Frames {
     constructor(params = new URLSearchParams(location.search)) {
-        this.allowed = params.get('video') !== 'jpeg';
+        const video = params.get('video');
+        this.allowed = video !== 'jpeg';
+        this.always = video === 'h264';
+        this.linkLimited = false;  // the daemon reported the link holding this view's frames back
         this.offered = false;      // the daemon's hello lists "h264"
         this.decodable = false;    // this browser decodes it (checked once)
         this.checked = null;       // the pending h264Decodable()
@@ -40,9 +47,11 @@ export class H264Frames {
         debug.video = { decoded: 0, keyFrames: 0, errors: 0, dropped: 0, codec: '', decodeMs: [] };
     }
 
-    // The daemon's hello on a (new) connection: its stream starts again with a key frame.
+    // The daemon's hello on a (new) connection: its stream starts again with a key frame, and the
+    // link is measured anew.
     async hello(h) {
         this.reset();
+        this.linkLimited = false;
         this.offered = (h.videoCodecs ?? []).includes('h264');
         if (!this.checked) this.checked = h264Decodable();
         this.decodable = await this.checked;
@@ -51,11 +60,19 @@ export class H264Frames {
     // The format the 3-D view's next moving frame is asked in ('' for the daemon's default, JPEG).
     formatForUpdate() {
         if (!this.allowed || !this.offered || !this.decodable || this.errors >= MAX_ERRORS) return '';
+        if (!this.always && !this.linkLimited) return '';
         if (this.jpegOnce) {
             this.jpegOnce = false;
             return '';
         }
         return 'IMAGE_FORMAT_H264';
+    }
+
+    // A 3-D frame's stats: a moving frame the link held back turns H.264 on.
+    noteLink(stats) {
+        if (this.linkLimited || stats?.quality !== 'QUALITY_INTERACTIVE' || !(Number(stats.linkMbit) > 0)) return;
+        this.linkLimited = true;
+        debug.video.linkLimited = true;
     }
 
     reset() {
