@@ -5,13 +5,11 @@
 // frame a key frame, gRPC Stream gets the same, and a single Render refuses it.
 #include <gtest/gtest.h>
 
-#include <array>
-#include <cstdio>
-#include <fstream>
 #include <thread>
 
 #include "renderer/image.h"
 #include "tests/integration/harness.h"
+#include "tests/support/h264_decode.h"
 
 namespace surlens::itest {
 namespace {
@@ -39,22 +37,8 @@ std::string UpdateJson(std::uint64_t id, const pb::Scene& scene) {
 
 // How many frames FFmpeg's H.264 decoder gets out of an Annex B stream (-1: it failed).
 int DecodedFrames(const fs::path& dir, const std::string& stream, int width, int height) {
-    const fs::path file = dir / "stream.h264";
-    {
-        std::ofstream out(file, std::ios::binary);
-        out.write(stream.data(), static_cast<std::streamsize>(stream.size()));
-    }
-    FILE* p = popen(
-        ("ffmpeg -v error -f h264 -i '" + file.string() + "' -f rawvideo -pix_fmt rgb24 - 2>&1")
-            .c_str(),
-        "r");
-    if (!p) return -1;
-    std::size_t bytes = 0, n = 0;
-    std::array<char, 1 << 16> buf{};
-    while ((n = fread(buf.data(), 1, buf.size(), p)) > 0) bytes += n;
-    if (pclose(p) != 0) return -1;
-    const auto frame = static_cast<std::size_t>(width) * static_cast<std::size_t>(height) * 3;
-    return bytes % frame == 0 ? static_cast<int>(bytes / frame) : -1;
+    const auto frames = test::DecodeH264(stream, width, height, dir);
+    return frames ? static_cast<int>(frames->size()) : -1;
 }
 
 // The frames of one burst of updates, up to and including the still.

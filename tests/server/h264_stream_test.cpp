@@ -7,11 +7,7 @@
 
 #include <gtest/gtest.h>
 
-#include <array>
-#include <cstdio>
 #include <filesystem>
-#include <fstream>
-#include <optional>
 #include <string>
 #include <vector>
 
@@ -19,6 +15,7 @@
 #include "renderer/error.h"
 #include "renderer/image.h"
 #include "renderer/renderer.h"
+#include "tests/support/h264_decode.h"
 #include "tests/support/scenes.h"
 
 namespace surlens::server {
@@ -46,42 +43,10 @@ std::vector<Image> Rotation(int width, int height, int frames) {
     return out;
 }
 
-std::optional<std::string> Shell(const std::string& command) {
-    FILE* p = popen(command.c_str(), "r");
-    if (!p) return std::nullopt;
-    std::string out;
-    std::array<char, 1 << 16> buf{};
-    std::size_t n = 0;
-    while ((n = fread(buf.data(), 1, buf.size(), p)) > 0) out.append(buf.data(), n);
-    if (pclose(p) != 0) return std::nullopt;
-    return out;
-}
-
-// The Annex B stream decoded by ffmpeg into RGB frames of this size.
+// The Annex B stream decoded by ffmpeg into RGB frames of this size (none when it fails).
 std::vector<Image> Decode(const std::string& stream, int width, int height) {
-    const fs::path file =
-        fs::temp_directory_path() / ("surlens-h264-" + std::to_string(::getpid()) + ".h264");
-    {
-        std::ofstream out(file, std::ios::binary);
-        out.write(stream.data(), static_cast<std::streamsize>(stream.size()));
-    }
-    const auto rgb =
-        Shell("ffmpeg -v error -f h264 -i '" + file.string() + "' -f rawvideo -pix_fmt rgb24 -");
-    fs::remove(file);
-    std::vector<Image> frames;
-    if (!rgb) return frames;
-    const std::size_t size = static_cast<std::size_t>(width) * static_cast<std::size_t>(height);
-    for (std::size_t at = 0; at + size * 3 <= rgb->size(); at += size * 3) {
-        Image img(width, height);
-        for (std::size_t i = 0; i < size; ++i) {
-            for (std::size_t c = 0; c < 3; ++c) {
-                img.rgba[i * 4 + c] = static_cast<std::uint8_t>((*rgb)[at + i * 3 + c]);
-            }
-            img.rgba[i * 4 + 3] = 255;
-        }
-        frames.push_back(std::move(img));
-    }
-    return frames;
+    auto frames = test::DecodeH264(stream, width, height, fs::temp_directory_path());
+    return frames ? std::move(*frames) : std::vector<Image>{};
 }
 
 class H264StreamTest : public ::testing::Test {
