@@ -106,6 +106,78 @@ struct SliceInfo {
     Fail(ErrorCode::kInvalidArgument, file + ": " + what);
 }
 
+std::uint64_t FileBytes(const fs::path& path, const std::string& name) {
+    std::error_code ec;
+    const std::uint64_t size = fs::file_size(path, ec);
+    if (ec) Bad(name, "the file cannot be read.");
+    return size;
+}
+
+// A header may claim any size within the limits; the volume is allocated from the headers before
+// any slice is decoded, so a header whose image cannot fit in its file is refused first: a file
+// of `file_bytes` holds at most `per_byte` units (bytes of raw samples, or pixels) per byte of its
+// codec's stream (deflate: 1032; a Huffman-coded JPEG block costs at least one bit, so 512 pixels
+// per byte), with room for headers.
+void CheckClaim(const std::string& name, std::int64_t width, std::int64_t height,
+                std::uint64_t claimed, std::uint64_t file_bytes, std::uint64_t per_byte,
+                const char* codec) {
+    if (claimed / per_byte <= file_bytes + 4096) return;
+    Bad(name, "the header claims a " + std::to_string(width) + "x" + std::to_string(height) +
+                  " image, more than a file of " + std::to_string(file_bytes) + " bytes can hold " +
+                  codec + ": the file is truncated or corrupt.");
+}
+
+// Whether a JPEG stream's frame is arithmetic-coded (SOF9-11, SOF13-15), whose blocks can cost
+// far less than a bit each.
+bool ArithmeticJpeg(const std::vector<unsigned char>& b) {
+    std::size_t i = 2;  // after SOI
+    while (i + 4 <= b.size()) {
+        if (b[i] != 0xFF) return false;
+        const unsigned char m = b[i + 1];
+        if (m == 0xFF) {
+            ++i;
+            continue;
+        }
+        if (m == 0xC9 || m == 0xCA || m == 0xCB || m == 0xCD || m == 0xCE || m == 0xCF) return true;
+        if ((m >= 0xC0 && m <= 0xCF && m != 0xC4 && m != 0xC8 && m != 0xCC) || m == 0xDA) {
+            return false;  // a Huffman frame, or a scan before any frame
+        }
+        if (m == 0x01 || (m >= 0xD0 && m <= 0xD8)) {
+            i += 2;
+            continue;
+        }
+        i += 2 + ((static_cast<std::size_t>(b[i + 2]) << 8) | b[i + 3]);
+    }
+    return false;
+}
+
+// Bytes of raw samples, filter bytes included, of a PNG image as its header describes it.
+std::uint64_t PngRawBytes(const spng_ihdr& h) {
+    std::uint64_t channels = 1;
+    if (h.color_type == SPNG_COLOR_TYPE_TRUECOLOR) channels = 3;
+    if (h.color_type == SPNG_COLOR_TYPE_GRAYSCALE_ALPHA) channels = 2;
+    if (h.color_type == SPNG_COLOR_TYPE_TRUECOLOR_ALPHA) channels = 4;
+    const std::uint64_t row_bits = std::uint64_t{h.width} * channels * h.bit_depth;
+    return std::uint64_t{h.height} * ((row_bits + 7) / 8 + 1);
+}
+
+// The most raw bytes one byte of a TIFF strip can expand to, by compression.
+std::uint64_t TiffBytesPerByte(std::uint16_t compression) {
+    switch (compression) {
+        case COMPRESSION_NONE:
+            return 1;
+        case COMPRESSION_PACKBITS:
+            return 64;  // a 2-byte run of 128
+        case COMPRESSION_LZW:
+            return 2731;  // a 12-bit code of up to 4096 bytes
+        case COMPRESSION_ADOBE_DEFLATE:
+        case COMPRESSION_DEFLATE:
+            return 1032;
+        default:
+            return 4096;  // other codecs: a generous bound that still stops a tiny file's claim
+    }
+}
+
 template <typename T>
 T Luma(T r, T g, T b) {
     const std::uint64_t y = (299ull * r + 587ull * g + 114ull * b + 500ull) / 1000ull;
@@ -162,6 +234,8 @@ class Png {
         spng_set_chunk_limits(ctx_, 64u << 20, 64u << 20);
         Check(spng_set_png_file(ctx_, file_));
         Check(spng_get_ihdr(ctx_, &ihdr_));
+        CheckClaim(name, ihdr_.width, ihdr_.height, PngRawBytes(ihdr_), FileBytes(path, name), 1032,
+                   "as deflate");
     }
     Png(const Png&) = delete;
     Png& operator=(const Png&) = delete;
@@ -262,6 +336,10 @@ class Jpeg {
                           ", outside the allowed size.");
         }
         if (cs == TJCS_CMYK || cs == TJCS_YCCK) Bad(name, "CMYK JPEG images are not supported.");
+        const bool arithmetic = ArithmeticJpeg(bytes_);
+        CheckClaim(name, w, h, static_cast<std::uint64_t>(w) * static_cast<std::uint64_t>(h), size,
+                   arithmetic ? 32768 : 512,
+                   arithmetic ? "as arithmetic-coded JPEG" : "as Huffman-coded JPEG");
         info_.width = w;
         info_.height = h;
         info_.colour = cs != TJCS_GRAY;
@@ -330,6 +408,10 @@ class Tiff {
             Bad(name, "the TIFF image is " + std::to_string(w) + "x" + std::to_string(h) +
                           ", outside the allowed size.");
         }
+        std::uint16_t compression = COMPRESSION_NONE;
+        TIFFGetFieldDefaulted(tif_, TIFFTAG_COMPRESSION, &compression);
+        CheckClaim(name, w, h, std::uint64_t{w} * h * spp * ((bps + 7u) / 8u),
+                   FileBytes(path, name), TiffBytesPerByte(compression), "in its compression");
         info_.width = w;
         info_.height = h;
         spp_ = spp;

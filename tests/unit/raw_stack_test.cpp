@@ -578,6 +578,79 @@ TEST_F(StackTest, RefusesCorruptSlicesNamingTheFile) {
     }
 }
 
+// CRC-32 (ISO-HDLC, PNG's) of `n` bytes.
+std::uint32_t Crc32(const unsigned char* p, std::size_t n) {
+    std::uint32_t c = 0xFFFFFFFFu;
+    for (std::size_t i = 0; i < n; ++i) {
+        c ^= p[i];
+        for (int k = 0; k < 8; ++k) c = (c >> 1) ^ (0xEDB88320u & (0u - (c & 1u)));
+    }
+    return c ^ 0xFFFFFFFFu;
+}
+
+// A header that claims far more pixels than its file can hold (found by fuzzing: a 40-byte PNG
+// claiming 36096x87 made the reader allocate 1.6 GB for two slices) is refused before the volume
+// is allocated, for each format, naming the file.
+TEST_F(StackTest, RefusesHeadersThatClaimMoreThanTheFileHolds) {
+    const Ch2& c = LoadCh2();
+    const auto read = [](const fs::path& p) {
+        std::ifstream in(p, std::ios::binary);
+        return std::string(std::istreambuf_iterator<char>(in), {});
+    };
+    const auto put = [](std::string& s, std::size_t at, std::uint32_t v, int bytes) {
+        for (int b = 0; b < bytes; ++b) {
+            s[at + static_cast<std::size_t>(b)] = static_cast<char>(v >> (8 * (bytes - 1 - b)));
+        }
+    };
+    {
+        const fs::path folder = dir_ / "claim-png";
+        fs::create_directories(folder);
+        const fs::path p = folder / "s1.png";
+        WritePng(p, c.Slice(80), c.Plane(), 181, 217, 8, 0);
+        std::string s = read(p);
+        put(s, 16, 60000, 4);  // IHDR width
+        put(s, 20, 60000, 4);  // height
+        const auto* ihdr = reinterpret_cast<const unsigned char*>(s.data()) + 12;
+        put(s, 29, Crc32(ihdr, 17), 4);  // the chunk's CRC, so that only the claim is wrong
+        std::ofstream(p, std::ios::binary | std::ios::trunc) << s;
+        ExpectError([&] { return ReadImageStack(folder, {}, {}); }, ErrorCode::kInvalidArgument,
+                    {"s1.png", "60000x60000", "truncated or corrupt"});
+    }
+    {
+        const fs::path folder = dir_ / "claim-jpg";
+        fs::create_directories(folder);
+        const fs::path p = folder / "s1.jpg";
+        WriteJpeg(p, c.Slice(80), 181, 217, false);
+        std::string s = read(p);
+        const std::size_t sof = s.find("\xFF\xC0");
+        ASSERT_NE(sof, std::string::npos);
+        put(s, sof + 5, 60000, 2);  // height
+        put(s, sof + 7, 60000, 2);  // width
+        std::ofstream(p, std::ios::binary | std::ios::trunc) << s;
+        ExpectError([&] { return ReadImageStack(folder, {}, {}); }, ErrorCode::kInvalidArgument,
+                    {"s1.jpg", "60000x60000", "truncated or corrupt"});
+    }
+    {
+        const fs::path folder = dir_ / "claim-tif";
+        fs::create_directories(folder);
+        const fs::path p = folder / "s1.tif";
+        TIFF* tif = TIFFOpen(p.c_str(), "w");
+        ASSERT_NE(tif, nullptr);
+        TIFFSetField(tif, TIFFTAG_IMAGEWIDTH, 60000u);
+        TIFFSetField(tif, TIFFTAG_IMAGELENGTH, 60000u);
+        TIFFSetField(tif, TIFFTAG_BITSPERSAMPLE, 8);
+        TIFFSetField(tif, TIFFTAG_SAMPLESPERPIXEL, 1);
+        TIFFSetField(tif, TIFFTAG_PHOTOMETRIC, PHOTOMETRIC_MINISBLACK);
+        TIFFSetField(tif, TIFFTAG_COMPRESSION, COMPRESSION_NONE);
+        TIFFSetField(tif, TIFFTAG_ROWSPERSTRIP, 60000u);
+        std::vector<unsigned char> row(64, 7);
+        ASSERT_GE(TIFFWriteRawStrip(tif, 0, row.data(), static_cast<tmsize_t>(row.size())), 0);
+        TIFFClose(tif);
+        ExpectError([&] { return ReadImageStack(folder, {}, {}); }, ErrorCode::kInvalidArgument,
+                    {"s1.tif", "60000x60000", "truncated or corrupt"});
+    }
+}
+
 TEST_F(StackTest, LooksLikeImageStackNeedsImagesAndNoDicom) {
     const Ch2& c = LoadCh2();
     fs::create_directories(dir_ / "d");
