@@ -313,9 +313,7 @@ class Png {
 class Jpeg {
   public:
     Jpeg(const fs::path& path, const std::string& name, const ReadLimits& limits) : name_(name) {
-        std::error_code ec;
-        const std::uint64_t size = fs::file_size(path, ec);
-        if (ec) Bad(name, "the file cannot be read.");
+        const std::uint64_t size = FileBytes(path, name);
         if (size > kMaxCompressedSlice) Bad(name, "the JPEG file is larger than 2 GiB.");
         if (size < 4) Bad(name, "the JPEG file is truncated.");
         bytes_.resize(static_cast<std::size_t>(size));
