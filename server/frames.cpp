@@ -40,7 +40,7 @@ EncodedFrame EncodeH264(H264Stream& video, const Image& img, int jpeg_quality,
                         H264Stream::Packet* packet) {
     *packet = video.Encode(img, H264CrfForJpegQuality(jpeg_quality));
     EncodedFrame ef;
-    ef.bytes.assign(packet->bytes.begin(), packet->bytes.end());
+    ef.bytes = std::move(packet->bytes);
     ef.width = img.width;
     ef.height = img.height;
     ef.png = false;

@@ -37,14 +37,12 @@ int H264CrfForJpegQuality(int jpeg_quality) {
     return std::clamp(static_cast<int>(std::lround(12.0 + (85 - q) * 0.4)), 10, 51);
 }
 
-std::string H264Stream::CodecString(const std::string& b) {
+std::string H264Stream::CodecString(const std::vector<std::uint8_t>& b) {
     for (std::size_t i = 0; i + 7 < b.size(); ++i) {
         if (b[i] != 0 || b[i + 1] != 0 || b[i + 2] != 1) continue;
-        const auto nal = static_cast<unsigned char>(b[i + 3]);
-        if ((nal & 0x1f) != 7) continue;  // not an SPS
+        if ((b[i + 3] & 0x1f) != 7) continue;  // not an SPS
         char out[16];
-        std::snprintf(out, sizeof out, "avc1.%02x%02x%02x", static_cast<unsigned char>(b[i + 4]),
-                      static_cast<unsigned char>(b[i + 5]), static_cast<unsigned char>(b[i + 6]));
+        std::snprintf(out, sizeof out, "avc1.%02x%02x%02x", b[i + 4], b[i + 5], b[i + 6]);
         return out;
     }
     return "";
@@ -76,8 +74,8 @@ H264Stream::Packet H264Stream::Encode(const Image& frame, int crf) {
         // Zero latency: the frame's access unit is ready now, and it is the only one.
         int packets = 0;
         while (encoder_->Receive(packet_.get())) {
-            out.bytes.append(reinterpret_cast<const char*>(packet_->data),
-                             static_cast<std::size_t>(packet_->size));
+            out.bytes.insert(out.bytes.end(), packet_->data,
+                             packet_->data + static_cast<std::size_t>(packet_->size));
             out.key = out.key || (packet_->flags & AV_PKT_FLAG_KEY) != 0;
             AvApi(kWho).av_packet_unref(packet_.get());
             ++packets;

@@ -11,6 +11,7 @@
 #include <cstdint>
 #include <memory>
 #include <string>
+#include <vector>
 
 #include "renderer/image.h"
 #include "server/metrics.h"
@@ -21,7 +22,7 @@ namespace surlens::server {
 class H264Stream {
   public:
     struct Packet {
-        std::string bytes;  // one Annex B access unit
+        std::vector<std::uint8_t> bytes;  // one Annex B access unit
         bool key = false;   // an IDR frame: SPS and PPS first, nothing before it needed
         std::string codec;  // the stream's RFC 6381 codec string ("avc1.64001f")
         double encode_ms = 0;
@@ -44,7 +45,7 @@ class H264Stream {
 
     // "avc1.PPCCLL" from the first SPS of an Annex B access unit (profile, constraint flags,
     // level); "" when it has none.
-    static std::string CodecString(const std::string& annex_b);
+    static std::string CodecString(const std::vector<std::uint8_t>& annex_b);
 
   private:
     Metrics* metrics_;

@@ -294,8 +294,9 @@ void ViewScheduler::Render(ViewRequest request, Quality quality, bool preview,
     pb::Frame frame;
     ApiStatus error;
     bool cancelled = false;
-    const bool fitted = request.scene && quality == Quality::kInteractive && !preview &&
-                        options_.link_target_fps > 0;
+    // A moving frame: the only kind fitted to the link, and the H.264 stream's.
+    const bool moving = request.scene && quality == Quality::kInteractive && !preview;
+    const bool fitted = moving && options_.link_target_fps > 0;
     LinkFit fit;
     if (fitted) {
         std::lock_guard<std::mutex> lock(mutex_);
@@ -310,7 +311,6 @@ void ViewScheduler::Render(ViewRequest request, Quality quality, bool preview,
         untargeted = *request.scene;
         untargeted->mutable_settings()->clear_target_error();
     }
-    const bool moving = request.scene && quality == Quality::kInteractive && !preview;
     try {
         const CancelScope scope(cancel.get());
         frame = request.scene

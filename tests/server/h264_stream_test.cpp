@@ -69,7 +69,7 @@ TEST_F(H264StreamTest, AKeyFrameThenSmallPredictedFramesThatDecodeAsWellAsJpeg) 
         EXPECT_EQ(p.codec.rfind("avc1.", 0), 0u) << p.codec;
         EXPECT_EQ(p.codec.size(), 11u) << p.codec;
         (i == 0 ? key_bytes : predicted_bytes) += p.bytes.size();
-        stream += p.bytes;
+        stream.append(p.bytes.begin(), p.bytes.end());
     }
     const double mean_predicted =
         static_cast<double>(predicted_bytes) / static_cast<double>(frames.size() - 1);
@@ -108,7 +108,10 @@ TEST_F(H264StreamTest, ANewSizeOrAResetStartsANewStreamAndAHigherCrfNeedsNone) {
     // one's frames at 320 x 240 decode.
     H264Stream again;
     std::string stream;
-    for (const auto& f : small) stream += again.Encode(f, 23).bytes;
+    for (const auto& f : small) {
+        const auto bytes = again.Encode(f, 23).bytes;
+        stream.append(bytes.begin(), bytes.end());
+    }
     EXPECT_EQ(Decode(stream, 320, 240).size(), small.size());
 }
 
@@ -131,10 +134,11 @@ TEST_F(H264StreamTest, OddOrTinyFramesAreRefusedAndTheNextFrameStartsAgain) {
 TEST(H264CodecString, ComesFromTheFirstSps) {
     // A start code, an access unit delimiter, then an SPS of profile 100 (High), constraints 0,
     // level 31.
-    const std::string au("\x00\x00\x00\x01\x09\xf0\x00\x00\x01\x67\x64\x00\x1f\xac", 14);
+    const std::vector<std::uint8_t> au = {0x00, 0x00, 0x00, 0x01, 0x09, 0xf0, 0x00,
+                                          0x00, 0x01, 0x67, 0x64, 0x00, 0x1f, 0xac};
     EXPECT_EQ(H264Stream::CodecString(au), "avc1.64001f");
-    EXPECT_EQ(H264Stream::CodecString(std::string("\x00\x00\x01\x65\x88\x84\x00\x00", 8)), "");
-    EXPECT_EQ(H264Stream::CodecString(""), "");
+    EXPECT_EQ(H264Stream::CodecString({0x00, 0x00, 0x01, 0x65, 0x88, 0x84, 0x00, 0x00}), "");
+    EXPECT_EQ(H264Stream::CodecString({}), "");
 }
 
 TEST(H264Crf, FollowsTheLinkLadderDown) {
