@@ -290,61 +290,37 @@ export class Renderer {
         const pane = this.layout.pane(name);
         if (!pane) return;
         if (name === '3d') this.video.noteLink(header.stats);
-        if (header.format === 'IMAGE_FORMAT_H264') {
-            await this.videoFrameArrived(frame, name, pane);
-            return;
-        }
+        // An H.264 frame is decoded whatever happens to it: the next one predicts from it
+        // (video.js). It is drawn under the same rules as any frame.
+        const video = header.format === 'IMAGE_FORMAT_H264';
         const seq = Number(header.sequence ?? 0);
-        if (seq < (this.lastSeq.get(name) ?? -1)) return;   // an older frame overtaken by a newer one
+        const overtaken = seq < (this.lastSeq.get(name) ?? -1);   // an older frame overtaken by a newer one
+        if (overtaken && !video) return;
         // The request this frame answers says what it shows. A frame of another volume than the
         // one the page shows now, or of a request this page did not make, is never drawn.
         const updateId = String(header.updateId ?? '');
         const shown = this.answers.get(updateId);
-        if (!shown || shown.pane !== name || shown.volumeId !== this.store.state.volumeId) {
+        const draw = !overtaken && shown?.pane === name && shown.volumeId === this.store.state.volumeId;
+        if (!draw) {
             debug.dropped = (debug.dropped ?? 0) + 1;
-            return;
+            if (!video) return;
         }
-        this.lastSeq.set(name, seq);
-        this.noteAnswer(name, updateId);
-        const type = mimeOf(image);
-        this.noteFrame(name, seq, frame, type);
+        const type = video ? 'video/h264' : mimeOf(image);
+        if (draw) {
+            this.lastSeq.set(name, seq);
+            this.noteAnswer(name, updateId);
+            this.noteFrame(name, seq, frame, type);
+        }
         if (!type) {
             showError('Unreadable frame.', 'The daemon sent an image that is neither PNG nor JPEG.');
             return;
         }
         let bitmap;
         try {
-            bitmap = await createImageBitmap(new Blob([image], { type }));
+            bitmap = video ? await this.video.decode(frame) : await createImageBitmap(new Blob([image], { type }));
         } catch {
             return;
         }
-        if (seq !== this.lastSeq.get(name)) {
-            bitmap.close();
-            return;   // a newer frame arrived while this one decoded
-        }
-        this.bitmaps[name] = bitmap;
-        this.bitmapSeq[name] = seq;
-        pane.show(bitmap, shown);
-        this.checkOverdue();
-    }
-
-    // An H.264 moving frame: decoded whatever happens to it (the next one predicts from it), drawn
-    // under the same rules as any frame.
-    async videoFrameArrived(frame, name, pane) {
-        const { header } = frame;
-        const seq = Number(header.sequence ?? 0);
-        const updateId = String(header.updateId ?? '');
-        const shown = this.answers.get(updateId);
-        const draw = seq >= (this.lastSeq.get(name) ?? -1) && shown?.pane === name &&
-            shown.volumeId === this.store.state.volumeId;
-        if (draw) {
-            this.lastSeq.set(name, seq);
-            this.noteAnswer(name, updateId);
-            this.noteFrame(name, seq, frame, 'video/h264');
-        } else {
-            debug.dropped = (debug.dropped ?? 0) + 1;
-        }
-        const bitmap = await this.video.decode(frame);
         if (!bitmap) return;
         if (!draw || seq !== this.lastSeq.get(name)) {
             bitmap.close();
