@@ -4,10 +4,22 @@
 #pragma once
 
 #include <cstdint>
+#include <type_traits>
 
 #include "renderer/core/vec.h"
 
 namespace surlens::core {
+
+// b - a as T. Stored integers of at most 16 bits are subtracted as int first: exact in float, so
+// the result is the same as converting both, with one conversion instead of two.
+template <typename S, typename T>
+SURLENS_HD SURLENS_INLINE T StoredDiff(S b, S a) {
+    if constexpr (std::is_integral_v<S> && sizeof(S) <= 2) {
+        return static_cast<T>(static_cast<int>(b) - static_cast<int>(a));
+    } else {
+        return static_cast<T>(b) - static_cast<T>(a);
+    }
+}
 
 template <typename S, typename T>
 struct GridSampler {
@@ -70,9 +82,9 @@ struct GridSampler {
                     for (int a = 0; a < 2; ++a) {
                         const S* e = row + a;
                         const T w = wx[a] * wyz;
-                        g.x += w * (static_cast<T>(e[1]) - static_cast<T>(e[-1]));
-                        g.y += w * (static_cast<T>(e[sy]) - static_cast<T>(e[-sy]));
-                        g.z += w * (static_cast<T>(e[sz]) - static_cast<T>(e[-sz]));
+                        g.x += w * StoredDiff<S, T>(e[1], e[-1]);
+                        g.y += w * StoredDiff<S, T>(e[sy], e[-sy]);
+                        g.z += w * StoredDiff<S, T>(e[sz], e[-sz]);
                     }
                 }
             }
