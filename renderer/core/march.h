@@ -316,25 +316,37 @@ SURLENS_HD SURLENS_INLINE bool SkipBlockAhead(const SkipGridView& g, V3<T> o, V3
             tdelta[a] = -bs / dd[a];
         }
     }
-    int last[3] = {c[0], c[1], c[2]};
+    // The walk's state in scalars, the axis taken by selects: which boundary comes first is
+    // unpredictable along a diagonal ray, and arrays indexed by it would go through memory.
+    T tx = tmax[0], ty = tmax[1], tz = tmax[2];
+    int cx = c[0], cy = c[1], cz = c[2];
+    int last[3] = {cx, cy, cz};
     bool leaves = false;
     for (;;) {
-        const int a =
-            tmax[0] <= tmax[1] ? (tmax[0] <= tmax[2] ? 0 : 2) : (tmax[1] <= tmax[2] ? 1 : 2);
-        if (dir[a] == 0) {
+        // The axis whose boundary comes first, ties to the lower axis.
+        const bool yz = ty < tx;
+        const bool az = tz < (yz ? ty : tx);
+        const bool ay = yz && !az, ax = !yz && !az;
+        if ((az ? dir[2] : (ay ? dir[1] : dir[0])) == 0) {
             leaves = true;  // parallel to every axis left: cannot happen for a real ray
             break;
         }
-        c[a] += dir[a];
-        if (c[a] < 0 || c[a] >= n[a]) {
+        cx += ax ? dir[0] : 0;
+        cy += ay ? dir[1] : 0;
+        cz += az ? dir[2] : 0;
+        if (static_cast<unsigned>(cx) >= static_cast<unsigned>(n[0]) ||
+            static_cast<unsigned>(cy) >= static_cast<unsigned>(n[1]) ||
+            static_cast<unsigned>(cz) >= static_cast<unsigned>(n[2])) {
             leaves = true;
             break;
         }
-        if (!skip_block(c[0] + g.bx * (c[1] + g.by * c[2]))) break;
-        last[0] = c[0];
-        last[1] = c[1];
-        last[2] = c[2];
-        tmax[a] += tdelta[a];
+        if (!skip_block(cx + g.bx * (cy + g.by * cz))) break;
+        last[0] = cx;
+        last[1] = cy;
+        last[2] = cz;
+        tx += ax ? tdelta[0] : T(0);
+        ty += ay ? tdelta[1] : T(0);
+        tz += az ? tdelta[2] : T(0);
     }
     int nk = count;
     if (!leaves) {
