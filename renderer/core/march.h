@@ -218,8 +218,10 @@ SURLENS_HD SURLENS_INLINE V3<T> Shade(V3<T> colour, V3<T> grad, const RayLight<T
         len = big * unit;
     }
     if (!(len > flat)) return colour;
-    V3<T> n = grad * (T(-1) / unit);    // normals point from high to low values
-    if (Dot(n, to_eye) < T(0)) n = -n;  // two-sided lighting
+    // Normals point from high to low values, turned to face the eye (two-sided lighting); the
+    // sign is chosen without a branch (it is a coin toss inside noisy tissue).
+    const T inv = T(1) / unit;
+    const V3<T> n = grad * (Dot(grad, to_eye) > T(0) ? inv : -inv);
     const T ndl = Dot(n, to_light);
     const T diffuse = ndl > T(0) ? ndl : T(0);
     T spec = T(0);
