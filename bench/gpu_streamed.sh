@@ -4,6 +4,7 @@
 # 1 and 32 sessions at 1080p on Colin27 and the dense 512^3 phantom, 8 sessions beside a client
 # that stops reading, 8 sessions while another loads a 2 GiB volume (before and after, when the
 # bundle carries a baseline daemon), 4 sessions at 30 Mbit/s. Everything lands under OUT.
+# SURLENS_DAEMON_ARGS: more daemon options for every daemon it starts (e.g. --render-workers 8).
 # Figures: docs/BENCHMARKS.md, "Streamed frames on the GPU".
 set -uo pipefail
 cd "$(dirname "$0")/.."
@@ -21,7 +22,7 @@ start_daemon() {  # BIN NAME
   state=$(mktemp -d)
   "$1" --backend cuda --no-demo --host 127.0.0.1 --grpc-port 0 --http-port $port \
     --data-root "$b/data" --web-root "$b/web-client" --state-dir "$state" --max-update-rate 240 \
-    --max-sessions 64 --max-sessions-per-address 64 > "$out/daemon-$2.log" 2>&1 &
+    --max-sessions 64 --max-sessions-per-address 64 ${SURLENS_DAEMON_ARGS:-} > "$out/daemon-$2.log" 2>&1 &
   pid=$!
   for _ in $(seq 300); do curl -sf http://127.0.0.1:$port/healthz > /dev/null && return 0; sleep 0.1; done
   echo "daemon $2 did not start"; cat "$out/daemon-$2.log"
