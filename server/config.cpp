@@ -88,7 +88,9 @@ const std::vector<Flag>& Flags() {
          "interactive frames per second a view's link should carry: where writing a frame takes "
          "longer, the next frames get a lower JPEG quality and then a smaller render, and they "
          "come back as the link keeps up; the still is never reduced (default 24; 0: off)"},
-        {"render-workers", "N", "frames rendered at once (default 2)"},
+        {"render-workers", "N",
+         "frames rendered at once (default: 2 on the CPU backend, one per core up to 8 on "
+         "CUDA)"},
         {"large-frame-pixels", "N",
          "frames of more pixels than this are large: they render on at most render-workers - 1 "
          "workers at once (1 with --render-workers 1), their tiles interleaved with other "

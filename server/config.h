@@ -49,7 +49,9 @@ struct Config {
     // (server/view_scheduler.h). 0: off.
     double link_target_fps = 24;
     bool h264 = true;  // --no-h264: streamed views never get H.264 frames
-    int render_workers = 2;
+    // Frames rendered at once; 0: chosen for the backend (DaemonContext::render_workers): 2 on
+    // the CPU backend, whose frames already use every core, and one per core up to 8 on CUDA.
+    int render_workers = 0;
     // Frames of more pixels are large: at most render_workers - 1 (at least 1) render at once.
     std::int64_t large_frame_pixels = 2097152;
     int job_workers = 2;

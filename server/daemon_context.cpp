@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <boost/asio/ip/address.hpp>
+#include <thread>
 
 #include "server/x264.h"
 
@@ -39,6 +40,12 @@ std::string ClientAddressKey(std::string_view ip) {
     return a.to_string();
 }
 
+int RenderWorkers(int configured, Backend backend, unsigned cores) {
+    if (configured > 0) return configured;
+    if (backend != Backend::kCuda) return 2;
+    return static_cast<int>(std::clamp(cores, 2u, 8u));
+}
+
 DaemonContext::DaemonContext(Config c)
     : config(std::move(c)),
       limits{config.max_width, config.max_height},
@@ -47,9 +54,10 @@ DaemonContext::DaemonContext(Config c)
       dicom_archive(config.state_dir, store, config.max_volume_bytes, config.dicom_quota_bytes),
       h264_problem(H264Problem(config)),
       renderer(MakeRenderer(config.backend, &backend_line)),
-      render_pool("render", config.render_workers,
-                  static_cast<std::size_t>(config.max_sessions) * 4 + 64,
-                  std::max(1, config.render_workers - 1)),
+      render_workers(RenderWorkers(config.render_workers, renderer->Kind(),
+                                   std::thread::hardware_concurrency())),
+      render_pool("render", render_workers, static_cast<std::size_t>(config.max_sessions) * 4 + 64,
+                  std::max(1, render_workers - 1)),
       job_pool("job", config.job_workers, 256),
       mesh_pool("mesh", config.mesh_workers,
                 static_cast<std::size_t>(config.mesh_workers + config.max_mesh_queue)) {}

@@ -30,6 +30,10 @@ using Clock = std::chrono::steady_clock;
 // canonical text, IPv4-mapped IPv6 addresses as IPv4 ("::ffff:10.0.0.1" -> "10.0.0.1").
 std::string ClientAddressKey(std::string_view ip);
 
+// The render workers of a daemon whose --render-workers is `configured` (0: not given) on this
+// backend with this many cores (see DaemonContext::render_workers).
+int RenderWorkers(int configured, Backend backend, unsigned cores);
+
 class DaemonContext {
   public:
     // Creates the renderer (throws kUnavailable for an unusable --backend) and the pools; the
@@ -50,6 +54,10 @@ class DaemonContext {
     const std::string h264_problem;
     bool H264() const { return h264_problem.empty(); }
     std::unique_ptr<Renderer> renderer;
+    // --render-workers, or when it is not given the backend's default: 2 on the CPU backend (each
+    // frame already renders on every core) and one per core up to 8 on CUDA, where frames mostly
+    // wait on the host (plan, encode, copy) and more of them overlap.
+    const int render_workers;
     Metrics metrics;
 
   private:

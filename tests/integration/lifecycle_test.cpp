@@ -125,7 +125,9 @@ TEST(Lifecycle, EnvironmentVariablesConfigureAndFlagsWin) {
     DaemonOptions o;
     o.ports_from_env = true;  // SURLENS_GRPC_PORT / SURLENS_HTTP_PORT / SURLENS_PORTS_FILE
     o.env["SURLENS_MAX_FRAME"] = "200x100";
+    o.env["SURLENS_RENDER_WORKERS"] = "5";
     Daemon d(TestName(), o);
+    EXPECT_NE(d.Log().find("render workers: 5 (--render-workers)\n"), std::string::npos) << d.Log();
     const pb::VolumeInfo info = LoadOrDie(*d.Volumes(), kCh2);
     pb::RenderRequest req;
     *req.mutable_scene() = SmallScene(info.id(), 300, 50);
@@ -136,8 +138,10 @@ TEST(Lifecycle, EnvironmentVariablesConfigureAndFlagsWin) {
     d.Terminate();
 
     DaemonOptions o2 = o;
-    o2.args = {"--max-frame", "400x400"};
+    o2.args = {"--max-frame", "400x400", "--render-workers", "3"};
     Daemon d2(TestName() + "_flag", o2);
+    EXPECT_NE(d2.Log().find("render workers: 3 (--render-workers)\n"), std::string::npos)
+        << d2.Log();
     const pb::VolumeInfo info2 = LoadOrDie(*d2.Volumes(), kCh2);
     *req.mutable_scene() = SmallScene(info2.id(), 300, 50);
     s = d2.Renders()->Render(Ctx(60s).get(), req, &f);
@@ -416,6 +420,14 @@ TEST(Lifecycle, DemoVolumeLoadsAtStartup) {
     EXPECT_TRUE(log.find("backend: cpu") != std::string::npos ||
                 log.find("backend: cuda") != std::string::npos)
         << log;
+    // How many frames it renders at once, and why (the CPU backend's default is 2; CUDA's
+    // depends on the cores, tests/server/render_workers_test.cpp).
+    if (log.find("backend: cpu") != std::string::npos) {
+        EXPECT_NE(log.find("render workers: 2 (the backend's default)\n"), std::string::npos)
+            << log;
+    } else {
+        EXPECT_NE(log.find("render workers: "), std::string::npos) << log;
+    }
     // No patient-identifying names in the log: ids and sizes only.
     EXPECT_EQ(log.find("ch2.nii.gz stored"), std::string::npos) << log;
 }

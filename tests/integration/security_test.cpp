@@ -651,7 +651,7 @@ grpc::Status TimedRender(const Daemon& d, const pb::Scene& scene, double* ms) {
 }
 
 TEST(Security, SmallRenderKeepsItsLatencyWhileHugeOnesRun) {
-    Daemon d(TestName());  // the defaults: --render-workers 2, --max-frame 4096x4096
+    Daemon d(TestName());  // the defaults: 2 render workers (CPU), --max-frame 4096x4096
     const pb::VolumeInfo info = LoadOrDie(*d.Volumes(), kCh2);
     const pb::Scene small = SmallScene(info.id(), 64, 64);
     double ms = 0, alone = 1e9;
