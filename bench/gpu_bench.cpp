@@ -14,6 +14,7 @@
 #include <vector>
 
 #include "cuda/cuda_renderer.h"
+#include "renderer/cores.h"
 #include "renderer/io/reader.h"
 #include "renderer/mesh/mesh.h"
 
@@ -406,14 +407,14 @@ int main(int argc, char** argv) {
         // same run, same options.
         std::printf(
             "\n| volume | iso | triangles | GPU total ms | classify | scan | emit | download | "
-            "normals (host) | GPU scratch MiB | CPU ms (%u threads) |\n"
+            "normals (host) | GPU scratch MiB | CPU ms (%d threads) |\n"
             "|---|---|---|---|---|---|---|---|---|---|---|\n",
-            std::max(1u, std::thread::hardware_concurrency()));
+            UsableCoreCount());
         for (const Case& c : cases) {
             const auto range = c.vol->ValueRange();
             mesh::ExtractOptions o;
             o.iso_value = c.vol == colin ? 40.0 : range[0] + 0.5 * (range[1] - range[0]);
-            o.threads = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
+            o.threads = UsableCoreCount();
             cuda::GpuMeshTimings t;
             gpu->ExtractIsosurfaceTimed(c.vol, o, &t);  // warm-up
             std::vector<double> total;

@@ -31,6 +31,7 @@
 #include "bench/bench_output.h"
 #include "bench/bench_run.h"
 #include "bench/bench_summary.h"
+#include "renderer/cores.h"
 #include "renderer/error.h"
 #include "renderer/renderer.h"
 
@@ -79,9 +80,7 @@ int main(int argc, char** argv) {
         std::filesystem::create_directories(a.out);
         std::fprintf(stderr, "surlens-bench: %s, %dx%d px, %d frames%s\n", device.c_str(), a.size,
                      a.size, a.frames, a.quick ? ", quick" : "");
-        const int threads =
-            a.threads > 0 ? a.threads
-                          : static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
+        const int threads = a.threads > 0 ? a.threads : UsableCoreCount();
         std::filesystem::path images;
         if (a.images) {
             images = a.out / "images";

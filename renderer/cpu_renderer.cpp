@@ -90,7 +90,8 @@ void ToU16(const Volume& v, std::vector<std::uint16_t>* out) {
 CpuRenderer::CpuRenderer(int threads) : pool_(threads) {}
 
 std::string CpuRenderer::Name() const {
-    return "cpu (" + std::to_string(pool_.size()) + " threads)";
+    const int n = pool_.size();
+    return "cpu (" + std::to_string(n) + (n == 1 ? " thread)" : " threads)");
 }
 
 std::shared_ptr<BlockGrid> CpuRenderer::GridFor(const std::shared_ptr<const Volume>& v) {

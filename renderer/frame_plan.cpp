@@ -9,6 +9,7 @@
 #include <type_traits>
 
 #include "renderer/calibration.h"
+#include "renderer/cores.h"
 #include "renderer/error.h"
 
 namespace surlens {
@@ -71,8 +72,7 @@ void BlockMinMax(const Volume& v, BlockGrid* g) {
     };
     // Small volumes on this thread; otherwise every core, at least a few layers each.
     const int threads = static_cast<int>(std::min<std::int64_t>(
-        {static_cast<std::int64_t>(std::max(1u, std::thread::hardware_concurrency())),
-         std::max<std::int64_t>(1, g->bz / 4),
+        {static_cast<std::int64_t>(UsableCoreCount()), std::max<std::int64_t>(1, g->bz / 4),
          static_cast<std::int64_t>(v.VoxelCount() >> 22) + 1}));
     std::vector<std::thread> pool;
     for (int t = 1; t < threads; ++t) {

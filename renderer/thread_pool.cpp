@@ -2,10 +2,12 @@
 
 #include <algorithm>
 
+#include "renderer/cores.h"
+
 namespace surlens {
 
 ThreadPool::ThreadPool(int threads) {
-    if (threads <= 0) threads = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
+    if (threads <= 0) threads = UsableCoreCount();
     for (int i = 1; i < threads; ++i) workers_.emplace_back([this] { WorkerLoop(); });
 }
 

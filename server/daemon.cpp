@@ -13,6 +13,7 @@
 #include <sstream>
 #include <stdexcept>
 
+#include "renderer/cores.h"
 #include "server/daemon_context.h"
 #include "server/dicom_scp.h"
 #include "server/listener.h"
@@ -252,6 +253,7 @@ void Daemon::PrintStartup(std::ostream& out, std::size_t volumes, const std::str
         config_.host == "0.0.0.0" || config_.host == "::" ? "127.0.0.1" : config_.host;
     out << "surlens-server " << SURLENS_VERSION << "\n"
         << core.backend_line << "\n"
+        << "cores: " << UsableCores().cores << " (" << UsableCores().why << ")\n"
         << "render workers: " << core.render_workers
         << (config_.render_workers > 0 ? " (--render-workers)" : " (the backend's default)") << "\n"
         << (core.H264() ? "video: H.264 (libx264) for streamed views that ask for it"

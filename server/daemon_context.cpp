@@ -6,6 +6,7 @@
 #include <boost/asio/ip/address.hpp>
 #include <thread>
 
+#include "renderer/cores.h"
 #include "server/x264.h"
 
 namespace surlens::server {
@@ -55,7 +56,7 @@ DaemonContext::DaemonContext(Config c)
       h264_problem(H264Problem(config)),
       renderer(MakeRenderer(config.backend, &backend_line)),
       render_workers(RenderWorkers(config.render_workers, renderer->Kind(),
-                                   std::thread::hardware_concurrency())),
+                                   static_cast<unsigned>(UsableCoreCount()))),
       render_pool("render", render_workers, static_cast<std::size_t>(config.max_sessions) * 4 + 64,
                   std::max(1, render_workers - 1)),
       job_pool("job", config.job_workers, 256),

@@ -6,6 +6,7 @@
 #include <mutex>
 #include <thread>
 
+#include "renderer/cores.h"
 #include "renderer/error.h"
 #include "server/av_api.h"
 
@@ -134,7 +135,7 @@ X264Encoder::X264Encoder(const char* who, const Options& o)
     c->colorspace = AVCOL_SPC_BT709;
     c->color_primaries = AVCOL_PRI_BT709;
     c->color_trc = AVCOL_TRC_BT709;
-    c->thread_count = static_cast<int>(std::clamp(std::thread::hardware_concurrency(), 1u, 4u));
+    c->thread_count = std::clamp(UsableCoreCount(), 1, 4);
     if (o.global_header) c->flags |= AV_CODEC_FLAG_GLOBAL_HEADER;
     AVDictionary* options = nullptr;
     av.av_dict_set(&options, "preset", o.preset, 0);

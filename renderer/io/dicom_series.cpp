@@ -17,6 +17,7 @@
 #include <utility>
 #include <vector>
 
+#include "renderer/cores.h"
 #include "renderer/error.h"
 #include "renderer/io/dicom_internal.h"
 #include "renderer/io/reader.h"
@@ -753,7 +754,7 @@ void DecodeSlices(const Scan& scan, const Layout& layout, const SliceSurvey& sur
         }
     };
     const std::size_t threads = std::min<std::size_t>(
-        {kMaxDecodeThreads, std::max(1u, std::thread::hardware_concurrency()),
+        {kMaxDecodeThreads, static_cast<std::size_t>(UsableCoreCount()),
          (jobs.size() + kObjectsPerDecodeThread - 1) / kObjectsPerDecodeThread});
     std::vector<std::thread> pool;
     try {

@@ -3,6 +3,7 @@
 #include <arpa/inet.h>
 #include <gtest/gtest.h>
 #include <netinet/in.h>
+#include <sched.h>
 #include <sys/socket.h>
 #include <unistd.h>
 
@@ -430,6 +431,34 @@ TEST(Lifecycle, DemoVolumeLoadsAtStartup) {
     }
     // No patient-identifying names in the log: ids and sizes only.
     EXPECT_EQ(log.find("ch2.nii.gz stored"), std::string::npos) << log;
+}
+
+// A daemon whose affinity mask allows one CPU (taskset; podman's --cpuset-cpus does the same)
+// starts one render thread, not one per CPU of the host, and says why.
+TEST(Lifecycle, OneCpuInTheAffinityMaskGivesOneRenderThread) {
+    cpu_set_t mine;
+    CPU_ZERO(&mine);
+    ASSERT_EQ(sched_getaffinity(0, sizeof(mine), &mine), 0);
+    int first = -1;
+    for (int c = 0; c < CPU_SETSIZE && first < 0; ++c) {
+        if (CPU_ISSET(c, &mine)) first = c;
+    }
+    ASSERT_GE(first, 0);
+    DaemonOptions o;
+    o.wrapper = {"taskset", "-c", std::to_string(first)};
+    Daemon d(TestName(), o);
+    std::string log = d.Log();
+    for (int i = 0; i < 200 && log.find("render workers: ") == std::string::npos; ++i) {
+        std::this_thread::sleep_for(25ms);
+        log = d.Log();
+    }
+    EXPECT_NE(log.find("cores: 1 ("), std::string::npos) << log;
+    if (std::thread::hardware_concurrency() > 1) {
+        EXPECT_NE(log.find("(the affinity mask: 1 of "), std::string::npos) << log;
+    }
+    if (log.find("backend: cpu") != std::string::npos) {
+        EXPECT_NE(log.find("backend: cpu (1 thread)"), std::string::npos) << log;
+    }
 }
 
 }  // namespace

@@ -25,6 +25,7 @@
 #include <thread>
 #include <vector>
 
+#include "renderer/cores.h"
 #include "renderer/error.h"
 #include "renderer/histogram.h"
 #include "renderer/io/reader.h"
@@ -57,7 +58,7 @@ inline std::shared_ptr<const Volume> LoadCached(const std::filesystem::path& pat
 // Splits [0, n) over the machine's cores.
 template <class F>
 void ParallelRange(std::int64_t n, F f) {
-    const int threads = std::max(1u, std::min(16u, std::thread::hardware_concurrency()));
+    const int threads = std::min(16, UsableCoreCount());
     std::vector<std::thread> pool;
     for (int t = 0; t < threads; ++t) {
         pool.emplace_back([=, &f] {
