@@ -104,13 +104,26 @@ SURLENS_HD SURLENS_INLINE bool ClipRay(const FrameParams<T>& P, V3<T> o, V3<T> d
     return *t0 < *t1;
 }
 
-// Transfer-function lookup with linear interpolation between table entries.
+// Where value s falls in the TF's tables: entry i and the fraction f towards entry i + 1
+// (clamped to the table).
 template <typename T>
-SURLENS_HD SURLENS_INLINE V4<T> LookupTf(const TfView& tf, T s) {
+struct TfCoord {
+    int i;
+    T f;
+};
+template <typename T>
+SURLENS_HD SURLENS_INLINE TfCoord<T> TfAt(const TfView& tf, T s) {
     T x = s * static_cast<T>(tf.scale) + static_cast<T>(tf.offset);
     x = Clamp(x, T(0), static_cast<T>(tf.size - 1));
     const int i = Min(static_cast<int>(x), tf.size - 2 < 0 ? 0 : tf.size - 2);
-    const T f = tf.size > 1 ? x - static_cast<T>(i) : T(0);
+    return {i, tf.size > 1 ? x - static_cast<T>(i) : T(0)};
+}
+
+// Transfer-function lookup with linear interpolation between table entries.
+template <typename T>
+SURLENS_HD SURLENS_INLINE V4<T> LookupTfAt(const TfView& tf, TfCoord<T> at) {
+    const int i = at.i;
+    const T f = at.f;
     const V4<float> a = tf.rgba[i];
     const V4<float> b = tf.rgba[tf.size > 1 ? i + 1 : i];
     return {static_cast<T>(a.x) + (static_cast<T>(b.x) - static_cast<T>(a.x)) * f,
@@ -118,16 +131,17 @@ SURLENS_HD SURLENS_INLINE V4<T> LookupTf(const TfView& tf, T s) {
             static_cast<T>(a.z) + (static_cast<T>(b.z) - static_cast<T>(a.z)) * f,
             static_cast<T>(a.w) + (static_cast<T>(b.w) - static_cast<T>(a.w)) * f};
 }
-
-// Linear interpolation in a float table at fractional index x (clamped).
 template <typename T>
-SURLENS_HD SURLENS_INLINE T LookupScalar(const float* table, int size, T x) {
-    x = Clamp(x, T(0), static_cast<T>(size - 1));
-    const int i = Min(static_cast<int>(x), size - 2 < 0 ? 0 : size - 2);
-    const T f = size > 1 ? x - static_cast<T>(i) : T(0);
-    const T a = static_cast<T>(table[i]);
-    const T b = static_cast<T>(table[size > 1 ? i + 1 : i]);
-    return a + (b - a) * f;
+SURLENS_HD SURLENS_INLINE V4<T> LookupTf(const TfView& tf, T s) {
+    return LookupTfAt(tf, TfAt(tf, s));
+}
+
+// The TF's step-corrected opacity (TfView.alpha_step) at the same place, interpolated alike.
+template <typename T>
+SURLENS_HD SURLENS_INLINE T LookupAlphaStepAt(const TfView& tf, TfCoord<T> at) {
+    const T a = static_cast<T>(tf.alpha_step[at.i]);
+    const T b = static_cast<T>(tf.alpha_step[tf.size > 1 ? at.i + 1 : at.i]);
+    return a + (b - a) * at.f;
 }
 
 template <typename T>
@@ -675,7 +689,8 @@ SURLENS_HD SURLENS_INLINE void MarchComposite(const FrameParams<T>& P, const S& 
         const T s = vol.Sample(p);
         ++out->samples;
         if (!(s == s)) continue;  // NaN voxels are transparent
-        const V4<T> c = LookupTf(P.tf, s);
+        const TfCoord<T> at = TfAt(P.tf, s);
+        const V4<T> c = LookupTfAt(P.tf, at);
         T a = c.w;
         if (!(a > T(0))) continue;
         V3<T> rgb{c.x, c.y, c.z};
@@ -699,8 +714,7 @@ SURLENS_HD SURLENS_INLINE void MarchComposite(const FrameParams<T>& P, const S& 
         } else if (P.tf.alpha_step && !P.grad_opacity.a) {
             // Interior sample, opacity from the TF alone: the table already holds
             // 1 - (1 - a)^step_ratio per entry.
-            as = LookupScalar<T>(P.tf.alpha_step, P.tf.size,
-                                 s * static_cast<T>(P.tf.scale) + static_cast<T>(P.tf.offset));
+            as = LookupAlphaStepAt(P.tf, at);
         } else {
             as = CorrectOpacity(a, P.step_ratio);
         }
@@ -826,8 +840,9 @@ SURLENS_HD SURLENS_INLINE void MarchProjection(const FrameParams<T>& P, const S&
 // label) volume, `labels` the overlay labels. To add a blend mode: a March* function above and a
 // case here (the rest of the checklist is in docs/ARCHITECTURE.md, "Where do I add…").
 template <typename T, class S, class L>
-SURLENS_HD RayResult<T> MarchRay(const FrameParams<T>& P, const S& vol, const L& labels, V3<T> ro,
-                                 V3<T> rd, T jitter) {
+SURLENS_HD SURLENS_HOST_INLINE RayResult<T> MarchRay(const FrameParams<T>& P, const S& vol,
+                                                     const L& labels, V3<T> ro, V3<T> rd,
+                                                     T jitter) {
     RayResult<T> out{{T(0), T(0), T(0), T(0)}, 0u, 0u, T(-1)};
     RaySpan<T> r;
     r.o = P.geom.world_to_index * (ro - P.geom.origin);
