@@ -3,7 +3,6 @@
 #include <arpa/inet.h>
 #include <gtest/gtest.h>
 #include <netinet/in.h>
-#include <sched.h>
 #include <sys/socket.h>
 #include <unistd.h>
 
@@ -14,6 +13,7 @@
 #include "grpc/health/v1/health.grpc.pb.h"
 #include "renderer/image.h"
 #include "tests/integration/harness.h"
+#include "tests/support/affinity.h"
 
 namespace surlens::itest {
 namespace {
@@ -436,13 +436,7 @@ TEST(Lifecycle, DemoVolumeLoadsAtStartup) {
 // A daemon whose affinity mask allows one CPU (taskset; podman's --cpuset-cpus does the same)
 // starts one render thread, not one per CPU of the host, and says why.
 TEST(Lifecycle, OneCpuInTheAffinityMaskGivesOneRenderThread) {
-    cpu_set_t mine;
-    CPU_ZERO(&mine);
-    ASSERT_EQ(sched_getaffinity(0, sizeof(mine), &mine), 0);
-    int first = -1;
-    for (int c = 0; c < CPU_SETSIZE && first < 0; ++c) {
-        if (CPU_ISSET(c, &mine)) first = c;
-    }
+    const int first = surlens::test::FirstAllowedCpu();
     ASSERT_GE(first, 0);
     DaemonOptions o;
     o.wrapper = {"taskset", "-c", std::to_string(first)};

@@ -12,6 +12,8 @@
 #include <string>
 #include <thread>
 
+#include "tests/support/affinity.h"
+
 namespace surlens {
 namespace {
 
@@ -116,13 +118,7 @@ TEST_F(CgroupTree, NothingReadableIsNoLimit) {
 }
 
 TEST(UsableCores, AnAffinityMaskOfOneCpuGivesOneCore) {
-    cpu_set_t mine;
-    CPU_ZERO(&mine);
-    ASSERT_EQ(sched_getaffinity(0, sizeof(mine), &mine), 0);
-    int first = -1;
-    for (int c = 0; c < CPU_SETSIZE && first < 0; ++c) {
-        if (CPU_ISSET(c, &mine)) first = c;
-    }
+    const int first = test::FirstAllowedCpu();
     ASSERT_GE(first, 0);
     CoreCount seen;
     // On a thread of its own, so that the test's process keeps its mask.
