@@ -3,7 +3,7 @@
 # here with the sanitizers), so a fuzz build does not compile the renderer.
 file(GLOB SURLENS_IO_SOURCES CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/renderer/io/*.cpp)
 add_library(surlens_io_fuzz STATIC ${SURLENS_IO_SOURCES} ${PROJECT_SOURCE_DIR}/renderer/volume.cpp
-            ${PROJECT_SOURCE_DIR}/renderer/error.cpp)
+            ${PROJECT_SOURCE_DIR}/renderer/error.cpp ${PROJECT_SOURCE_DIR}/renderer/cores.cpp)
 target_include_directories(surlens_io_fuzz PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(surlens_io_fuzz PUBLIC ZLIB::ZLIB PkgConfig::SPNG PkgConfig::TURBOJPEG TIFF::TIFF
   DCMTK::dcmdata DCMTK::dcmimgle DCMTK::dcmimage DCMTK::dcmjpeg DCMTK::dcmjpls)
