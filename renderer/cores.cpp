@@ -81,23 +81,21 @@ std::string Cores(double n) {
 
 }  // namespace
 
-std::optional<double> CpuMaxCores(std::string_view cpu_max) {
-    cpu_max = Trim(cpu_max);
-    const std::size_t space = cpu_max.find(' ');
-    const std::string_view quota = cpu_max.substr(0, space);
-    if (quota == "max") return std::nullopt;
-    const auto q = ParseInt(quota);
-    const auto p = space == std::string_view::npos ? std::optional<long long>(100000)
-                                                   : ParseInt(cpu_max.substr(space + 1));
-    if (!q || !p || *q <= 0 || *p <= 0) return std::nullopt;
-    return static_cast<double>(*q) / static_cast<double>(*p);
-}
-
 std::optional<double> CfsQuotaCores(std::string_view quota_us, std::string_view period_us) {
     const auto q = ParseInt(quota_us);
     const auto p = ParseInt(period_us);
     if (!q || !p || *q <= 0 || *p <= 0) return std::nullopt;  // -1: no quota
     return static_cast<double>(*q) / static_cast<double>(*p);
+}
+
+std::optional<double> CpuMaxCores(std::string_view cpu_max) {
+    // "QUOTA PERIOD" in microseconds, as v1's two files hold them; QUOTA "max": no limit.
+    cpu_max = Trim(cpu_max);
+    const std::size_t space = cpu_max.find(' ');
+    const std::string_view quota = cpu_max.substr(0, space);
+    if (quota == "max") return std::nullopt;
+    return CfsQuotaCores(quota, space == std::string_view::npos ? std::string_view("100000")
+                                                                : cpu_max.substr(space + 1));
 }
 
 std::optional<double> CgroupQuotaCores(std::string_view proc_self_cgroup, const fs::path& root) {
@@ -155,7 +153,6 @@ CoreCount DetectUsableCores() {
                     " CPUs";
         }
     }
-    c.cores = std::max(1, c.cores);
     return c;
 }
 

@@ -4,7 +4,6 @@
 
 #include <algorithm>
 #include <boost/asio/ip/address.hpp>
-#include <thread>
 
 #include "renderer/cores.h"
 #include "server/x264.h"

@@ -4,7 +4,6 @@
 
 #include <algorithm>
 #include <mutex>
-#include <thread>
 
 #include "renderer/cores.h"
 #include "renderer/error.h"
